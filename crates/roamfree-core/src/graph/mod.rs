@@ -1,0 +1,358 @@
+//! Graph management (the paper's section 5): pose nodes by timestamp, sensors and their
+//! parameters, and the attachment of readings to the poses their order needs.
+//!
+//! * The **master** (forward-kinematic) sensor's readings create pose nodes: a reading at `t`
+//!   newer than the newest pose `x_n` creates `x(t)`, initialised by integrating the twist the
+//!   reading implies from `x_n` (midpoint rule, [`frame::integrate_twist`]), and a factor over
+//!   `(x_n, x(t))`. A master reading not newer than the newest pose is rejected with a reason.
+//! * Every **other** reading attaches to existing poses by its order:
+//!   order 0 → the pose nearest to `t` (the earlier one on a tie);
+//!   order 1 → the interval `(t_{k−1}, t_k]` that contains `t` (the first interval if `t` is at
+//!   or before the first pose);
+//!   order 2 → the pose nearest to `t` with its two neighbours (the first three poses if it is
+//!   the first).
+//!   A reading newer than the newest pose, or needing a pose that does not exist yet, **waits**
+//!   and is attached as soon as the master creates that pose.
+//!
+//! Every reading is accounted for: [`Outcome`] says what happened to it and [`SensorCounts`]
+//! keeps per-sensor totals (attached, waiting, rejected by reason).
+
+pub mod time;
+
+use std::collections::{BTreeMap, HashMap};
+use std::ops::Bound::{Excluded, Unbounded};
+
+use nalgebra::DMatrix;
+
+use crate::manifold::{se3, Domain};
+use crate::sensors::{frame, SensorEdge, SensorType, DISPLACEMENT_DOMAIN, MISALIGNMENT_DOMAIN};
+use crate::solve::{AutoDiffFactor, FactorGraph, FactorId, VarId, Variable, Whitener};
+
+pub use time::Time;
+
+/// A configured sensor.
+#[derive(Clone, Debug)]
+pub struct Sensor {
+    pub name: String,
+    pub sensor_type: SensorType,
+    pub master: bool,
+    pub displacement: VarId,
+    pub misalignment: VarId,
+    /// Standard deviations of the kinematic constraints the error adds (see the sensor's docs).
+    pub constraint_std: Vec<f64>,
+}
+
+/// Why a reading was not used.
+#[derive(Clone, Debug, PartialEq, Eq, Hash, PartialOrd, Ord)]
+pub enum RejectReason {
+    /// A master reading at or before the newest pose: it cannot create a pose there.
+    MasterNotNewer,
+}
+
+impl std::fmt::Display for RejectReason {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            RejectReason::MasterNotNewer => write!(
+                f,
+                "master reading not newer than the newest pose (a master reading creates the pose at its \
+                 timestamp; out-of-order master readings are not supported)"
+            ),
+        }
+    }
+}
+
+/// What became of one reading.
+#[derive(Clone, Debug, PartialEq)]
+pub enum Outcome {
+    /// Attached as a factor over poses at these timestamps.
+    Attached { factor: FactorId, pose_times: Vec<f64> },
+    /// Kept until the pose it needs exists.
+    Waiting,
+    Rejected(RejectReason),
+}
+
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct SensorCounts {
+    pub attached: usize,
+    pub waiting: usize,
+    pub rejected: BTreeMap<String, usize>,
+}
+
+impl SensorCounts {
+    pub fn rejected_total(&self) -> usize {
+        self.rejected.values().sum()
+    }
+}
+
+/// A validated reading, ready to become a factor.
+#[derive(Clone, Debug)]
+pub struct Reading {
+    pub sensor: usize,
+    pub t: f64,
+    pub z: Vec<f64>,
+    pub whitener: Whitener,
+}
+
+pub struct PoseGraph {
+    pub factors: FactorGraph,
+    poses: BTreeMap<Time, VarId>,
+    pub sensors: Vec<Sensor>,
+    sensor_index: HashMap<String, usize>,
+    /// Parameter name → variable (shared parameters have several names for one variable).
+    pub parameters: BTreeMap<String, VarId>,
+    pending: Vec<Reading>,
+    counts: Vec<SensorCounts>,
+    /// Which sensor each factor came from.
+    factor_sensor: HashMap<FactorId, usize>,
+}
+
+impl PoseGraph {
+    /// A graph with the first pose `x0` at `t0`.
+    pub fn new(t0: f64, x0: Vec<f64>, x0_fixed: bool) -> Self {
+        let mut factors = FactorGraph::new();
+        let first = factors.add_variable(Variable::new(Domain::SE3, x0, x0_fixed));
+        let mut poses = BTreeMap::new();
+        poses.insert(Time(t0), first);
+        Self {
+            factors,
+            poses,
+            sensors: Vec::new(),
+            sensor_index: HashMap::new(),
+            parameters: BTreeMap::new(),
+            pending: Vec::new(),
+            counts: Vec::new(),
+            factor_sensor: HashMap::new(),
+        }
+    }
+
+    pub fn sensor_id(&self, name: &str) -> Option<usize> {
+        self.sensor_index.get(name).copied()
+    }
+
+    pub fn master(&self) -> Option<usize> {
+        self.sensors.iter().position(|s| s.master)
+    }
+
+    /// Register a sensor with fixed zero displacement and identity misalignment.
+    pub fn add_sensor(&mut self, name: &str, sensor_type: SensorType, master: bool) -> usize {
+        let displacement = self.add_parameter(
+            &format!("{name}_displacement"),
+            Variable::new(DISPLACEMENT_DOMAIN, DISPLACEMENT_DOMAIN.identity(), true),
+        );
+        let misalignment = self.add_parameter(
+            &format!("{name}_misalignment"),
+            Variable::new(MISALIGNMENT_DOMAIN, MISALIGNMENT_DOMAIN.identity(), true),
+        );
+        self.sensors.push(Sensor {
+            name: name.to_string(),
+            sensor_type,
+            master,
+            displacement,
+            misalignment,
+            constraint_std: sensor_type.default_constraint_std().to_vec(),
+        });
+        self.counts.push(SensorCounts::default());
+        let id = self.sensors.len() - 1;
+        self.sensor_index.insert(name.to_string(), id);
+        id
+    }
+
+    pub fn add_parameter(&mut self, name: &str, variable: Variable) -> VarId {
+        let id = self.factors.add_variable(variable);
+        self.parameters.insert(name.to_string(), id);
+        id
+    }
+
+    /// Let parameter name `alias` denote the variable `target` (sharing).
+    pub fn alias_parameter(&mut self, alias: &str, target: VarId) {
+        self.parameters.insert(alias.to_string(), target);
+    }
+
+    /// Names of the parameters a reading of `sensor` needs that do not exist yet.
+    pub fn missing_parameters(&self, sensor: usize) -> Vec<String> {
+        let s = &self.sensors[sensor];
+        s.sensor_type
+            .parameters()
+            .iter()
+            .map(|p| format!("{}_{}", s.name, p.suffix))
+            .filter(|name| !self.parameters.contains_key(name))
+            .collect()
+    }
+
+    pub fn counts(&self, sensor: usize) -> &SensorCounts {
+        &self.counts[sensor]
+    }
+
+    pub fn sensor_of_factor(&self, factor: FactorId) -> Option<usize> {
+        self.factor_sensor.get(&factor).copied()
+    }
+
+    pub fn first_time(&self) -> f64 {
+        self.poses.keys().next().expect("the graph always has a first pose").0
+    }
+
+    pub fn newest(&self) -> (f64, VarId) {
+        let (t, id) = self.poses.iter().next_back().expect("the graph always has a first pose");
+        (t.0, *id)
+    }
+
+    /// All poses, oldest first: (timestamps, values).
+    pub fn trajectory(&self) -> (Vec<f64>, Vec<Vec<f64>>) {
+        self.poses.iter().map(|(t, id)| (t.0, self.factors.variable(*id).value.clone())).unzip()
+    }
+
+    pub fn pose_count(&self) -> usize {
+        self.poses.len()
+    }
+
+    /// Route a validated reading: create a pose (master), attach, or keep it waiting.
+    pub fn add_reading(&mut self, reading: Reading) -> Outcome {
+        let sensor = reading.sensor;
+        let outcome = if self.sensors[sensor].master {
+            self.add_master_reading(reading)
+        } else {
+            self.attach_or_wait(reading)
+        };
+        let counts = &mut self.counts[sensor];
+        match &outcome {
+            Outcome::Attached { .. } => counts.attached += 1,
+            Outcome::Waiting => counts.waiting += 1,
+            Outcome::Rejected(reason) => *counts.rejected.entry(reason.to_string()).or_default() += 1,
+        }
+        outcome
+    }
+
+    fn add_master_reading(&mut self, reading: Reading) -> Outcome {
+        let (t_newest, newest) = self.newest();
+        if reading.t <= t_newest {
+            return Outcome::Rejected(RejectReason::MasterNotNewer);
+        }
+        let guess = self.predict_pose(&reading, newest, reading.t - t_newest);
+        let pose = self.factors.add_variable(Variable::new(Domain::SE3, guess, false));
+        self.poses.insert(Time(reading.t), pose);
+        let outcome = self.attach(reading, vec![(t_newest, newest), (self.newest().0, pose)]);
+        self.attach_pending();
+        outcome
+    }
+
+    /// Initial guess of the pose `dt` after `from`: integrate the reading's twist.
+    fn predict_pose(&self, reading: &Reading, from: VarId, dt: f64) -> Vec<f64> {
+        let s = &self.sensors[reading.sensor];
+        let params = self.parameter_values(reading.sensor);
+        let param_refs: Vec<&[f64]> = params.iter().map(|p| p.as_slice()).collect();
+        let (v_s, w_s) = s.sensor_type.sensor_twist(&param_refs, &reading.z).expect("the master is kinematic");
+        let (v_o, w_o) = frame::robot_twist_from_sensor(
+            &v_s,
+            &w_s,
+            &self.factors.variable(s.displacement).value,
+            &self.factors.variable(s.misalignment).value,
+        );
+        frame::integrate_twist(&self.factors.variable(from).value, &v_o, &w_o, dt)
+    }
+
+    fn parameter_values(&self, sensor: usize) -> Vec<Vec<f64>> {
+        self.parameter_ids(sensor).iter().map(|id| self.factors.variable(*id).value.clone()).collect()
+    }
+
+    fn parameter_ids(&self, sensor: usize) -> Vec<VarId> {
+        let s = &self.sensors[sensor];
+        s.sensor_type
+            .parameters()
+            .iter()
+            .map(|p| self.parameters[&format!("{}_{}", s.name, p.suffix)])
+            .collect()
+    }
+
+    fn attach_or_wait(&mut self, reading: Reading) -> Outcome {
+        match self.poses_for(self.sensors[reading.sensor].sensor_type.order(), reading.t) {
+            Some(poses) => self.attach(reading, poses),
+            None => {
+                self.pending.push(reading);
+                Outcome::Waiting
+            }
+        }
+    }
+
+    /// The poses a reading of this order at `t` needs, if they all exist.
+    fn poses_for(&self, order: usize, t: f64) -> Option<Vec<(f64, VarId)>> {
+        if t > self.newest().0 {
+            return None;
+        }
+        let entry = |(t, id): (&Time, &VarId)| (t.0, *id);
+        let before = self.poses.range(..Time(t)).next_back().map(entry);
+        // exists, since t ≤ newest
+        let at_or_after = self.poses.range(Time(t)..).next().map(entry)?;
+        let after = |from: f64| self.poses.range((Excluded(Time(from)), Unbounded)).next().map(entry);
+        let previous = |from: f64| self.poses.range(..Time(from)).next_back().map(entry);
+        let nearest = match before {
+            Some(b) if t - b.0 <= at_or_after.0 - t => b,
+            _ => at_or_after,
+        };
+        match order {
+            0 => Some(vec![nearest]),
+            1 => match before {
+                Some(b) => Some(vec![b, at_or_after]),
+                None => Some(vec![at_or_after, after(at_or_after.0)?]),
+            },
+            2 => {
+                let centre = match previous(nearest.0) {
+                    Some(_) => nearest,
+                    None => after(nearest.0)?,
+                };
+                Some(vec![previous(centre.0)?, centre, after(centre.0)?])
+            }
+            _ => unreachable!("sensor orders are 0, 1 or 2"),
+        }
+    }
+
+    fn attach(&mut self, reading: Reading, poses: Vec<(f64, VarId)>) -> Outcome {
+        let s = &self.sensors[reading.sensor];
+        let mut variables: Vec<VarId> = poses.iter().map(|p| p.1).collect();
+        variables.push(s.displacement);
+        variables.push(s.misalignment);
+        variables.extend(self.parameter_ids(reading.sensor));
+        let pose_times: Vec<f64> = poses.iter().map(|p| p.0).collect();
+        let edge = SensorEdge { sensor_type: s.sensor_type, z: reading.z, pose_times: pose_times.clone() };
+        let factor = self.factors.add_factor(Box::new(AutoDiffFactor::new(edge, variables, reading.whitener)));
+        self.factor_sensor.insert(factor, reading.sensor);
+        Outcome::Attached { factor, pose_times }
+    }
+
+    /// Attach the waiting readings whose poses now exist.
+    fn attach_pending(&mut self) {
+        let pending = std::mem::take(&mut self.pending);
+        for reading in pending {
+            let sensor = reading.sensor;
+            match self.poses_for(self.sensors[sensor].sensor_type.order(), reading.t) {
+                Some(poses) => {
+                    self.attach(reading, poses);
+                    self.counts[sensor].waiting -= 1;
+                    self.counts[sensor].attached += 1;
+                }
+                None => self.pending.push(reading),
+            }
+        }
+    }
+
+    /// Error covariance of a reading of `sensor` from the covariance of `z`.
+    pub fn error_covariance(&self, sensor: usize, reading_cov: &DMatrix<f64>) -> DMatrix<f64> {
+        let s = &self.sensors[sensor];
+        s.sensor_type.error_covariance(reading_cov, &s.constraint_std)
+    }
+
+    /// The newest pose value.
+    pub fn newest_pose(&self) -> Vec<f64> {
+        self.factors.variable(self.newest().1).value.clone()
+    }
+
+    /// Pose value at exactly `t`, if there is a pose node there.
+    pub fn pose_at(&self, t: f64) -> Option<Vec<f64>> {
+        self.poses.get(&Time(t)).map(|id| self.factors.variable(*id).value.clone())
+    }
+
+    /// Position of the first pose, for tests.
+    pub fn first_position(&self) -> [f64; 3] {
+        let p = se3::position(&self.factors.variable(*self.poses.values().next().unwrap()).value);
+        [p.x, p.y, p.z]
+    }
+}

@@ -1,0 +1,177 @@
+//! Sensors: the abstract sensor ([`frame`]) and the logical sensors, one file per measurement
+//! domain, each with its error function `e = ẑ(x_S) − z` (the paper's equation 1), its
+//! calibration parameters and, for forward-kinematic sensors, the body twist its reading implies.
+//!
+//! A reading becomes one factor over
+//!
+//! ```text
+//!   [robot poses (1, 2 or 3, by the sensor's order)] + [displacement S] + [misalignment q_OS]
+//!   + [the sensor's own parameters, in the order of `SensorType::parameters`]
+//! ```
+//!
+//! [`SensorEdge`] is that factor's [`Residual`]: it predicts the sensor state from the poses and
+//! the placement (written once, in [`frame`]) and hands it to the logical sensor's error function.
+
+pub mod absolute_position;
+pub mod diff_drive;
+pub mod fixed_feature_position;
+pub mod frame;
+pub mod generic_odometer;
+
+use nalgebra::{DMatrix, DVector, Vector3};
+
+use crate::manifold::{Domain, Scalar};
+use crate::solve::Residual;
+
+pub use frame::{predict_sensor_state, SensorState};
+
+/// A calibration parameter a logical sensor reads, named `<sensor>_<suffix>`.
+#[derive(Clone, Copy, Debug)]
+pub struct ParameterSpec {
+    pub suffix: &'static str,
+    pub domain: Domain,
+    /// The value it takes when the user does not add it; `None`: the user must add it.
+    pub nominal: Option<&'static [f64]>,
+    pub doc: &'static str,
+}
+
+/// The kinds of logical sensor.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
+pub enum SensorType {
+    AbsolutePosition,
+    DiffDriveKinematic,
+    GenericOdometer,
+    FixedFeaturePosition,
+}
+
+impl SensorType {
+    pub const ALL: [SensorType; 4] = [
+        SensorType::AbsolutePosition,
+        SensorType::DiffDriveKinematic,
+        SensorType::GenericOdometer,
+        SensorType::FixedFeaturePosition,
+    ];
+
+    /// The name used in the Python API and configuration files.
+    pub fn name(&self) -> &'static str {
+        match self {
+            SensorType::AbsolutePosition => "ABSOLUTE_POSITION",
+            SensorType::DiffDriveKinematic => "DIFF_DRIVE_KINEMATIC",
+            SensorType::GenericOdometer => "GENERIC_ODOMETER",
+            SensorType::FixedFeaturePosition => "FIXED_FEATURE_POSITION",
+        }
+    }
+
+    pub fn from_name(name: &str) -> Option<Self> {
+        Self::ALL.into_iter().find(|t| t.name().eq_ignore_ascii_case(name))
+    }
+
+    /// Length of a reading `z`.
+    pub fn measurement_dim(&self) -> usize {
+        match self {
+            SensorType::AbsolutePosition => 3,
+            SensorType::DiffDriveKinematic => 2,
+            SensorType::GenericOdometer => 6,
+            SensorType::FixedFeaturePosition => 3,
+        }
+    }
+
+    /// Length of the error vector.
+    pub fn error_dim(&self) -> usize {
+        match self {
+            SensorType::DiffDriveKinematic => diff_drive::ERROR_DIM,
+            other => other.measurement_dim(),
+        }
+    }
+
+    /// 0: constrains a pose; 1: velocities (two poses); 2: accelerations (three poses).
+    pub fn order(&self) -> usize {
+        match self {
+            SensorType::AbsolutePosition | SensorType::FixedFeaturePosition => 0,
+            SensorType::DiffDriveKinematic | SensorType::GenericOdometer => 1,
+        }
+    }
+
+    pub fn parameters(&self) -> &'static [ParameterSpec] {
+        match self {
+            SensorType::AbsolutePosition => &[],
+            SensorType::DiffDriveKinematic => diff_drive::PARAMETERS,
+            SensorType::GenericOdometer => &[],
+            SensorType::FixedFeaturePosition => fixed_feature_position::PARAMETERS,
+        }
+    }
+
+    /// Whether its readings can predict the next pose (and so the sensor can be the master).
+    pub fn is_kinematic(&self) -> bool {
+        matches!(self, SensorType::DiffDriveKinematic | SensorType::GenericOdometer)
+    }
+
+    /// `e(x_S, params, z)`.
+    pub fn error<T: Scalar>(&self, state: &SensorState<T>, params: &[&[T]], z: &[f64]) -> DVector<T> {
+        match self {
+            SensorType::AbsolutePosition => absolute_position::error(state, z),
+            SensorType::DiffDriveKinematic => diff_drive::error(state, params, z),
+            SensorType::GenericOdometer => generic_odometer::error(state, z),
+            SensorType::FixedFeaturePosition => fixed_feature_position::error(state, params, z),
+        }
+    }
+
+    /// For kinematic sensors: the sensor-frame twist `(v_S, ω_S)` the reading implies.
+    pub fn sensor_twist(&self, params: &[&[f64]], z: &[f64]) -> Option<(Vector3<f64>, Vector3<f64>)> {
+        match self {
+            SensorType::DiffDriveKinematic => Some(diff_drive::sensor_twist(params, z)),
+            SensorType::GenericOdometer => Some(generic_odometer::sensor_twist(z)),
+            _ => None,
+        }
+    }
+
+    /// Covariance of the error vector given the covariance of the reading (they differ only
+    /// where the error has components the reading does not carry, such as the no-slip
+    /// constraints of wheeled kinematics, whose standard deviations are `constraint_std`).
+    pub fn error_covariance(&self, reading_cov: &DMatrix<f64>, constraint_std: &[f64]) -> DMatrix<f64> {
+        match self {
+            SensorType::DiffDriveKinematic => diff_drive::error_covariance(reading_cov, constraint_std),
+            _ => reading_cov.clone(),
+        }
+    }
+
+    /// Default standard deviations of the kinematic constraints the error adds (empty if none).
+    pub fn default_constraint_std(&self) -> &'static [f64] {
+        match self {
+            SensorType::DiffDriveKinematic => diff_drive::DEFAULT_CONSTRAINT_STD,
+            _ => &[],
+        }
+    }
+}
+
+/// Domain of the displacement parameter `<sensor>_displacement` (metres, in the robot frame).
+pub const DISPLACEMENT_DOMAIN: Domain = Domain::Euclidean(3);
+/// Domain of the misalignment parameter `<sensor>_misalignment` (q_OS, w x y z).
+pub const MISALIGNMENT_DOMAIN: Domain = Domain::SO3;
+
+/// The residual of one reading: variables are `[poses…, displacement, misalignment, params…]`.
+#[derive(Clone, Debug)]
+pub struct SensorEdge {
+    pub sensor_type: SensorType,
+    pub z: Vec<f64>,
+    /// Timestamps of the poses, oldest first.
+    pub pose_times: Vec<f64>,
+}
+
+impl Residual for SensorEdge {
+    fn dim(&self) -> usize {
+        self.sensor_type.error_dim()
+    }
+
+    fn evaluate<T: Scalar>(&self, x: &[Vec<T>]) -> DVector<T> {
+        let n = self.pose_times.len();
+        let poses: Vec<&[T]> = x[..n].iter().map(|v| v.as_slice()).collect();
+        let state = predict_sensor_state(&poses, &self.pose_times, &x[n], &x[n + 1]);
+        let params: Vec<&[T]> = x[n + 2..].iter().map(|v| v.as_slice()).collect();
+        self.sensor_type.error(&state, &params, &self.z)
+    }
+
+    fn name(&self) -> &'static str {
+        self.sensor_type.name()
+    }
+}

@@ -1,0 +1,118 @@
+//! Factors (the hyperedges of the graph) and their linearization by automatic differentiation.
+//!
+//! A [`Factor`] is all the solver sees of a measurement: its residual dimension, the variables
+//! it touches and `linearize`, which returns the whitened residual `r = L⁻¹ e(x)` and, for each
+//! variable that is not fixed, the Jacobian block `∂r/∂δ` at `δ = 0` of `r(x ⊞ δ)` — the
+//! derivative in the tangent space of the variable, which is what the update `x ← x ⊞ δ` needs.
+//!
+//! [`Residual`] is the one thing a model author writes: the error function, generic over the
+//! scalar. [`AutoDiffFactor`] turns it into a [`Factor`] by forward-mode AD with `num-dual`:
+//! one evaluation with `Dual64` scalars per tangent coordinate of each free variable, seeding the
+//! derivative of `δ_c` with 1, so that Jacobians are exact to machine precision.
+
+use nalgebra::{DMatrix, DVector};
+use num_dual::Dual64;
+
+use crate::manifold::{lift, Scalar};
+
+use super::graph::{VarId, Variable};
+use super::whitener::Whitener;
+
+/// Whitened residual and Jacobian blocks (one per variable, `None` where the variable is fixed).
+#[derive(Clone, Debug)]
+pub struct Linearization {
+    pub residual: DVector<f64>,
+    pub jacobians: Vec<Option<DMatrix<f64>>>,
+}
+
+pub trait Factor: Send + Sync {
+    /// Length of the residual.
+    fn residual_dim(&self) -> usize;
+    /// The variables touched, in the order the error function takes them.
+    fn variables(&self) -> &[VarId];
+    /// Whitened residual at the current values.
+    fn residual(&self, variables: &[&Variable]) -> DVector<f64>;
+    /// Whitened residual and its Jacobians in the tangent spaces of the free variables.
+    fn linearize(&self, variables: &[&Variable]) -> Linearization;
+    /// A short name of the kind of factor, for reports.
+    fn kind(&self) -> &str;
+}
+
+/// An error function `e(x₁, …, x_m)` over the ambient values of its variables, written once and
+/// generic over the scalar.
+pub trait Residual: Send + Sync + 'static {
+    /// Length of `e`.
+    fn dim(&self) -> usize;
+    /// `e(x)`; `x[i]` holds the ambient values of the i-th variable.
+    fn evaluate<T: Scalar>(&self, x: &[Vec<T>]) -> DVector<T>;
+    /// A short name, for reports.
+    fn name(&self) -> &'static str;
+}
+
+/// A [`Residual`] with its variables and noise, linearized by automatic differentiation.
+pub struct AutoDiffFactor<R: Residual> {
+    pub residual: R,
+    variables: Vec<VarId>,
+    whitener: Whitener,
+}
+
+impl<R: Residual> AutoDiffFactor<R> {
+    pub fn new(residual: R, variables: Vec<VarId>, whitener: Whitener) -> Self {
+        assert_eq!(residual.dim(), whitener.dim(), "whitener size must match the residual");
+        Self { residual, variables, whitener }
+    }
+
+    /// The unwhitened error at the given values.
+    pub fn error(&self, variables: &[&Variable]) -> DVector<f64> {
+        let x: Vec<Vec<f64>> = variables.iter().map(|v| v.value.clone()).collect();
+        self.residual.evaluate(&x)
+    }
+}
+
+impl<R: Residual> Factor for AutoDiffFactor<R> {
+    fn residual_dim(&self) -> usize {
+        self.residual.dim()
+    }
+
+    fn variables(&self) -> &[VarId] {
+        &self.variables
+    }
+
+    fn residual(&self, variables: &[&Variable]) -> DVector<f64> {
+        self.whitener.whiten_vector(&self.error(variables))
+    }
+
+    fn linearize(&self, variables: &[&Variable]) -> Linearization {
+        let n = self.residual.dim();
+        let mut x: Vec<Vec<Dual64>> = variables.iter().map(|v| lift(&v.value)).collect();
+        let mut error: Option<DVector<f64>> = None;
+        let mut jacobians = Vec::with_capacity(variables.len());
+        for (i, var) in variables.iter().enumerate() {
+            if var.fixed {
+                jacobians.push(None);
+                continue;
+            }
+            let k = var.domain.tangent_dim();
+            let mut block = DMatrix::zeros(n, k);
+            let at_x = x[i].clone();
+            for c in 0..k {
+                let mut delta = vec![Dual64::from_re(0.0); k];
+                delta[c].eps = 1.0;
+                x[i] = var.domain.plus(&at_x, &delta);
+                let e = self.residual.evaluate(&x);
+                for r in 0..n {
+                    block[(r, c)] = e[r].eps;
+                }
+                error.get_or_insert_with(|| e.map(|v| v.re));
+            }
+            x[i] = at_x;
+            jacobians.push(Some(self.whitener.whiten_matrix(&block)));
+        }
+        let error = error.unwrap_or_else(|| self.error(variables));
+        Linearization { residual: self.whitener.whiten_vector(&error), jacobians }
+    }
+
+    fn kind(&self) -> &str {
+        self.residual.name()
+    }
+}

@@ -1,0 +1,26 @@
+//! The solver layer: variables, factors, and non-linear least squares over them.
+//!
+//! It knows nothing of sensors, robots or time: a [`Variable`] has a [`Domain`](crate::manifold::Domain)
+//! (which provides ⊞ and ⊟), a value and a `fixed` flag; a [`Factor`] has a residual dimension,
+//! the variables it touches and a linearization in their tangent spaces. [`FactorGraph`] holds
+//! both and [`optimize`] minimises
+//!
+//! ```text
+//!   F(x) = ½ Σ_k ‖ r_k(x) ‖²,      r_k = L_k⁻¹ e_k(x),   Σ_k = L_k L_kᵀ
+//! ```
+//!
+//! (residuals whitened by the Cholesky factor of their covariance) by Gauss-Newton or
+//! Levenberg-Marquardt on the block-sparse normal equations `(JᵀJ + λD) δ = −Jᵀr`, factorized by
+//! `faer`'s sparse Cholesky with the symbolic analysis reused while the structure is unchanged,
+//! and applies `x ← x ⊞ δ`.
+
+pub mod factor;
+pub mod graph;
+pub mod normal_equations;
+pub mod optimizer;
+pub mod whitener;
+
+pub use factor::{AutoDiffFactor, Factor, Linearization, Residual};
+pub use graph::{FactorGraph, FactorId, VarId, Variable};
+pub use optimizer::{optimize, SolveError, SolveStats, SolverMethod, SolverOptions, Termination};
+pub use whitener::{CovarianceError, Whitener};

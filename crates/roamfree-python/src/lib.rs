@@ -1,0 +1,244 @@
+//! `roamfree._core`: the thin PyO3 binding of roamfree-core.
+//!
+//! It converts (numpy arrays in, numpy arrays out), maps core errors to Python exceptions and
+//! releases the GIL while the solver runs. Argument checks live in the core, so that they hold
+//! for every front end; the Python package on top adds the user-facing conveniences (enums,
+//! degrees, variances instead of matrices) and the documentation.
+
+use std::sync::Mutex;
+
+use numpy::{PyArray1, PyArray2, PyReadonlyArray1, PyReadonlyArray2};
+use pyo3::create_exception;
+use pyo3::exceptions::{PyKeyError, PyNotImplementedError, PyRuntimeError, PyValueError};
+use pyo3::prelude::*;
+use pyo3::types::PyDict;
+
+use roamfree_core::graph::Outcome;
+use roamfree_core::manifold::Domain;
+use roamfree_core::sensors::SensorType;
+use roamfree_core::solve::{SolverMethod, SolverOptions, Termination};
+use roamfree_core::{Error, FusionProblem, ProblemConfig};
+
+create_exception!(_core, SolverError, PyRuntimeError, "The solver could not solve the problem as posed.");
+
+fn to_py(err: Error) -> PyErr {
+    let msg = err.to_string();
+    match err {
+        Error::UnknownSensor(_) | Error::UnknownParameter(_) => PyKeyError::new_err(msg),
+        Error::Solve(_) => SolverError::new_err(msg),
+        Error::Unsupported(_) => PyNotImplementedError::new_err(msg),
+        _ => PyValueError::new_err(msg),
+    }
+}
+
+fn parse_method(name: &str) -> PyResult<SolverMethod> {
+    match name {
+        "GAUSS_NEWTON" => Ok(SolverMethod::GaussNewton),
+        "LEVENBERG_MARQUARDT" => Ok(SolverMethod::LevenbergMarquardt),
+        other => Err(PyValueError::new_err(format!(
+            "solver: unknown method '{other}' (GAUSS_NEWTON or LEVENBERG_MARQUARDT)"
+        ))),
+    }
+}
+
+fn parse_domain(name: &str, dim: Option<usize>) -> PyResult<Domain> {
+    Ok(match (name, dim) {
+        ("EUCLIDEAN", Some(n)) if n > 0 => Domain::Euclidean(n),
+        ("QUATERNION", _) => Domain::SO3,
+        ("SE3", _) => Domain::SE3,
+        _ => return Err(PyValueError::new_err(format!("unknown parameter domain '{name}'"))),
+    })
+}
+
+fn termination_name(t: Termination) -> &'static str {
+    match t {
+        Termination::MaxIterations => "max_iterations",
+        Termination::CostConverged => "cost_converged",
+        Termination::StepConverged => "step_converged",
+        Termination::NothingToSolve => "nothing_to_solve",
+        Termination::NoDescent => "no_descent",
+    }
+}
+
+/// The core problem behind a lock: readings may be added from any Python thread.
+#[pyclass(module = "roamfree._core")]
+struct Problem {
+    inner: Mutex<FusionProblem>,
+}
+
+impl Problem {
+    fn with<R>(&self, f: impl FnOnce(&mut FusionProblem) -> Result<R, Error>) -> PyResult<R> {
+        let mut guard = self.inner.lock().map_err(|_| PyRuntimeError::new_err("problem lock poisoned"))?;
+        f(&mut guard).map_err(to_py)
+    }
+}
+
+#[pymethods]
+impl Problem {
+    #[new]
+    #[pyo3(signature = (t0, x0, solver, x0_fixed=true, fixed_lag_length=None))]
+    fn new(t0: f64, x0: Vec<f64>, solver: &str, x0_fixed: bool, fixed_lag_length: Option<f64>) -> PyResult<Self> {
+        let config = ProblemConfig {
+            t0,
+            x0,
+            x0_fixed,
+            fixed_lag_length,
+            solver: SolverOptions { method: parse_method(solver)?, ..SolverOptions::default() },
+        };
+        Ok(Self { inner: Mutex::new(FusionProblem::new(config).map_err(to_py)?) })
+    }
+
+    fn set_solver(&self, solver: &str) -> PyResult<()> {
+        let method = parse_method(solver)?;
+        self.with(|p| {
+            p.set_solver_method(method);
+            Ok(())
+        })
+    }
+
+    fn set_tolerances(&self, function_tolerance: f64, step_tolerance: f64) -> PyResult<()> {
+        self.with(|p| {
+            let o = p.solver_options_mut();
+            o.function_tolerance = function_tolerance;
+            o.step_tolerance = step_tolerance;
+            Ok(())
+        })
+    }
+
+    fn add_sensor(&self, name: &str, sensor_type: &str, master: bool) -> PyResult<()> {
+        let t = SensorType::from_name(sensor_type)
+            .ok_or_else(|| PyValueError::new_err(format!("sensor '{name}': unknown type '{sensor_type}'")))?;
+        self.with(|p| p.add_sensor(name, t, master))
+    }
+
+    fn sensor_names(&self) -> PyResult<Vec<String>> {
+        self.with(|p| Ok(p.sensor_names()))
+    }
+
+    fn set_sensor_displacement(&self, sensor: &str, value: Vec<f64>, fixed: bool) -> PyResult<()> {
+        self.with(|p| p.set_sensor_displacement(sensor, &value, fixed))
+    }
+
+    fn set_sensor_misalignment(&self, sensor: &str, q: Vec<f64>, fixed: bool) -> PyResult<()> {
+        self.with(|p| p.set_sensor_misalignment(sensor, &q, fixed))
+    }
+
+    fn share_geometric_parameters(&self, sensor: &str, from: &str) -> PyResult<()> {
+        self.with(|p| p.share_geometric_parameters(sensor, from))
+    }
+
+    fn set_constraint_std(&self, sensor: &str, std: Vec<f64>) -> PyResult<()> {
+        self.with(|p| p.set_constraint_std(sensor, &std))
+    }
+
+    #[pyo3(signature = (name, domain, dim, value, fixed))]
+    fn add_parameter(&self, name: &str, domain: &str, dim: Option<usize>, value: Vec<f64>, fixed: bool) -> PyResult<()> {
+        let d = parse_domain(domain, dim)?;
+        self.with(|p| p.add_parameter(name, d, &value, fixed))
+    }
+
+    fn get_parameter<'py>(&self, py: Python<'py>, name: &str) -> PyResult<Bound<'py, PyArray1<f64>>> {
+        let v = self.with(|p| p.get_parameter(name))?;
+        Ok(PyArray1::from_vec(py, v))
+    }
+
+    fn set_parameter(&self, name: &str, value: Vec<f64>) -> PyResult<()> {
+        self.with(|p| p.set_parameter(name, &value))
+    }
+
+    fn set_parameter_fixed(&self, name: &str, fixed: bool) -> PyResult<()> {
+        self.with(|p| p.set_parameter_fixed(name, fixed))
+    }
+
+    fn is_parameter_fixed(&self, name: &str) -> PyResult<bool> {
+        self.with(|p| p.is_parameter_fixed(name))
+    }
+
+    fn parameter_names(&self) -> PyResult<Vec<String>> {
+        self.with(|p| Ok(p.parameter_names()))
+    }
+
+    /// Returns (status, reason, pose_times): status is "ATTACHED", "WAITING" or "REJECTED".
+    fn add_measurement(
+        &self,
+        sensor: &str,
+        t: f64,
+        z: PyReadonlyArray1<'_, f64>,
+        cov: PyReadonlyArray2<'_, f64>,
+    ) -> PyResult<(&'static str, Option<String>, Vec<f64>)> {
+        let z = z.as_slice()?.to_vec();
+        let cov = cov.as_array();
+        let cov = roamfree_core::nalgebra::DMatrix::from_fn(cov.nrows(), cov.ncols(), |r, c| cov[(r, c)]);
+        let outcome = self.with(|p| p.add_measurement(sensor, t, &z, &cov))?;
+        Ok(match outcome {
+            Outcome::Attached { pose_times, .. } => ("ATTACHED", None, pose_times),
+            Outcome::Waiting => ("WAITING", None, Vec::new()),
+            Outcome::Rejected(reason) => ("REJECTED", Some(reason.to_string()), Vec::new()),
+        })
+    }
+
+    fn counts<'py>(&self, py: Python<'py>, sensor: &str) -> PyResult<Bound<'py, PyDict>> {
+        let c = self.with(|p| p.counts(sensor).cloned())?;
+        let d = PyDict::new(py);
+        d.set_item("attached", c.attached)?;
+        d.set_item("waiting", c.waiting)?;
+        d.set_item("rejected", c.rejected_total())?;
+        d.set_item("rejected_reasons", c.rejected.into_iter().collect::<Vec<_>>())?;
+        Ok(d)
+    }
+
+    /// Solve with the GIL released; returns the newest pose.
+    fn estimate<'py>(&self, py: Python<'py>, iterations: usize) -> PyResult<Bound<'py, PyArray1<f64>>> {
+        let pose = py.detach(|| self.with(|p| p.estimate(iterations)))?;
+        Ok(PyArray1::from_vec(py, pose))
+    }
+
+    fn newest_pose<'py>(&self, py: Python<'py>) -> PyResult<(f64, Bound<'py, PyArray1<f64>>)> {
+        let (t, x) = self.with(|p| Ok(p.newest_pose()))?;
+        Ok((t, PyArray1::from_vec(py, x)))
+    }
+
+    fn trajectory<'py>(&self, py: Python<'py>) -> PyResult<(Bound<'py, PyArray1<f64>>, Bound<'py, PyArray2<f64>>)> {
+        let (t, x) = self.with(|p| Ok(p.trajectory()))?;
+        let poses = PyArray2::from_vec2(py, &x).map_err(|e| PyRuntimeError::new_err(e.to_string()))?;
+        Ok((PyArray1::from_vec(py, t), poses))
+    }
+
+    fn stats<'py>(&self, py: Python<'py>) -> PyResult<Option<Bound<'py, PyDict>>> {
+        let s = self.with(|p| Ok(p.last_stats().cloned()))?;
+        let Some(s) = s else { return Ok(None) };
+        let d = PyDict::new(py);
+        d.set_item("method", match s.method {
+            SolverMethod::GaussNewton => "GAUSS_NEWTON",
+            SolverMethod::LevenbergMarquardt => "LEVENBERG_MARQUARDT",
+        })?;
+        d.set_item("iterations", s.iterations)?;
+        d.set_item("rejected_steps", s.rejected_steps)?;
+        d.set_item("initial_cost", s.initial_cost)?;
+        d.set_item("final_cost", s.final_cost)?;
+        d.set_item("seconds", s.seconds)?;
+        d.set_item("termination", termination_name(s.termination))?;
+        d.set_item("edges", s.factors)?;
+        d.set_item("free_variables", s.free_variables)?;
+        d.set_item("tangent_dim", s.tangent_dim)?;
+        d.set_item("symbolic_factorizations", s.symbolic_factorizations)?;
+        Ok(Some(d))
+    }
+}
+
+/// Sensor type names with their reading size, order and parameter suffixes.
+#[pyfunction]
+fn sensor_types() -> Vec<(&'static str, usize, usize, Vec<&'static str>, bool)> {
+    SensorType::ALL
+        .iter()
+        .map(|t| (t.name(), t.measurement_dim(), t.order(), t.parameters().iter().map(|p| p.suffix).collect(), t.is_kinematic()))
+        .collect()
+}
+
+#[pymodule]
+fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
+    m.add_class::<Problem>()?;
+    m.add_function(wrap_pyfunction!(sensor_types, m)?)?;
+    m.add("SolverError", m.py().get_type::<SolverError>())?;
+    Ok(())
+}

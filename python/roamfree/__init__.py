@@ -1,0 +1,35 @@
+"""roamfree: generic multi-sensor fusion for robot pose tracking and sensor self-calibration.
+
+Describe the robot's sensors, feed time-stamped readings, and get the maximum-a-posteriori
+trajectory and calibration parameters from a factor graph (after the ROAMFREE design of
+Cucci & Matteucci, JOSER 2014). See :mod:`roamfree.api` for frames, units and conventions.
+"""
+
+from . import sim
+from .api import (
+    ROAMFREE,
+    FusionProblem,
+    MeasurementResult,
+    MeasurementStatus,
+    ParameterType,
+    SensorType,
+    SolverError,
+    SolverMethod,
+    SolveStats,
+    rpy_degrees_to_quaternion,
+)
+
+__all__ = [
+    "ROAMFREE",
+    "FusionProblem",
+    "MeasurementResult",
+    "MeasurementStatus",
+    "ParameterType",
+    "SensorType",
+    "SolverError",
+    "SolverMethod",
+    "SolveStats",
+    "rpy_degrees_to_quaternion",
+    "sim",
+]
+__version__ = "0.1.0"

@@ -1,0 +1,345 @@
+"""The Python API of roamfree: the paper's listings 1-6, in snake_case.
+
+Frames and units (REP 103 / REP 105):
+
+* world frame ``W``: fixed, z up (e.g. ENU, or ``map``/``odom``);
+* robot frame ``O`` (``base_link``): the odometric centre, x forward, y left, z up;
+* a sensor frame ``S`` sits at *displacement* ``S`` (its origin in ``O``, metres) with
+  *misalignment* ``q_OS`` (its orientation in ``O``: ``v_O = R_OS v_S``).
+
+Poses are ``[x, y, z, qw, qx, qy, qz]``: position in metres and a unit quaternion in
+**(w, x, y, z)** order rotating ``O`` into ``W``. Times are seconds, angles radians (except the
+roll/pitch/yaw form of :meth:`FusionProblem.set_sensor_misalignment`, which takes degrees as
+the paper's listing 3 does). Covariances are of the reading ``z``, in its units squared.
+"""
+
+from __future__ import annotations
+
+import enum
+import math
+from dataclasses import dataclass
+from typing import Dict, Optional, Sequence, Tuple
+
+import numpy as np
+
+from . import _core
+
+SolverError = _core.SolverError
+
+
+class SensorType(str, enum.Enum):
+    """Logical sensor types. ``z`` is given in the sensor frame unless stated otherwise."""
+
+    #: z = sensor position in the world frame [x, y, z] (m); order 0 (e.g. GPS with lever arm).
+    ABSOLUTE_POSITION = "ABSOLUTE_POSITION"
+    #: z = [omega_left, omega_right] wheel speeds (rad/s); parameters <name>_r, <name>_L (m); order 1.
+    DIFF_DRIVE_KINEMATIC = "DIFF_DRIVE_KINEMATIC"
+    #: z = [vx, vy, vz, wx, wy, wz] sensor-frame velocity (m/s, rad/s); order 1.
+    GENERIC_ODOMETER = "GENERIC_ODOMETER"
+    #: z = position of a world-fixed feature in the sensor frame (m); parameter <name>_Fposition; order 0.
+    FIXED_FEATURE_POSITION = "FIXED_FEATURE_POSITION"
+
+
+class ParameterType(str, enum.Enum):
+    """Domains of calibration parameters."""
+
+    EUCLIDEAN_1D = "EUCLIDEAN_1D"
+    EUCLIDEAN_2D = "EUCLIDEAN_2D"
+    EUCLIDEAN_3D = "EUCLIDEAN_3D"
+    #: any length, given by the value
+    EUCLIDEAN_ND = "EUCLIDEAN_ND"
+    #: unit quaternion (w, x, y, z)
+    QUATERNION = "QUATERNION"
+    #: 3x3 matrix, 9 values row-major (e.g. a distortion matrix)
+    MATRIX_3D = "MATRIX_3D"
+    #: pose [x, y, z, qw, qx, qy, qz]
+    SE3 = "SE3"
+
+
+_DOMAINS = {
+    ParameterType.EUCLIDEAN_1D: ("EUCLIDEAN", 1),
+    ParameterType.EUCLIDEAN_2D: ("EUCLIDEAN", 2),
+    ParameterType.EUCLIDEAN_3D: ("EUCLIDEAN", 3),
+    ParameterType.EUCLIDEAN_ND: ("EUCLIDEAN", None),
+    ParameterType.QUATERNION: ("QUATERNION", None),
+    ParameterType.MATRIX_3D: ("EUCLIDEAN", 9),
+    ParameterType.SE3: ("SE3", None),
+}
+
+
+class SolverMethod(str, enum.Enum):
+    #: fixed cost per iteration, for online tracking
+    GAUSS_NEWTON = "GAUSS_NEWTON"
+    #: adaptive damping, rejected steps undone: for calibration from poor guesses
+    LEVENBERG_MARQUARDT = "LEVENBERG_MARQUARDT"
+
+
+class MeasurementStatus(str, enum.Enum):
+    ATTACHED = "ATTACHED"  #: an edge was added to the graph
+    WAITING = "WAITING"  #: kept until the pose it needs exists, then attached
+    REJECTED = "REJECTED"  #: not used; ``reason`` says why
+
+
+@dataclass(frozen=True)
+class MeasurementResult:
+    """What :meth:`FusionProblem.add_measurement` did with a reading.
+
+    Compares equal to its :class:`MeasurementStatus`, so ``RF.add_measurement(...) ==
+    MeasurementStatus.ATTACHED`` reads naturally.
+    """
+
+    status: MeasurementStatus
+    reason: Optional[str] = None
+    #: timestamps of the pose nodes the edge was attached to (empty unless ATTACHED)
+    pose_times: Tuple[float, ...] = ()
+
+    def __eq__(self, other):
+        if isinstance(other, (MeasurementStatus, str)):
+            return self.status == other
+        if isinstance(other, MeasurementResult):
+            return (self.status, self.reason, self.pose_times) == (other.status, other.reason, other.pose_times)
+        return NotImplemented
+
+    def __hash__(self):
+        return hash((self.status, self.reason, self.pose_times))
+
+
+@dataclass(frozen=True)
+class SolveStats:
+    """Statistics of the last :meth:`FusionProblem.estimate` (costs are ½ Σ squared whitened residuals)."""
+
+    method: str
+    iterations: int
+    rejected_steps: int
+    initial_cost: float
+    final_cost: float
+    seconds: float
+    termination: str
+    edges: int
+    free_variables: int
+    tangent_dim: int
+    symbolic_factorizations: int
+
+
+def rpy_degrees_to_quaternion(roll: float, pitch: float, yaw: float) -> np.ndarray:
+    """Quaternion (w, x, y, z) of R = Rz(yaw) Ry(pitch) Rx(roll), angles in degrees."""
+    r, p, y = (math.radians(a) * 0.5 for a in (roll, pitch, yaw))
+    cr, sr, cp, sp, cy, sy = math.cos(r), math.sin(r), math.cos(p), math.sin(p), math.cos(y), math.sin(y)
+    return np.array(
+        [
+            cr * cp * cy + sr * sp * sy,
+            sr * cp * cy - cr * sp * sy,
+            cr * sp * cy + sr * cp * sy,
+            cr * cp * sy - sr * sp * cy,
+        ]
+    )
+
+
+def _vector(value, what: str) -> np.ndarray:
+    try:
+        v = np.asarray(value, dtype=np.float64)
+    except (TypeError, ValueError) as e:
+        raise ValueError(f"{what}: expected a sequence of numbers ({e})") from None
+    if v.ndim == 0:
+        v = v.reshape(1)
+    if v.ndim != 1:
+        raise ValueError(f"{what}: expected a flat sequence of numbers, got shape {v.shape}")
+    return np.ascontiguousarray(v)
+
+
+def _covariance(cov, n: int, what: str) -> np.ndarray:
+    try:
+        c = np.asarray(cov, dtype=np.float64)
+    except (TypeError, ValueError) as e:
+        raise ValueError(f"{what}: expected an {n}x{n} matrix or {n} variances ({e})") from None
+    if c.ndim == 0:
+        raise ValueError(f"{what}: expected an {n}x{n} matrix or {n} variances, got a scalar")
+    if c.ndim == 1:
+        if c.shape[0] != n:
+            raise ValueError(f"{what}: expected {n} variances, got {c.shape[0]}")
+        if np.any(~np.isfinite(c)) or np.any(c <= 0):
+            raise ValueError(f"{what}: variances must be finite and positive, got {c.tolist()}")
+        c = np.diag(c)
+    if c.ndim != 2:
+        raise ValueError(f"{what}: expected an {n}x{n} matrix or {n} variances, got shape {c.shape}")
+    return np.ascontiguousarray(c)
+
+
+class FusionProblem:
+    """A multi-sensor fusion problem: pose nodes, sensors, calibration parameters, readings.
+
+    ``fixed_lag_length``: window length in seconds; ``None`` keeps every pose (batch
+    estimation, e.g. offline calibration). ``t0``: timestamp of the first pose (s). ``x0``:
+    the first pose ``[x y z qw qx qy qz]`` in the world frame, held fixed unless
+    ``x0_fixed=False`` (it anchors position and heading, which odometry alone leaves free).
+    ``solver``: :class:`SolverMethod`.
+    """
+
+    def __init__(
+        self,
+        fixed_lag_length: Optional[float] = None,
+        t0: float = 0.0,
+        x0: Sequence[float] = (0, 0, 0, 1, 0, 0, 0),
+        solver: SolverMethod = SolverMethod.GAUSS_NEWTON,
+        x0_fixed: bool = True,
+    ):
+        self._solver = SolverMethod(solver)
+        self._core = _core.Problem(
+            float(t0),
+            _vector(x0, "x0").tolist(),
+            self._solver.value,
+            x0_fixed=bool(x0_fixed),
+            fixed_lag_length=None if fixed_lag_length is None else float(fixed_lag_length),
+        )
+        self._sensor_types: Dict[str, SensorType] = {}
+
+    # --- sensors ---------------------------------------------------------------------------
+
+    def add_sensor(self, name: str, type: SensorType, master: bool = False) -> None:
+        """Add a logical sensor. The ``master`` (one, kinematic) creates pose nodes.
+
+        It starts with zero displacement and identity misalignment, both fixed; its own
+        parameters (e.g. ``<name>_r``) are added with :meth:`add_parameter`.
+        """
+        try:
+            stype = SensorType(type)
+        except ValueError:
+            raise ValueError(f"sensor '{name}': unknown type {type!r}; one of {[t.value for t in SensorType]}") from None
+        self._core.add_sensor(str(name), stype.value, bool(master))
+        self._sensor_types[str(name)] = stype
+
+    def set_sensor_displacement(self, sensor: str, displacement: Sequence[float], fixed: bool = True) -> None:
+        """Origin of the sensor frame in the robot frame, ``[x y z]`` in metres."""
+        self._core.set_sensor_displacement(sensor, _vector(displacement, f"{sensor} displacement").tolist(), bool(fixed))
+
+    def set_sensor_misalignment(self, sensor: str, misalignment: Sequence[float], fixed: bool = True) -> None:
+        """Orientation of the sensor frame in the robot frame (q_OS).
+
+        Either ``[roll, pitch, yaw]`` in **degrees** (R = Rz(yaw) Ry(pitch) Rx(roll)) or a unit
+        quaternion ``[w, x, y, z]``.
+        """
+        v = _vector(misalignment, f"{sensor} misalignment")
+        if v.shape[0] == 3:
+            v = rpy_degrees_to_quaternion(*v)
+        elif v.shape[0] != 4:
+            raise ValueError(
+                f"{sensor} misalignment: expected [roll, pitch, yaw] in degrees or a quaternion [w, x, y, z], "
+                f"got {v.shape[0]} values"
+            )
+        self._core.set_sensor_misalignment(sensor, v.tolist(), bool(fixed))
+
+    def share_geometric_parameters(self, sensor: str, from_sensor: str) -> None:
+        """Make ``sensor`` use the displacement and misalignment of ``from_sensor``."""
+        self._core.share_geometric_parameters(sensor, from_sensor)
+
+    def set_constraint_std(self, sensor: str, std: Sequence[float]) -> None:
+        """Standard deviations of the kinematic constraints a sensor adds.
+
+        ``DIFF_DRIVE_KINEMATIC``: [v_y, v_z (m/s), omega_x, omega_y (rad/s)], default 0.01 each.
+        """
+        self._core.set_constraint_std(sensor, _vector(std, f"{sensor} constraint std").tolist())
+
+    @property
+    def sensors(self) -> Dict[str, SensorType]:
+        return dict(self._sensor_types)
+
+    # --- parameters ------------------------------------------------------------------------
+
+    def add_parameter(self, ptype: ParameterType, name: str, value: Sequence[float], fixed: bool = False) -> None:
+        """Add a calibration parameter ``name`` (e.g. ``'Odo_r'``) with initial value ``value``."""
+        try:
+            ptype = ParameterType(ptype)
+        except ValueError:
+            raise ValueError(f"parameter '{name}': unknown type {ptype!r}") from None
+        v = _vector(value, f"parameter '{name}'")
+        domain, dim = _DOMAINS[ptype]
+        if domain == "EUCLIDEAN" and dim is None:
+            dim = v.shape[0]
+        if dim is not None and v.shape[0] != dim:
+            raise ValueError(f"parameter '{name}': {ptype.value} needs {dim} values, got {v.shape[0]}")
+        self._core.add_parameter(str(name), domain, dim, v.tolist(), bool(fixed))
+
+    def get_parameter(self, name: str) -> np.ndarray:
+        """Current value of a parameter (after :meth:`estimate`, the estimate)."""
+        return self._core.get_parameter(name)
+
+    def set_parameter(self, name: str, value: Sequence[float]) -> None:
+        self._core.set_parameter(name, _vector(value, f"parameter '{name}'").tolist())
+
+    def set_parameter_fixed(self, name: str, fixed: bool) -> None:
+        """Hold a parameter (``True``) or estimate it (``False``) from the next estimate on."""
+        self._core.set_parameter_fixed(name, bool(fixed))
+
+    def is_parameter_fixed(self, name: str) -> bool:
+        return self._core.is_parameter_fixed(name)
+
+    @property
+    def parameters(self) -> Dict[str, np.ndarray]:
+        return {n: self._core.get_parameter(n) for n in self._core.parameter_names()}
+
+    # --- readings --------------------------------------------------------------------------
+
+    def add_measurement(self, sensor: str, t: float, z: Sequence[float], cov) -> MeasurementResult:
+        """Add reading ``z`` of ``sensor`` at time ``t`` (s).
+
+        ``cov`` is the covariance of ``z``: an n×n matrix or n variances. Returns a
+        :class:`MeasurementResult`; bad input raises (``ValueError``, or ``KeyError`` for an
+        unknown sensor) and leaves the problem unchanged.
+        """
+        stype = self._sensor_types.get(sensor)
+        if stype is None:
+            raise KeyError(f"unknown sensor '{sensor}'")
+        z = _vector(z, f"sensor '{sensor}' at t={t}: z")
+        cov = _covariance(cov, z.shape[0], f"sensor '{sensor}' at t={t}: cov")
+        try:
+            t = float(t)
+        except (TypeError, ValueError):
+            raise ValueError(f"sensor '{sensor}': timestamp {t!r} is not a number") from None
+        status, reason, times = self._core.add_measurement(sensor, t, z, cov)
+        return MeasurementResult(MeasurementStatus(status), reason, tuple(times))
+
+    def get_counts(self, sensor: str) -> Dict[str, object]:
+        """Per-sensor totals: ``attached``, ``waiting``, ``rejected`` and ``rejected_reasons``."""
+        return self._core.counts(sensor)
+
+    @property
+    def counts(self) -> Dict[str, Dict[str, object]]:
+        return {name: self._core.counts(name) for name in self._core.sensor_names()}
+
+    # --- estimation ------------------------------------------------------------------------
+
+    def estimate(self, iterations: int = 20) -> np.ndarray:
+        """Run at most ``iterations`` solver iterations; returns the newest pose [x y z qw qx qy qz].
+
+        The GIL is released while solving. Raises :class:`SolverError` if the problem is not
+        determined (e.g. a free parameter no reading constrains, with Gauss-Newton).
+        """
+        if int(iterations) < 1:
+            raise ValueError(f"iterations must be at least 1, got {iterations}")
+        return self._core.estimate(int(iterations))
+
+    def set_solver(self, solver: SolverMethod) -> None:
+        self._solver = SolverMethod(solver)
+        self._core.set_solver(self._solver.value)
+
+    def set_tolerances(self, function_tolerance: float = 1e-12, step_tolerance: float = 1e-12) -> None:
+        """Stop criteria: relative cost decrease and largest step component."""
+        self._core.set_tolerances(float(function_tolerance), float(step_tolerance))
+
+    @property
+    def stats(self) -> Optional[SolveStats]:
+        """Statistics of the last solve (``None`` before the first)."""
+        s = self._core.stats()
+        return None if s is None else SolveStats(**s)
+
+    def get_newest_pose(self) -> Tuple[float, np.ndarray]:
+        """(t, [x y z qw qx qy qz]) of the newest pose node."""
+        return self._core.newest_pose()
+
+    def get_trajectory(self) -> Tuple[np.ndarray, np.ndarray]:
+        """All pose nodes, oldest first: times (N,) and poses (N, 7) [x y z qw qx qy qz]."""
+        return self._core.trajectory()
+
+
+#: The paper's name for the same class.
+ROAMFREE = FusionProblem
