@@ -1,0 +1,35 @@
+# roamfree — the two commands of the README, and their helpers.
+#   make demo   build and install roamfree, then run the built-in calibration demo
+#   make test   build and install roamfree with its test tools, then run the Rust and Python tests
+#   make bench  the batch-solve benchmark (numbers go to bench/RESULTS.md by hand)
+
+PYTHON ?= python3
+PIP := $(PYTHON) -m pip
+
+.PHONY: demo test install install-test rust-test py-test bench check-toolchain
+
+check-toolchain:
+	@command -v cargo >/dev/null || { echo "roamfree needs a Rust toolchain (cargo, rustc >= 1.89) to build its core"; exit 1; }
+	@$(PYTHON) -c "import sys; assert sys.version_info >= (3, 9), 'Python >= 3.9 needed'"
+
+install: check-toolchain
+	$(PIP) install --quiet --upgrade "maturin>=1.7,<2"
+	$(PIP) install --quiet .
+
+install-test: install
+	$(PIP) install --quiet "pytest>=7" "hypothesis>=6"
+
+demo: install
+	$(PYTHON) -m roamfree demo
+
+rust-test: check-toolchain
+	cargo test -p roamfree-core
+
+py-test: install-test
+	$(PYTHON) -m pytest tests -q
+
+test: rust-test py-test
+
+bench: install
+	$(PIP) install --quiet gtsam
+	$(PYTHON) bench/batch_solve.py
