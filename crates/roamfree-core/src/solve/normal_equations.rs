@@ -10,7 +10,7 @@
 //! structure is detected by a hash over the factors' column offsets.
 
 use std::collections::hash_map::DefaultHasher;
-use std::collections::BTreeMap;
+use std::collections::{BTreeMap, BTreeSet};
 use std::hash::{Hash, Hasher};
 
 use faer::linalg::solvers::Solve;
@@ -31,11 +31,20 @@ pub struct Layout {
 }
 
 impl Layout {
+    /// Columns for the free variables that some enabled factor touches. A free variable no
+    /// factor touches (a landmark not seen yet, a sensor with no readings) has nothing to be
+    /// estimated from: it is left where it is rather than made to break the factorization.
     pub fn new(graph: &FactorGraph) -> Self {
+        let touched: BTreeSet<VarId> = graph
+            .factors
+            .values()
+            .filter(|e| e.enabled)
+            .flat_map(|e| e.factor.variables().iter().copied())
+            .collect();
         let mut offsets = BTreeMap::new();
         let mut dim = 0;
         for (&id, var) in &graph.variables {
-            if !var.fixed {
+            if !var.fixed && touched.contains(&id) {
                 offsets.insert(id, dim);
                 dim += var.domain.tangent_dim();
             }

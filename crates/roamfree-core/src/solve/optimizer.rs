@@ -35,7 +35,7 @@ pub struct SolverOptions {
     pub function_tolerance: f64,
     /// Stop when `max |δ_i|` falls below this.
     pub step_tolerance: f64,
-    /// Initial λ, relative to the largest diagonal entry of `JᵀJ`.
+    /// Initial λ; Marquardt's scaling `D = diag(JᵀJ)` makes it relative to the curvature.
     pub initial_lambda: f64,
 }
 
