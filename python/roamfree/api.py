@@ -101,7 +101,8 @@ class MeasurementResult:
         return NotImplemented
 
     def __hash__(self):
-        return hash((self.status, self.reason, self.pose_times))
+        # equal objects must hash equal, and a result equals its bare status
+        return hash(self.status)
 
 
 @dataclass(frozen=True)
