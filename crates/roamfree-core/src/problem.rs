@@ -29,7 +29,7 @@ pub enum Error {
     DuplicateParameter(String),
     #[error("{what}: {source}")]
     InvalidValue { what: String, source: DomainError },
-    #[error("sensor '{sensor}' already is the master; only one sensor can create pose nodes")]
+    #[error("sensor '{sensor}' cannot be the master: '{existing}' already is (one sensor creates the pose nodes)")]
     SecondMaster { sensor: String, existing: String },
     #[error("sensor '{sensor}' of type {sensor_type} cannot be the master: it does not predict motion")]
     NotKinematic { sensor: String, sensor_type: &'static str },
@@ -51,6 +51,8 @@ pub enum Error {
     Solve(#[from] SolveError),
     #[error("{0}")]
     Unsupported(String),
+    #[error("sensor '{sensor}' already has readings: share geometric parameters before adding its readings")]
+    ShareAfterReadings { sensor: String },
 }
 
 pub type Result<T> = std::result::Result<T, Error>;
@@ -126,11 +128,21 @@ impl FusionProblem {
             return Err(Error::DuplicateSensor(name.into()));
         }
         if master {
+            if !sensor_type.is_kinematic() {
+                return Err(Error::NotKinematic { sensor: name.into(), sensor_type: sensor_type.name() });
+            }
             if let Some(m) = self.graph.master() {
                 return Err(Error::SecondMaster { sensor: name.into(), existing: self.graph.sensors[m].name.clone() });
             }
-            if !sensor_type.is_kinematic() {
-                return Err(Error::NotKinematic { sensor: name.into(), sensor_type: sensor_type.name() });
+        }
+        // parameters added before their sensor must have the domain the sensor reads
+        for spec in sensor_type.parameters() {
+            let p = format!("{name}_{}", spec.suffix);
+            if let Some(&id) = self.graph.parameters.get(&p) {
+                let got = self.graph.factors.variable(id).domain;
+                if got != spec.domain {
+                    return Err(Error::ParameterDomain { parameter: p, expected: spec.domain, got });
+                }
             }
         }
         for suffix in ["displacement", "misalignment"] {
@@ -163,6 +175,12 @@ impl FusionProblem {
     /// through several logical ones, e.g. a camera and the markers it detects).
     pub fn share_geometric_parameters(&mut self, sensor: &str, from: &str) -> Result<()> {
         let (to, src) = (self.sensor(sensor)?, self.sensor(from)?);
+        // edges already attached hold the old placement variables; re-pointing the names
+        // would silently split the sensor's geometry in two
+        let c = self.graph.counts(to);
+        if c.attached + c.waiting > 0 {
+            return Err(Error::ShareAfterReadings { sensor: sensor.into() });
+        }
         let (d, m) = (self.graph.sensors[src].displacement, self.graph.sensors[src].misalignment);
         self.graph.sensors[to].displacement = d;
         self.graph.sensors[to].misalignment = m;

@@ -26,7 +26,7 @@ use nalgebra::DMatrix;
 
 use crate::manifold::{se3, Domain};
 use crate::sensors::{frame, SensorEdge, SensorType, DISPLACEMENT_DOMAIN, MISALIGNMENT_DOMAIN};
-use crate::solve::{AutoDiffFactor, FactorGraph, FactorId, VarId, Variable, Whitener};
+use crate::solve::{AutoDiffFactor, Factor, FactorGraph, FactorId, VarId, Variable, Whitener};
 
 pub use time::Time;
 
@@ -47,6 +47,9 @@ pub struct Sensor {
 pub enum RejectReason {
     /// A master reading at or before the newest pose: it cannot create a pose there.
     MasterNotNewer,
+    /// Its whitened residual at the current estimate overflows (an absurd value or a
+    /// vanishing covariance): it would make the cost non-finite for good.
+    NonFiniteResidual,
 }
 
 impl std::fmt::Display for RejectReason {
@@ -56,6 +59,10 @@ impl std::fmt::Display for RejectReason {
                 f,
                 "master reading not newer than the newest pose (a master reading creates the pose at its \
                  timestamp; out-of-order master readings are not supported)"
+            ),
+            RejectReason::NonFiniteResidual => write!(
+                f,
+                "its weighted residual at the current estimate is not finite (value or covariance out of range)"
             ),
         }
     }
@@ -228,10 +235,19 @@ impl PoseGraph {
             return Outcome::Rejected(RejectReason::MasterNotNewer);
         }
         let guess = self.predict_pose(&reading, newest, reading.t - t_newest);
+        if guess.iter().any(|v| !v.is_finite()) {
+            return Outcome::Rejected(RejectReason::NonFiniteResidual);
+        }
         let pose = self.factors.add_variable(Variable::new(Domain::SE3, guess, false));
         self.poses.insert(Time(reading.t), pose);
         let outcome = self.attach(reading, vec![(t_newest, newest), (self.newest().0, pose)]);
-        self.attach_pending();
+        if outcome != Outcome::Rejected(RejectReason::NonFiniteResidual) {
+            self.attach_pending();
+        } else {
+            // the pose exists only for this reading: take it back
+            self.poses.remove(&Time(self.newest().0));
+            self.factors.variables.remove(&pose);
+        }
         outcome
     }
 
@@ -313,7 +329,11 @@ impl PoseGraph {
         variables.extend(self.parameter_ids(reading.sensor));
         let pose_times: Vec<f64> = poses.iter().map(|p| p.0).collect();
         let edge = SensorEdge { sensor_type: s.sensor_type, z: reading.z, pose_times: pose_times.clone() };
-        let factor = self.factors.add_factor(Box::new(AutoDiffFactor::new(edge, variables, reading.whitener)));
+        let factor = AutoDiffFactor::new(edge, variables, reading.whitener);
+        if !factor.residual(&self.factors.variables_of(&factor)).norm_squared().is_finite() {
+            return Outcome::Rejected(RejectReason::NonFiniteResidual);
+        }
+        let factor = self.factors.add_factor(Box::new(factor));
         self.factor_sensor.insert(factor, reading.sensor);
         Outcome::Attached { factor, pose_times }
     }
@@ -325,9 +345,13 @@ impl PoseGraph {
             let sensor = reading.sensor;
             match self.poses_for(self.sensors[sensor].sensor_type.order(), reading.t) {
                 Some(poses) => {
-                    self.attach(reading, poses);
-                    self.counts[sensor].waiting -= 1;
-                    self.counts[sensor].attached += 1;
+                    let outcome = self.attach(reading, poses);
+                    let counts = &mut self.counts[sensor];
+                    counts.waiting -= 1;
+                    match outcome {
+                        Outcome::Rejected(reason) => *counts.rejected.entry(reason.to_string()).or_default() += 1,
+                        _ => counts.attached += 1,
+                    }
                 }
                 None => self.pending.push(reading),
             }
