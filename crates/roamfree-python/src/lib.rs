@@ -67,9 +67,22 @@ struct Problem {
 }
 
 impl Problem {
+    /// Run `f` on the locked problem. A panic in the core is a bug; it is reported as a
+    /// `RuntimeError` instead of unwinding into Python, and the lock is recovered so that the
+    /// problem stays usable (the core validates before it mutates, so a panic leaves it whole).
     fn with<R>(&self, f: impl FnOnce(&mut FusionProblem) -> Result<R, Error>) -> PyResult<R> {
-        let mut guard = self.inner.lock().map_err(|_| PyRuntimeError::new_err("problem lock poisoned"))?;
-        f(&mut guard).map_err(to_py)
+        let mut guard = self.inner.lock().unwrap_or_else(|poisoned| poisoned.into_inner());
+        match std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| f(&mut guard))) {
+            Ok(result) => result.map_err(to_py),
+            Err(panic) => {
+                let what = panic
+                    .downcast_ref::<String>()
+                    .cloned()
+                    .or_else(|| panic.downcast_ref::<&str>().map(|s| s.to_string()))
+                    .unwrap_or_default();
+                Err(PyRuntimeError::new_err(format!("internal error in roamfree-core (please report): {what}")))
+            }
+        }
     }
 }
 
