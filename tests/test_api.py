@@ -361,7 +361,7 @@ def test_master_readings_create_poses_at_their_timestamps():
     # the initial guess integrates the wheel speeds: 0.1 m/s straight ahead
     np.testing.assert_allclose(poses[:, 0], 0.1 * times, atol=1e-12)
     np.testing.assert_allclose(poses[:, 1:3], 0.0, atol=1e-12)
-    assert problem.get_counts("Odo") == {"attached": 3, "waiting": 0, "rejected": 0, "rejected_reasons": []}
+    assert problem.get_counts("Odo") == {"attached": 3, "waiting": 0, "rejected": 0, "rejected_reasons": {}}
 
 
 @pytest.mark.parametrize(
@@ -412,14 +412,14 @@ def test_reading_newer_than_newest_pose_waits_then_attaches(sensor, z, var):
     result = problem.add_measurement(sensor, 1.6, z, var)
     assert result == rf.MeasurementStatus.WAITING
     assert result.pose_times == () and result.reason is None
-    assert problem.get_counts(sensor) == {"attached": 0, "waiting": 1, "rejected": 0, "rejected_reasons": []}
+    assert problem.get_counts(sensor) == {"attached": 0, "waiting": 1, "rejected": 0, "rejected_reasons": {}}
 
     for t in (1.25, 1.5):  # poses before 1.6: still not newer than the reading
         problem.add_measurement("Odo", t, WHEELS, WHEEL_VAR)
         assert problem.get_counts(sensor)["waiting"] == 1
 
     problem.add_measurement("Odo", 1.75, WHEELS, WHEEL_VAR)
-    assert problem.get_counts(sensor) == {"attached": 1, "waiting": 0, "rejected": 0, "rejected_reasons": []}
+    assert problem.get_counts(sensor) == {"attached": 1, "waiting": 0, "rejected": 0, "rejected_reasons": {}}
     problem.estimate(iterations=10)
     assert problem.stats.edges == 3 + 3 + 1
 
@@ -457,7 +457,7 @@ def test_master_reading_not_newer_than_newest_pose_is_rejected_with_reason(t):
     assert again.reason == result.reason
     counts = problem.get_counts("Odo")
     assert counts["attached"] == 3 and counts["waiting"] == 0 and counts["rejected"] == 2
-    assert counts["rejected_reasons"] == [(result.reason, 2)]
+    assert counts["rejected_reasons"] == {result.reason: 2}
     np.testing.assert_array_equal(problem.get_trajectory()[0], before[0])
     np.testing.assert_array_equal(problem.get_trajectory()[1], before[1])
 
@@ -514,7 +514,7 @@ def test_every_reading_is_attached_and_counted(solved_short_problem, short_scena
     problem, results, _ = solved_short_problem
     assert all(r == rf.MeasurementStatus.ATTACHED for r in results)
     n_gps = len(short_scenario.gps())
-    assert problem.get_counts(GPS) == {"attached": n_gps, "waiting": 0, "rejected": 0, "rejected_reasons": []}
+    assert problem.get_counts(GPS) == {"attached": n_gps, "waiting": 0, "rejected": 0, "rejected_reasons": {}}
     assert problem.get_counts(MASTER)["attached"] == len(short_scenario.encoders())
 
 

@@ -235,6 +235,10 @@ BAD_CALLS = [
     ("negative constraint std", None, lambda p: p.set_constraint_std(MASTER, [0.01, -0.01, 0.01, 0.01]), ValueError, [MASTER]),
     ("zero iterations", None, lambda p: p.estimate(iterations=0), ValueError, ["iterations"]),
     ("negative iterations", None, lambda p: p.estimate(iterations=-3), ValueError, ["iterations"]),
+    ("fractional iterations", None, lambda p: p.estimate(iterations=2.7), ValueError, ["iterations", "2.7"]),
+    ("iterations None", None, lambda p: p.estimate(iterations=None), ValueError, ["iterations"]),
+    ("boolean timestamp", None, lambda p: p.add_measurement("GPS", True, [0.0, 0.0, 0.0], [1e-4] * 3), ValueError,
+     ["GPS", "True"]),
 ]
 
 

@@ -292,6 +292,8 @@ class FusionProblem:
             raise KeyError(f"unknown sensor '{sensor}'")
         z = _vector(z, f"sensor '{sensor}' at t={t}: z")
         cov = _covariance(cov, z.shape[0], f"sensor '{sensor}' at t={t}: cov")
+        if isinstance(t, bool):
+            raise ValueError(f"sensor '{sensor}': timestamp {t!r} is not a number")
         try:
             t = float(t)
         except (TypeError, ValueError):
@@ -300,12 +302,15 @@ class FusionProblem:
         return MeasurementResult(MeasurementStatus(status), reason, tuple(times))
 
     def get_counts(self, sensor: str) -> Dict[str, object]:
-        """Per-sensor totals: ``attached``, ``waiting``, ``rejected`` and ``rejected_reasons``."""
-        return self._core.counts(sensor)
+        """Per-sensor totals: ``attached``, ``waiting``, ``rejected`` and ``rejected_reasons``
+        (a dict from reason to count)."""
+        counts = self._core.counts(sensor)
+        counts["rejected_reasons"] = dict(counts["rejected_reasons"])
+        return counts
 
     @property
     def counts(self) -> Dict[str, Dict[str, object]]:
-        return {name: self._core.counts(name) for name in self._core.sensor_names()}
+        return {name: self.get_counts(name) for name in self._core.sensor_names()}
 
     # --- estimation ------------------------------------------------------------------------
 
@@ -315,8 +320,8 @@ class FusionProblem:
         The GIL is released while solving. Raises :class:`SolverError` if the problem is not
         determined (e.g. a free parameter no reading constrains, with Gauss-Newton).
         """
-        if int(iterations) < 1:
-            raise ValueError(f"iterations must be at least 1, got {iterations}")
+        if isinstance(iterations, bool) or not isinstance(iterations, (int, np.integer)) or iterations < 1:
+            raise ValueError(f"iterations must be a whole number of at least 1, got {iterations!r}")
         return self._core.estimate(int(iterations))
 
     def set_solver(self, solver: SolverMethod) -> None:
