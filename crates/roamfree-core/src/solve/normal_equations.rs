@@ -126,12 +126,15 @@ impl NormalEquations {
             .map(|entry| {
                 let factor = entry.factor.as_ref();
                 let Linearization { residual, jacobians } = factor.linearize(&graph.variables_of(factor));
-                let blocks = factor
-                    .variables()
-                    .iter()
-                    .zip(jacobians)
-                    .filter_map(|(id, j)| Some((*layout.offsets.get(id)?, j?)))
-                    .collect();
+                let mut blocks: Vec<(usize, DMatrix<f64>)> = Vec::new();
+                for (id, j) in factor.variables().iter().zip(jacobians) {
+                    let (Some(&offset), Some(j)) = (layout.offsets.get(id), j) else { continue };
+                    // a factor may name one variable twice: its derivative is the sum of the blocks
+                    match blocks.iter_mut().find(|(o, _)| *o == offset) {
+                        Some((_, sum)) => *sum += j,
+                        None => blocks.push((offset, j)),
+                    }
+                }
                 Contribution { blocks, residual }
             })
             .collect();
