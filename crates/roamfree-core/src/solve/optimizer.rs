@@ -236,6 +236,12 @@ impl Solver {
                 }
                 restore(graph, saved);
                 stats.rejected_steps += 1;
+                if step_converged(&delta, options) {
+                    // a step this small changes nothing: x is a minimum to working precision,
+                    // whether or not rounding let it lower the cost
+                    stats.termination = Termination::StepConverged;
+                    return Ok(());
+                }
                 lam *= nu;
                 nu *= 2.0;
                 if lam > MAX_LAMBDA {
