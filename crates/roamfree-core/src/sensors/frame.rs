@@ -114,12 +114,15 @@ pub fn predict_sensor_state<T: Scalar>(
     let q_os = so3::from_slice(misalignment);
     let s = Vector3::new(displacement[0], displacement[1], displacement[2]);
     let to_sensor = |u: Vector3<T>| so3::rotate_inverse(&q_os, &u);
+    // below order 2 the acceleration is not predicted at all (zero, as documented), not even
+    // the centripetal part of the lever arm
+    let centripetal = if poses.len() == 3 { w.cross(&w.cross(&s)) } else { zero };
     SensorState {
         position: se3::position(reference) + so3::rotate(&q, &s),
         orientation: q * q_os,
         velocity: to_sensor(v + w.cross(&s)),
         angular_velocity: to_sensor(w),
-        acceleration: to_sensor(a + alpha.cross(&s) + w.cross(&w.cross(&s))),
+        acceleration: to_sensor(a + alpha.cross(&s) + centripetal),
         angular_acceleration: to_sensor(alpha),
     }
 }
