@@ -11,6 +11,7 @@ pub mod solve;
 pub mod sensors;
 pub mod graph;
 pub mod problem;
+pub mod testing;
 
 pub use problem::{Error, FusionProblem, ProblemConfig};
 pub use nalgebra;
