@@ -1,0 +1,319 @@
+//! Every sensor edge type's automatic Jacobians agree with central finite differences taken
+//! through ⊞ (ARCHITECTURE.md invariant 3), by the one generic checker
+//! `roamfree_core::testing::check_factor_jacobians`.
+//!
+//! The cases are random but realistic: rotated poses 0.02–0.1 s apart with nonzero motion,
+//! a non-identity misalignment and a nonzero lever arm, positive wheel radius and baseline,
+//! random readings and correlated covariances; fixed variables must get no Jacobian block.
+//! [`random_case`] matches on the sensor type without a wildcard arm, so adding a sensor type
+//! does not compile until it has a case here. The kinematic predictor of orders 0–2 and two
+//! SE(3) residuals written in the tests (prior, between) go through the same checker.
+
+mod common;
+
+use common::{PoseBetween, PosePrior};
+use nalgebra::{DMatrix, DVector};
+use roamfree_core::manifold::{Domain, Scalar};
+use roamfree_core::sensors::{predict_sensor_state, SensorEdge, SensorType, DISPLACEMENT_DOMAIN, MISALIGNMENT_DOMAIN};
+use roamfree_core::solve::{AutoDiffFactor, Factor, Residual, Variable, Whitener};
+use roamfree_core::testing::{check_factor_jacobians, random_point, SampleRng};
+
+const TOLERANCE: f64 = 1e-6;
+
+/// How the consecutive poses of a case move.
+#[derive(Clone, Copy, Debug)]
+enum Motion {
+    /// Random body twist: turning, climbing, rolling.
+    Random,
+    /// Straight line, same orientation at every pose: ⊟ between poses is at the identity,
+    /// where `log` switches to its series.
+    Straight,
+}
+
+/// `n` poses `gap`-spaced in time, starting from a random pose.
+fn random_poses(rng: &mut SampleRng, n: usize, motion: Motion) -> (Vec<f64>, Vec<Vec<f64>>) {
+    let mut t = rng.range(0.0, 100.0);
+    let mut times = vec![t];
+    let mut poses = vec![random_point(Domain::SE3, rng)];
+    for _ in 1..n {
+        let dt = rng.range(0.02, 0.1);
+        t += dt;
+        let last = poses.last().unwrap().clone();
+        let q = roamfree_core::manifold::so3::from_slice(&last[3..7]);
+        let body_velocity = nalgebra::Vector3::new(rng.range(0.3, 2.0), rng.normal() * 0.2, rng.normal() * 0.1);
+        let world_step = roamfree_core::manifold::so3::rotate(&q, &(body_velocity * dt));
+        let rotation_step: Vec<f64> = match motion {
+            Motion::Random => rng.normal_vector(3, 1.0).iter().map(|w| w * dt).collect(),
+            Motion::Straight => vec![0.0; 3],
+        };
+        let increment = [world_step.x, world_step.y, world_step.z, rotation_step[0], rotation_step[1], rotation_step[2]];
+        poses.push(Domain::SE3.plus(&last, &increment));
+        times.push(t);
+    }
+    (times, poses)
+}
+
+/// A random valid reading and the parameters (after displacement and misalignment) of one
+/// sensor type. No wildcard: a new sensor type must be added here.
+fn random_reading(sensor_type: SensorType, rng: &mut SampleRng) -> (Vec<f64>, Vec<Variable>) {
+    let euclidean = |value: Vec<f64>| Variable::new(Domain::Euclidean(value.len()), value, false);
+    match sensor_type {
+        SensorType::AbsolutePosition => (rng.normal_vector(3, 5.0), vec![]),
+        SensorType::DiffDriveKinematic => {
+            let wheel_speeds = vec![rng.range(-10.0, 10.0), rng.range(-10.0, 10.0)];
+            let radius = euclidean(vec![rng.range(0.1, 0.2)]);
+            let baseline = euclidean(vec![rng.range(0.4, 0.6)]);
+            (wheel_speeds, vec![radius, baseline])
+        }
+        SensorType::GenericOdometer => (rng.normal_vector(6, 1.0), vec![]),
+        SensorType::FixedFeaturePosition => {
+            let feature = euclidean(rng.normal_vector(3, 5.0));
+            (rng.normal_vector(3, 3.0), vec![feature])
+        }
+    }
+}
+
+struct Case {
+    factor: AutoDiffFactor<SensorEdge>,
+    variables: Vec<Variable>,
+}
+
+/// A factor of `sensor_type` over random poses, placement and parameters; variable `i` is
+/// fixed when `fixed(i)`.
+fn random_case(sensor_type: SensorType, seed: u64, motion: Motion, fixed: impl Fn(usize) -> bool) -> Case {
+    let mut rng = SampleRng::new(seed);
+    let (pose_times, poses) = random_poses(&mut rng, sensor_type.order() + 1, motion);
+    let (z, parameters) = random_reading(sensor_type, &mut rng);
+    assert_eq!(z.len(), sensor_type.measurement_dim(), "{}: reading size", sensor_type.name());
+    let specs = sensor_type.parameters();
+    assert_eq!(parameters.len(), specs.len(), "{}: parameter list", sensor_type.name());
+    for (p, spec) in parameters.iter().zip(specs) {
+        assert_eq!(p.domain, spec.domain, "{}: domain of parameter {}", sensor_type.name(), spec.suffix);
+    }
+    let lever_arm = rng.normal_vector(3, 0.5);
+    let misalignment = rng.unit_quaternion().to_vec();
+
+    let mut variables: Vec<Variable> = poses.into_iter().map(|x| Variable::new(Domain::SE3, x, false)).collect();
+    variables.push(Variable::new(DISPLACEMENT_DOMAIN, lever_arm, false));
+    variables.push(Variable::new(MISALIGNMENT_DOMAIN, misalignment, false));
+    variables.extend(parameters);
+    for (i, v) in variables.iter_mut().enumerate() {
+        v.fixed = fixed(i);
+    }
+    let n = sensor_type.error_dim();
+    let covariance = rng.spd_matrix(n, 0.1);
+    let whitener = Whitener::from_covariance(&covariance, n).expect("a random SPD covariance");
+    let edge = SensorEdge { sensor_type, z, pose_times };
+    let factor = AutoDiffFactor::new(edge, (0..variables.len()).collect(), whitener);
+    Case { factor, variables }
+}
+
+fn check(case: &Case) {
+    let refs: Vec<&Variable> = case.variables.iter().collect();
+    check_factor_jacobians(&case.factor, &refs, TOLERANCE).unwrap();
+}
+
+#[test]
+fn every_sensor_type_has_correct_jacobians_on_random_motion() {
+    for sensor_type in SensorType::ALL {
+        for seed in 0..12 {
+            check(&random_case(sensor_type, seed, Motion::Random, |_| false));
+        }
+    }
+}
+
+#[test]
+fn every_sensor_type_has_correct_jacobians_without_rotation_between_poses() {
+    for sensor_type in SensorType::ALL {
+        for seed in 100..104 {
+            check(&random_case(sensor_type, seed, Motion::Straight, |_| false));
+        }
+    }
+}
+
+#[test]
+fn fixed_variables_get_no_jacobian_block_and_free_ones_stay_correct() {
+    for sensor_type in SensorType::ALL {
+        let count = sensor_type.order() + 1 + 2 + sensor_type.parameters().len();
+        for fixed_one in 0..count {
+            check(&random_case(sensor_type, 200 + fixed_one as u64, Motion::Random, |i| i == fixed_one));
+            check(&random_case(sensor_type, 300 + fixed_one as u64, Motion::Random, |i| i != fixed_one));
+        }
+        // all fixed: no block at all, residual still there
+        let case = random_case(sensor_type, 400, Motion::Random, |_| true);
+        check(&case);
+        let refs: Vec<&Variable> = case.variables.iter().collect();
+        assert!(case.factor.linearize(&refs).jacobians.iter().all(|j| j.is_none()));
+    }
+}
+
+#[test]
+fn whitened_residual_is_the_inverse_cholesky_factor_times_the_error() {
+    for sensor_type in SensorType::ALL {
+        let case = random_case(sensor_type, 7, Motion::Random, |_| false);
+        let refs: Vec<&Variable> = case.variables.iter().collect();
+        let n = sensor_type.error_dim();
+        let covariance = SampleRng::new(70).spd_matrix(n, 0.1);
+        let factor = AutoDiffFactor::new(
+            case.factor.residual.clone(),
+            (0..refs.len()).collect(),
+            Whitener::from_covariance(&covariance, n).unwrap(),
+        );
+        let error = factor.error(&refs);
+        let r = factor.residual(&refs);
+        // ‖r‖² must be the squared Mahalanobis distance eᵀ Σ⁻¹ e
+        let information = covariance.clone().try_inverse().unwrap();
+        let mahalanobis = (error.transpose() * &information * &error)[(0, 0)];
+        assert!(
+            (r.norm_squared() - mahalanobis).abs() <= 1e-9 * mahalanobis.max(1.0),
+            "{}: ‖r‖² = {} but eᵀΣ⁻¹e = {mahalanobis}",
+            sensor_type.name(),
+            r.norm_squared()
+        );
+        // and the Jacobians are whitened alike: JᵀJ = J_eᵀ Σ⁻¹ J_e with J_e from the unit whitener
+        let raw = AutoDiffFactor::new(case.factor.residual.clone(), (0..refs.len()).collect(), Whitener::identity(n));
+        let (white, plain) = (factor.linearize(&refs), raw.linearize(&refs));
+        let (jw, je) = (white.jacobians[0].as_ref().unwrap(), plain.jacobians[0].as_ref().unwrap());
+        let want = je.transpose() * &information * je;
+        assert!((jw.transpose() * jw - &want).amax() <= 1e-8 * want.amax().max(1.0));
+    }
+}
+
+// --- the kinematic predictor, all orders --------------------------------------------------
+
+/// Every field of the predicted sensor state as a residual, so that the predictor of order
+/// 0, 1 and 2 (two of which no sensor type uses yet) is differentiated and checked as a whole.
+struct SensorStateResidual {
+    pose_times: Vec<f64>,
+}
+
+impl Residual for SensorStateResidual {
+    fn dim(&self) -> usize {
+        19
+    }
+
+    fn evaluate<T: Scalar>(&self, x: &[Vec<T>]) -> DVector<T> {
+        let n = self.pose_times.len();
+        let poses: Vec<&[T]> = x[..n].iter().map(|v| v.as_slice()).collect();
+        let s = predict_sensor_state(&poses, &self.pose_times, &x[n], &x[n + 1]);
+        let q = s.orientation;
+        let mut out: Vec<T> = vec![q.w, q.i, q.j, q.k];
+        for v in [s.position, s.velocity, s.angular_velocity, s.acceleration, s.angular_acceleration] {
+            out.extend(v.iter().copied());
+        }
+        DVector::from_vec(out)
+    }
+
+    fn name(&self) -> &'static str {
+        "SENSOR_STATE"
+    }
+}
+
+#[test]
+fn predicted_sensor_state_of_every_order_has_correct_jacobians() {
+    for n_poses in 1..=3 {
+        for seed in 0..6 {
+            let mut rng = SampleRng::new(500 + seed);
+            let motion = if seed % 3 == 2 { Motion::Straight } else { Motion::Random };
+            let (pose_times, poses) = random_poses(&mut rng, n_poses, motion);
+            let mut variables: Vec<Variable> = poses.into_iter().map(|x| Variable::new(Domain::SE3, x, false)).collect();
+            variables.push(Variable::new(Domain::Euclidean(3), rng.normal_vector(3, 0.5), false));
+            variables.push(Variable::new(Domain::SO3, rng.unit_quaternion().to_vec(), seed == 1));
+            let factor = AutoDiffFactor::new(
+                SensorStateResidual { pose_times },
+                (0..variables.len()).collect(),
+                Whitener::identity(19),
+            );
+            let refs: Vec<&Variable> = variables.iter().collect();
+            check_factor_jacobians(&factor, &refs, TOLERANCE).unwrap();
+        }
+    }
+}
+
+// --- SE(3) residuals written outside the core ----------------------------------------------
+
+#[test]
+fn se3_prior_and_between_residuals_have_correct_jacobians() {
+    let mut rng = SampleRng::new(42);
+    for _ in 0..10 {
+        let a = Variable::new(Domain::SE3, random_point(Domain::SE3, &mut rng), false);
+        let b = Variable::new(Domain::SE3, random_point(Domain::SE3, &mut rng), false);
+        let z = random_point(Domain::SE3, &mut rng);
+        let cov = rng.spd_matrix(6, 0.2);
+        let prior = AutoDiffFactor::new(PosePrior { z: z.clone() }, vec![0], Whitener::from_covariance(&cov, 6).unwrap());
+        check_factor_jacobians(&prior, &[&a], TOLERANCE).unwrap();
+        let between = AutoDiffFactor::new(PoseBetween { z }, vec![0, 1], Whitener::from_covariance(&cov, 6).unwrap());
+        check_factor_jacobians(&between, &[&a, &b], TOLERANCE).unwrap();
+    }
+}
+
+// --- the checker itself must be able to fail ------------------------------------------------
+
+/// A factor whose Jacobian is deliberately wrong (left instead of right perturbation of the
+/// rotation): the checker must reject it, naming the factor and the entry.
+struct LeftPerturbedPrior(AutoDiffFactor<PosePrior>, Vec<usize>);
+
+impl Factor for LeftPerturbedPrior {
+    fn residual_dim(&self) -> usize {
+        6
+    }
+    fn variables(&self) -> &[usize] {
+        &self.1
+    }
+    fn residual(&self, variables: &[&Variable]) -> DVector<f64> {
+        self.0.residual(variables)
+    }
+    fn linearize(&self, variables: &[&Variable]) -> roamfree_core::solve::Linearization {
+        // J computed at the left-perturbed value q ⊗ exp(δ) → exp(δ) ⊗ q: rotate the block
+        let mut lin = self.0.linearize(variables);
+        let q = roamfree_core::manifold::so3::from_slice(&variables[0].value[3..7]);
+        let r = nalgebra::UnitQuaternion::from_quaternion(q).to_rotation_matrix();
+        if let Some(j) = lin.jacobians[0].as_mut() {
+            let rot = DMatrix::from_fn(3, 3, |i, k| r[(i, k)]);
+            let block = j.view((0, 3), (6, 3)) * rot.transpose();
+            j.view_mut((0, 3), (6, 3)).copy_from(&block);
+        }
+        lin
+    }
+    fn kind(&self) -> &str {
+        "WRONG_PRIOR"
+    }
+}
+
+#[test]
+fn checker_rejects_a_wrong_jacobian_and_a_block_for_a_fixed_variable() {
+    let mut rng = SampleRng::new(9);
+    let x = Variable::new(Domain::SE3, random_point(Domain::SE3, &mut rng), false);
+    let z = random_point(Domain::SE3, &mut rng);
+    let wrong = LeftPerturbedPrior(AutoDiffFactor::new(PosePrior { z }, vec![0], Whitener::identity(6)), vec![0]);
+    let message = check_factor_jacobians(&wrong, &[&x], TOLERANCE).unwrap_err().0;
+    assert!(message.contains("WRONG_PRIOR") && message.contains("variable 0"), "{message}");
+
+    struct BlockForFixed;
+    impl Factor for BlockForFixed {
+        fn residual_dim(&self) -> usize {
+            1
+        }
+        fn variables(&self) -> &[usize] {
+            &[0]
+        }
+        fn residual(&self, v: &[&Variable]) -> DVector<f64> {
+            DVector::from_element(1, v[0].value[0])
+        }
+        fn linearize(&self, v: &[&Variable]) -> roamfree_core::solve::Linearization {
+            roamfree_core::solve::Linearization {
+                residual: self.residual(v),
+                jacobians: vec![Some(DMatrix::from_element(1, 1, 1.0))],
+            }
+        }
+        fn kind(&self) -> &str {
+            "BLOCK_FOR_FIXED"
+        }
+    }
+    let fixed = Variable::new(Domain::Euclidean(1), vec![2.0], true);
+    let message = check_factor_jacobians(&BlockForFixed, &[&fixed], TOLERANCE).unwrap_err().0;
+    assert!(message.contains("fixed"), "{message}");
+    // the same factor over a free variable is right
+    let free = Variable::new(Domain::Euclidean(1), vec![2.0], false);
+    check_factor_jacobians(&BlockForFixed, &[&free], TOLERANCE).unwrap();
+}
