@@ -1,0 +1,382 @@
+//! The sensor models against ground truth computed independently in this file (closed-form
+//! arc geometry, rigid-body kinematics written out with nalgebra's `UnitQuaternion`, the
+//! paper's equation 3 inverted by hand): a reading simulated from a known pose, twist and
+//! placement (lever arm S, misalignment q_OS) must give zero error, and a perturbed reading
+//! must give exactly the perturbation with the documented sign (e = ẑ − z).
+//!
+//! The order-1 predictor is the midpoint (chord) rule: on an exact circular arc it recovers
+//! ω exactly and no lateral speed, but the forward speed is the chord speed v·sin φ/φ,
+//! φ = ω dt/2 — the closed form is checked, so the size of the approximation is pinned down.
+
+mod common;
+
+use std::f64::consts::PI;
+
+use common::{pose, position, unit};
+use nalgebra::{UnitQuaternion, Vector3};
+use roamfree_core::manifold::{Domain, Scalar};
+use roamfree_core::sensors::frame::{integrate_twist, robot_twist_from_sensor, twist_between};
+use roamfree_core::sensors::{diff_drive, predict_sensor_state, SensorEdge, SensorType};
+use roamfree_core::solve::Residual;
+use roamfree_core::testing::{random_point, SampleRng};
+
+const EXACT: f64 = 1e-12;
+
+fn vector(v: &[f64]) -> Vector3<f64> {
+    Vector3::new(v[0], v[1], v[2])
+}
+
+fn assert_close(got: &Vector3<f64>, want: &Vector3<f64>, tol: f64, what: &str) {
+    assert!((got - want).norm() <= tol * want.norm().max(1.0), "{what}: got {got:?}, want {want:?}");
+}
+
+// --- order 1 on a circular arc -----------------------------------------------------------
+
+/// Pose at time t on a circle driven at speed v and turn rate ω, starting at the origin with
+/// heading ψ0, then tilted and shifted rigidly (the body twist does not depend on where the
+/// plane of motion is).
+fn arc_pose(v: f64, w: f64, psi0: f64, t: f64, tilt: &UnitQuaternion<f64>, shift: &Vector3<f64>) -> Vec<f64> {
+    let radius = v / w;
+    let psi = psi0 + w * t;
+    let planar = Vector3::new(radius * (psi.sin() - psi0.sin()), -radius * (psi.cos() - psi0.cos()), 0.0);
+    let heading = UnitQuaternion::from_axis_angle(&Vector3::z_axis(), psi);
+    pose(&(tilt * planar + shift), &(tilt * heading))
+}
+
+#[test]
+fn twist_between_on_a_circular_arc_is_the_turn_rate_and_the_chord_speed() {
+    let tilt = UnitQuaternion::from_euler_angles(0.3, -0.2, 1.0);
+    let shift = Vector3::new(4.0, -2.0, 1.5);
+    for (v, w, dt, psi0) in [(1.0, 0.5, 0.05, 0.0), (0.7, -1.3, 0.1, 2.0), (2.0, 3.0, 0.02, -1.0), (0.3, 2.5, 0.5, 0.4)] {
+        for (frame, shift) in [(UnitQuaternion::identity(), Vector3::zeros()), (tilt, shift)] {
+            let x0 = arc_pose(v, w, psi0, 0.0, &frame, &shift);
+            let x1 = arc_pose(v, w, psi0, dt, &frame, &shift);
+            let (got_v, got_w) = twist_between(&x0, &x1, dt);
+            // chord length 2 (v/ω) sin φ, along the heading at mid-interval, covered in dt
+            let phi = w * dt / 2.0;
+            let chord_speed = v * phi.sin() / phi;
+            assert_close(&got_w, &Vector3::new(0.0, 0.0, w), EXACT, "turn rate");
+            assert_close(&got_v, &Vector3::new(chord_speed, 0.0, 0.0), EXACT, "speed");
+            // the approximation: |v − chord speed| ≈ v φ²/6
+            assert!((v - chord_speed - v * phi * phi / 6.0).abs() < v * phi.powi(4) / 100.0);
+        }
+    }
+}
+
+#[test]
+fn predicted_state_on_an_arc_places_the_sensor_by_its_lever_arm_and_misalignment() {
+    let (v, w, dt) = (1.2, 0.8, 0.05);
+    let x0 = arc_pose(v, w, 0.3, 0.0, &UnitQuaternion::identity(), &Vector3::zeros());
+    let x1 = arc_pose(v, w, 0.3, dt, &UnitQuaternion::identity(), &Vector3::zeros());
+    let lever_arm = Vector3::new(0.4, -0.1, 0.3);
+    let q_os = UnitQuaternion::from_euler_angles(0.1, 0.5, -0.7);
+    let state = predict_sensor_state(&[&x0, &x1], &[10.0, 10.0 + dt], lever_arm.as_slice(), &common::wxyz(&q_os));
+    let phi = w * dt / 2.0;
+    let body_v = Vector3::new(v * phi.sin() / phi, 0.0, 0.0);
+    let body_w = Vector3::new(0.0, 0.0, w);
+    // a point of a rigid body moves at v + ω × S; the sensor reads it in its own axes
+    assert_close(&state.velocity, &(q_os.inverse() * (body_v + body_w.cross(&lever_arm))), EXACT, "velocity");
+    assert_close(&state.angular_velocity, &(q_os.inverse() * body_w), EXACT, "angular velocity");
+    assert_close(&state.position, &(position(&x1) + unit(&x1[3..]) * lever_arm), EXACT, "position");
+    let orientation = unit(&x1[3..]) * q_os;
+    let got = UnitQuaternion::from_quaternion(state.orientation);
+    assert!(got.angle_to(&orientation) < EXACT);
+    assert_eq!(state.acceleration, Vector3::zeros());
+    assert_eq!(state.angular_acceleration, Vector3::zeros());
+}
+
+// --- integrate_twist and twist_between ----------------------------------------------------
+
+/// The documented midpoint rule, by hand with nalgebra: q₁ = q₀ exp(ω dt),
+/// p₁ = p₀ + R₀ exp(ω dt/2) v dt.
+fn midpoint_step(x0: &[f64], v: &Vector3<f64>, w: &Vector3<f64>, dt: f64) -> Vec<f64> {
+    let q0 = unit(&x0[3..]);
+    let p1 = position(x0) + q0 * (UnitQuaternion::from_scaled_axis(w * (dt / 2.0)) * (v * dt));
+    pose(&p1, &(q0 * UnitQuaternion::from_scaled_axis(w * dt)))
+}
+
+#[test]
+fn integrate_twist_is_the_midpoint_rule_and_twist_between_inverts_it() {
+    let mut rng = SampleRng::new(1);
+    for _ in 0..50 {
+        let x0 = random_point(Domain::SE3, &mut rng);
+        let v = vector(&rng.normal_vector(3, 1.5));
+        let dt = rng.range(0.02, 0.1);
+        let w = vector(&rng.rotation_vector(0.0, PI - 0.01)) / dt; // |ω dt| < π
+        let x1 = integrate_twist(&x0, &v, &w, dt);
+        assert!(common::pose_difference(&x1, &midpoint_step(&x0, &v, &w, dt)) < EXACT, "{x1:?}");
+        let (got_v, got_w) = twist_between(&x0, &x1, dt);
+        assert_close(&got_v, &v, 1e-10, "v");
+        assert_close(&got_w, &w, 1e-10, "ω");
+        // and the other way round: any two poses are joined by the twist between them
+        let y = random_point(Domain::SE3, &mut rng);
+        let (tv, tw) = twist_between(&x0, &y, dt);
+        assert!(common::pose_difference(&integrate_twist(&x0, &tv, &tw, dt), &y) < 1e-10);
+    }
+    // straight motion (ω = 0) goes through the series branches
+    let x0 = random_point(Domain::SE3, &mut rng);
+    let x1 = integrate_twist(&x0, &Vector3::new(1.0, 0.0, 0.0), &Vector3::zeros(), 0.1);
+    let (v, w) = twist_between(&x0, &x1, 0.1);
+    assert_close(&v, &Vector3::new(1.0, 0.0, 0.0), EXACT, "v");
+    assert_close(&w, &Vector3::zeros(), EXACT, "ω");
+}
+
+#[test]
+fn robot_twist_from_sensor_inverts_the_rigid_body_transport() {
+    let mut rng = SampleRng::new(2);
+    for _ in 0..20 {
+        let (v_o, w_o) = (vector(&rng.normal_vector(3, 1.0)), vector(&rng.normal_vector(3, 1.0)));
+        let s = rng.normal_vector(3, 0.5);
+        let q_os = rng.unit_quaternion();
+        let r_os = unit(&q_os);
+        let v_s = r_os.inverse() * (v_o + w_o.cross(&vector(&s)));
+        let w_s = r_os.inverse() * w_o;
+        let (got_v, got_w) = robot_twist_from_sensor(&v_s, &w_s, &s, &q_os);
+        assert_close(&got_v, &v_o, EXACT, "v_O");
+        assert_close(&got_w, &w_o, EXACT, "ω_O");
+    }
+}
+
+// --- every sensor type: a hand-simulated reading gives zero error -------------------------
+
+/// A known robot motion and sensor placement.
+struct Scene {
+    t: [f64; 2],
+    x0: Vec<f64>,
+    x1: Vec<f64>,
+    /// Robot-frame body twist, constant over the interval.
+    v: Vector3<f64>,
+    w: Vector3<f64>,
+    lever_arm: Vector3<f64>,
+    q_os: UnitQuaternion<f64>,
+}
+
+impl Scene {
+    fn new(seed: u64, v: Vector3<f64>, w: Vector3<f64>) -> Self {
+        let mut rng = SampleRng::new(seed);
+        let x0 = random_point(Domain::SE3, &mut rng);
+        let dt = rng.range(0.02, 0.1);
+        let t0 = rng.range(0.0, 50.0);
+        let x1 = midpoint_step(&x0, &v, &w, dt);
+        let lever_arm = vector(&rng.normal_vector(3, 0.4));
+        let q_os = unit(&rng.unit_quaternion());
+        Scene { t: [t0, t0 + dt], x0, x1, v, w, lever_arm, q_os }
+    }
+
+    /// The error of `sensor_type` for reading `z` and parameters `params` in this scene.
+    fn error(&self, sensor_type: SensorType, z: &[f64], params: &[Vec<f64>]) -> Vec<f64> {
+        let (poses, pose_times) = match sensor_type.order() {
+            0 => (vec![self.x1.clone()], vec![self.t[1]]),
+            _ => (vec![self.x0.clone(), self.x1.clone()], self.t.to_vec()),
+        };
+        let mut x = poses;
+        x.push(self.lever_arm.as_slice().to_vec());
+        x.push(common::wxyz(&self.q_os).to_vec());
+        x.extend(params.iter().cloned());
+        let edge = SensorEdge { sensor_type, z: z.to_vec(), pose_times };
+        edge.evaluate::<f64>(&x).as_slice().to_vec()
+    }
+
+    fn sensor_position(&self) -> Vector3<f64> {
+        position(&self.x1) + unit(&self.x1[3..]) * self.lever_arm
+    }
+}
+
+/// Reading and parameters of `sensor_type` simulated by hand from a scene, and how many of the
+/// error's leading components are the reading's own (the rest are model constraints).
+fn simulated_reading(sensor_type: SensorType, seed: u64) -> (Scene, Vec<f64>, Vec<Vec<f64>>) {
+    match sensor_type {
+        SensorType::AbsolutePosition => {
+            let scene = Scene::new(seed, Vector3::new(1.0, 0.2, -0.1), Vector3::new(0.3, -0.2, 0.9));
+            let z = scene.sensor_position();
+            (scene, z.as_slice().to_vec(), vec![])
+        }
+        SensorType::GenericOdometer => {
+            let scene = Scene::new(seed, Vector3::new(1.0, 0.2, -0.1), Vector3::new(0.3, -0.2, 0.9));
+            let r_so = scene.q_os.inverse();
+            let v_s = r_so * (scene.v + scene.w.cross(&scene.lever_arm));
+            let w_s = r_so * scene.w;
+            (scene, vec![v_s.x, v_s.y, v_s.z, w_s.x, w_s.y, w_s.z], vec![])
+        }
+        SensorType::DiffDriveKinematic => {
+            // the sensor (kinematic centre) moves forward at v_x turning at ω_z in its own axes;
+            // the robot frame's twist follows from the placement
+            let (speed, turn, radius, baseline) = (0.8, 0.6, 0.15, 0.5);
+            let probe = Scene::new(seed, Vector3::zeros(), Vector3::zeros());
+            let w_o = probe.q_os * Vector3::new(0.0, 0.0, turn);
+            let v_o = probe.q_os * Vector3::new(speed, 0.0, 0.0) - w_o.cross(&probe.lever_arm);
+            let scene = Scene::new(seed, v_o, w_o);
+            // equation 3 inverted: ω_l = (v − ω L/2)/r, ω_r = (v + ω L/2)/r
+            let left = (speed - turn * baseline / 2.0) / radius;
+            let right = (speed + turn * baseline / 2.0) / radius;
+            (scene, vec![left, right], vec![vec![radius], vec![baseline]])
+        }
+        SensorType::FixedFeaturePosition => {
+            let scene = Scene::new(seed, Vector3::new(1.0, 0.2, -0.1), Vector3::new(0.3, -0.2, 0.9));
+            let feature = Vector3::new(3.0, -1.0, 2.0);
+            let r_ws = unit(&scene.x1[3..]) * scene.q_os;
+            let z = r_ws.inverse() * (feature - scene.sensor_position());
+            (scene, z.as_slice().to_vec(), vec![feature.as_slice().to_vec()])
+        }
+    }
+}
+
+#[test]
+fn every_sensor_type_gives_zero_error_for_a_hand_simulated_reading() {
+    for sensor_type in SensorType::ALL {
+        for seed in 0..5 {
+            let (scene, z, params) = simulated_reading(sensor_type, seed);
+            let e = scene.error(sensor_type, &z, &params);
+            assert_eq!(e.len(), sensor_type.error_dim());
+            let worst = e.iter().fold(0.0f64, |m, v| m.max(v.abs()));
+            assert!(worst < 1e-10, "{} (seed {seed}): error {e:?} for a consistent reading", sensor_type.name());
+            // e = ẑ − z: raising z[k] by 0.01 lowers e[k] by 0.01 and leaves the rest
+            for k in 0..z.len() {
+                let mut bumped = z.clone();
+                bumped[k] += 0.01;
+                let eb = scene.error(sensor_type, &bumped, &params);
+                for (i, value) in eb.iter().enumerate() {
+                    let want = if i == k { -0.01 } else { 0.0 };
+                    assert!((value - want).abs() < 1e-10, "{}: e[{i}] = {value} after z[{k}] += 0.01", sensor_type.name());
+                }
+            }
+        }
+    }
+}
+
+#[test]
+fn diff_drive_twist_is_equation_3_and_its_constraints_see_slip() {
+    let (radius, baseline) = (0.15, 0.5);
+    let (left, right) = (4.0, 6.0);
+    let params: [&[f64]; 2] = [&[radius], &[baseline]];
+    let (v, w) = diff_drive::sensor_twist(&params, &[left, right]);
+    // v = r/2 (ω_r + ω_l) = 0.75, ω = r/L (ω_r − ω_l) = 0.6
+    assert_close(&v, &Vector3::new(0.75, 0.0, 0.0), EXACT, "v");
+    assert_close(&w, &Vector3::new(0.0, 0.0, 0.6), EXACT, "ω");
+    assert_eq!(SensorType::DiffDriveKinematic.sensor_twist(&params, &[left, right]), Some((v, w)));
+    // side slip, vertical speed, roll and pitch rates appear as-is in the constraint components
+    let x0 = Domain::SE3.identity();
+    let slip = Vector3::new(0.75, 0.2, -0.05);
+    let tumble = Vector3::new(0.03, -0.04, 0.6);
+    let x1 = midpoint_step(&x0, &slip, &tumble, 0.05);
+    let state = predict_sensor_state(&[&x0, &x1], &[0.0, 0.05], &[0.0; 3], &[1.0, 0.0, 0.0, 0.0]);
+    let e = diff_drive::error(&state, &[&[radius], &[baseline]], &[left, right]);
+    let want = [0.0, 0.0, 0.2, -0.05, 0.03, -0.04];
+    for k in 0..6 {
+        assert!((e[k] - want[k]).abs() < 1e-10, "e = {e}, want {want:?}");
+    }
+    // the error covariance: the reading's for the wheels, σ² of the constraints elsewhere
+    let reading_cov = nalgebra::DMatrix::from_row_slice(2, 2, &[0.04, 0.01, 0.01, 0.09]);
+    let cov = SensorType::DiffDriveKinematic.error_covariance(&reading_cov, &[0.1, 0.2, 0.3, 0.4]);
+    assert_eq!(cov.view((0, 0), (2, 2)), reading_cov.view((0, 0), (2, 2)));
+    for (k, s) in [0.1f64, 0.2, 0.3, 0.4].iter().enumerate() {
+        assert!((cov[(k + 2, k + 2)] - s * s).abs() < 1e-17);
+    }
+    assert_eq!(cov.iter().filter(|v| **v != 0.0).count(), 8);
+}
+
+// --- order 2 on a constant-acceleration trajectory ---------------------------------------
+
+/// Position p₀ + v₀ t + ½ a t², orientation q₀ exp(n (ω₀ t + ½ α t²)) about a fixed axis n.
+struct ConstantAcceleration {
+    p0: Vector3<f64>,
+    v0: Vector3<f64>,
+    a: Vector3<f64>,
+    q0: UnitQuaternion<f64>,
+    axis: Vector3<f64>,
+    w0: f64,
+    alpha: f64,
+}
+
+impl ConstantAcceleration {
+    fn example() -> Self {
+        Self {
+            p0: Vector3::new(1.0, -2.0, 0.5),
+            v0: Vector3::new(0.7, 0.3, -0.2),
+            a: Vector3::new(-0.4, 1.1, 0.25),
+            q0: UnitQuaternion::from_euler_angles(0.2, -0.4, 1.3),
+            axis: Vector3::new(0.36, -0.48, 0.8),
+            w0: 0.9,
+            alpha: -1.7,
+        }
+    }
+
+    fn rotation(&self, t: f64) -> UnitQuaternion<f64> {
+        self.q0 * UnitQuaternion::from_scaled_axis(self.axis * (self.w0 * t + 0.5 * self.alpha * t * t))
+    }
+
+    fn position(&self, t: f64) -> Vector3<f64> {
+        self.p0 + self.v0 * t + self.a * (0.5 * t * t)
+    }
+
+    fn pose(&self, t: f64) -> Vec<f64> {
+        pose(&self.position(t), &self.rotation(t))
+    }
+
+    /// World position of a point fixed at `s` in the body.
+    fn point(&self, t: f64, s: &Vector3<f64>) -> Vector3<f64> {
+        self.position(t) + self.rotation(t) * s
+    }
+}
+
+#[test]
+fn central_differences_of_three_poses_give_the_true_acceleration() {
+    let m = ConstantAcceleration::example();
+    let t1 = 0.8;
+    for (dt1, dt2) in [(0.05, 0.05), (0.02, 0.09)] {
+        let times = [t1 - dt1, t1, t1 + dt2];
+        let poses: Vec<Vec<f64>> = times.iter().map(|&t| m.pose(t)).collect();
+        let refs: Vec<&[f64]> = poses.iter().map(|p| p.as_slice()).collect();
+        let state = predict_sensor_state(&refs, &times, &[0.0; 3], &[1.0, 0.0, 0.0, 0.0]);
+        let r1 = m.rotation(t1);
+        // second differences are exact on quadratics, even unevenly spaced
+        assert_close(&state.acceleration, &(r1.inverse() * m.a), 1e-9, "acceleration");
+        assert_close(&state.angular_acceleration, &(m.axis * m.alpha), 1e-9, "angular acceleration");
+        assert_close(&state.position, &m.position(t1), EXACT, "position");
+        if dt1 == dt2 {
+            // first differences are exact at the centre of an even stencil
+            assert_close(&state.velocity, &(r1.inverse() * (m.v0 + m.a * t1)), 1e-9, "velocity");
+            assert_close(&state.angular_velocity, &(m.axis * (m.w0 + m.alpha * t1)), 1e-9, "angular velocity");
+        }
+    }
+}
+
+#[test]
+fn order_2_state_of_an_offset_sensor_is_the_motion_of_its_point() {
+    let m = ConstantAcceleration::example();
+    let (t1, dt) = (0.8, 0.05);
+    let lever_arm = Vector3::new(0.3, -0.2, 0.5);
+    let q_os = UnitQuaternion::from_euler_angles(-0.3, 0.2, 0.6);
+    let times = [t1 - dt, t1, t1 + dt];
+    let poses: Vec<Vec<f64>> = times.iter().map(|&t| m.pose(t)).collect();
+    let refs: Vec<&[f64]> = poses.iter().map(|p| p.as_slice()).collect();
+    let state = predict_sensor_state(&refs, &times, lever_arm.as_slice(), &common::wxyz(&q_os));
+    // differentiate the sensor point's world trajectory numerically, read it in sensor axes
+    let h = 1e-3;
+    let (before, at, after) = (m.point(t1 - h, &lever_arm), m.point(t1, &lever_arm), m.point(t1 + h, &lever_arm));
+    let to_sensor = (m.rotation(t1) * q_os).inverse();
+    let velocity = to_sensor * ((after - before) / (2.0 * h));
+    let acceleration = to_sensor * ((after - 2.0 * at + before) / (h * h));
+    assert_close(&state.velocity, &velocity, 1e-6, "velocity of the sensor point");
+    assert_close(&state.acceleration, &acceleration, 1e-5, "acceleration of the sensor point");
+    assert_close(&state.position, &at, EXACT, "position of the sensor point");
+    assert_close(&state.angular_velocity, &(q_os.inverse() * m.axis * (m.w0 + m.alpha * t1)), 1e-9, "rate");
+    assert_close(&state.angular_acceleration, &(q_os.inverse() * m.axis * m.alpha), 1e-9, "angular acceleration");
+}
+
+#[test]
+fn sensor_state_of_order_0_evaluates_with_dual_numbers_too() {
+    // the predictor is generic: Dual64 gives the same real part as f64
+    use num_dual::Dual64;
+    let mut rng = SampleRng::new(4);
+    let x = random_point(Domain::SE3, &mut rng);
+    let s = rng.normal_vector(3, 0.5);
+    let q = rng.unit_quaternion();
+    let lift = |v: &[f64]| v.iter().map(|&r| Dual64::cst(r)).collect::<Vec<_>>();
+    let plain = predict_sensor_state(&[&x], &[0.0], &s, &q);
+    let dual = predict_sensor_state(&[&lift(&x)], &[0.0], &lift(&s), &lift(&q));
+    for k in 0..3 {
+        assert_eq!(dual.position[k].re, plain.position[k]);
+    }
+    assert_eq!(dual.orientation.w.re, plain.orientation.w);
+}
