@@ -1,0 +1,548 @@
+//! The solver layer against answers it did not compute:
+//!
+//! * linear least squares: the dense normal-equation solution `(AᵀWA)⁻¹AᵀWb`, assembled here
+//!   with nalgebra from the factors' known matrices, must be reached by one Gauss-Newton step
+//!   and by Levenberg-Marquardt;
+//! * a nonlinear curve fit `y = exp(a t) + b` from a poor start, where Gauss-Newton runs away
+//!   and Levenberg-Marquardt must reach the known optimum; LM's cost never increases and a
+//!   rejected step is undone;
+//! * the stop criteria, the reuse of the symbolic factorization, undetermined variables;
+//! * an SE(3) pose graph: exact loop measurements recover the true poses, noisy ones give a
+//!   point where central differences of the cost (through ⊞) vanish.
+
+mod common;
+
+use common::{LinearResidual, PoseBetween};
+use nalgebra::{DMatrix, DVector};
+use roamfree_core::manifold::{Domain, Scalar};
+use roamfree_core::solve::optimizer::Solver;
+use roamfree_core::solve::{
+    optimize, AutoDiffFactor, FactorGraph, Residual, SolveError, SolverMethod, SolverOptions, Termination, VarId,
+    Variable, Whitener,
+};
+use roamfree_core::testing::{random_point, SampleRng};
+
+fn options(method: SolverMethod, max_iterations: usize) -> SolverOptions {
+    SolverOptions { method, max_iterations, ..SolverOptions::default() }
+}
+
+fn values(graph: &FactorGraph) -> Vec<Vec<f64>> {
+    graph.variables.values().map(|v| v.value.clone()).collect()
+}
+
+// --- linear least squares ----------------------------------------------------------------
+
+/// A linear problem over Euclidean(2) variables, with its dense counterpart kept alongside.
+struct LinearProblem {
+    graph: FactorGraph,
+    free: Vec<VarId>,
+    /// Rows of the stacked system over the free variables' coordinates, their covariance
+    /// blocks, and right-hand sides with the fixed variables moved over.
+    rows: Vec<(DMatrix<f64>, DMatrix<f64>, DVector<f64>)>,
+}
+
+impl LinearProblem {
+    fn new(seed: u64) -> Self {
+        let mut rng = SampleRng::new(seed);
+        let mut graph = FactorGraph::new();
+        let free: Vec<VarId> = (0..5)
+            .map(|_| graph.add_variable(Variable::new(Domain::Euclidean(2), rng.normal_vector(2, 3.0), false)))
+            .collect();
+        let anchor_value = vec![1.5, -0.5];
+        let anchor = graph.add_variable(Variable::new(Domain::Euclidean(2), anchor_value.clone(), true));
+        let mut problem = LinearProblem { graph, free, rows: Vec::new() };
+        // (variables, residual dimension): a prior, a chain, a 1-D constraint, a tie to the anchor
+        let mut layout: Vec<(Vec<VarId>, usize)> = vec![(vec![problem.free[0]], 2)];
+        for i in 0..4 {
+            layout.push((vec![problem.free[i], problem.free[i + 1]], if i % 2 == 0 { 2 } else { 3 }));
+        }
+        layout.push((vec![problem.free[1], problem.free[3]], 1));
+        layout.push((vec![anchor, problem.free[4]], 2));
+        for (vars, m) in layout {
+            let blocks: Vec<DMatrix<f64>> = vars.iter().map(|_| DMatrix::from_fn(m, 2, |_, _| rng.normal())).collect();
+            let b = DVector::from_vec(rng.normal_vector(m, 2.0));
+            let covariance = rng.spd_matrix(m, 0.5);
+            // dense row over the 10 free coordinates; the anchor's part goes to the right side
+            let mut dense = DMatrix::zeros(m, 10);
+            let mut rhs = b.clone();
+            for (block, id) in blocks.iter().zip(&vars) {
+                match problem.free.iter().position(|f| f == id) {
+                    Some(k) => dense.view_mut((0, 2 * k), (m, 2)).copy_from(block),
+                    None => rhs -= block * DVector::from_column_slice(&anchor_value),
+                }
+            }
+            problem.rows.push((dense, covariance.clone(), rhs));
+            let whitener = Whitener::from_covariance(&covariance, m).unwrap();
+            problem.graph.add_factor(Box::new(AutoDiffFactor::new(LinearResidual { blocks, b }, vars, whitener)));
+        }
+        problem
+    }
+
+    /// `(AᵀWA)⁻¹ AᵀW b`, W = Σ⁻¹ per factor, by dense Cholesky.
+    fn normal_equation_solution(&self) -> DVector<f64> {
+        let mut h = DMatrix::zeros(10, 10);
+        let mut g = DVector::zeros(10);
+        for (a, cov, b) in &self.rows {
+            let w = cov.clone().try_inverse().unwrap();
+            h += a.transpose() * &w * a;
+            g += a.transpose() * &w * b;
+        }
+        h.cholesky().expect("the test problem is well posed").solve(&g)
+    }
+
+    fn free_values(&self) -> DVector<f64> {
+        DVector::from_iterator(10, self.free.iter().flat_map(|id| self.graph.variable(*id).value.clone()))
+    }
+}
+
+#[test]
+fn one_gauss_newton_step_solves_a_linear_problem() {
+    for seed in 0..5 {
+        let mut problem = LinearProblem::new(seed);
+        let want = problem.normal_equation_solution();
+        let stats = optimize(&mut problem.graph, &options(SolverMethod::GaussNewton, 1)).unwrap();
+        assert_eq!(stats.iterations, 1);
+        assert_eq!(stats.termination, Termination::MaxIterations);
+        assert_eq!((stats.free_variables, stats.tangent_dim, stats.factors), (5, 10, 7));
+        let got = problem.free_values();
+        assert!((&got - &want).amax() < 1e-10 * want.amax().max(1.0), "seed {seed}: {got} vs {want}");
+        assert!((stats.final_cost - problem.graph.cost()).abs() < 1e-12 * stats.final_cost.max(1.0));
+    }
+}
+
+#[test]
+fn gauss_newton_stops_on_the_step_once_a_linear_problem_is_solved() {
+    let mut problem = LinearProblem::new(11);
+    let stats = optimize(&mut problem.graph, &options(SolverMethod::GaussNewton, 10)).unwrap();
+    assert!(stats.iterations <= 2, "{stats:?}");
+    assert!(matches!(stats.termination, Termination::StepConverged | Termination::CostConverged), "{stats:?}");
+}
+
+#[test]
+fn levenberg_marquardt_reaches_the_linear_least_squares_solution() {
+    for seed in 0..5 {
+        let mut problem = LinearProblem::new(seed);
+        let want = problem.normal_equation_solution();
+        let stats = optimize(&mut problem.graph, &options(SolverMethod::LevenbergMarquardt, 50)).unwrap();
+        let got = problem.free_values();
+        assert!((&got - &want).amax() < 1e-8 * want.amax().max(1.0), "seed {seed}: {got} vs {want} ({stats:?})");
+        assert!(stats.final_cost <= stats.initial_cost);
+        assert!(stats.iterations < 50, "{stats:?}");
+    }
+}
+
+#[test]
+fn a_factor_naming_one_variable_twice_counts_both_blocks() {
+    // e = A₁ x + A₂ x − b over the same x: the least-squares answer is that of (A₁ + A₂) x = b
+    let mut rng = SampleRng::new(3);
+    let mut graph = FactorGraph::new();
+    let x = graph.add_variable(Variable::new(Domain::Euclidean(2), vec![0.0, 0.0], false));
+    let (a1, a2) = (DMatrix::from_fn(3, 2, |_, _| rng.normal()), DMatrix::from_fn(3, 2, |_, _| rng.normal()));
+    let b = DVector::from_vec(rng.normal_vector(3, 1.0));
+    let residual = LinearResidual { blocks: vec![a1.clone(), a2.clone()], b: b.clone() };
+    graph.add_factor(Box::new(AutoDiffFactor::new(residual, vec![x, x], Whitener::identity(3))));
+    optimize(&mut graph, &options(SolverMethod::GaussNewton, 1)).unwrap();
+    let a = a1 + a2;
+    let want = (a.transpose() * &a).cholesky().unwrap().solve(&(a.transpose() * b));
+    let got = DVector::from_column_slice(&graph.variable(x).value);
+    assert!((&got - &want).amax() < 1e-10, "{got} vs {want}");
+}
+
+// --- a nonlinear problem where Gauss-Newton runs away ---------------------------------------
+
+/// `e_i = exp(a t_i) + b − y_i` over one Euclidean(2) variable [a, b].
+struct ExponentialFit {
+    t: Vec<f64>,
+    y: Vec<f64>,
+}
+
+impl Residual for ExponentialFit {
+    fn dim(&self) -> usize {
+        self.t.len()
+    }
+    fn evaluate<T: Scalar>(&self, x: &[Vec<T>]) -> DVector<T> {
+        let (a, b) = (x[0][0], x[0][1]);
+        DVector::from_fn(self.t.len(), |i, _| (a * T::cst(self.t[i])).exp() + b - T::cst(self.y[i]))
+    }
+    fn name(&self) -> &'static str {
+        "EXP_FIT"
+    }
+}
+
+const TRUE_RATE: f64 = 0.7;
+const TRUE_OFFSET: f64 = 0.3;
+
+/// Noise-free samples of exp(0.7 t) + 0.3 on [0, 3]: the optimum has zero cost.
+fn exponential_fit(start: [f64; 2]) -> (FactorGraph, VarId) {
+    exponential_fit_with_noise(start, 0.0)
+}
+
+/// The same with ±`noise` added alternately to the samples: the optimum has a positive cost.
+fn exponential_fit_with_noise(start: [f64; 2], noise: f64) -> (FactorGraph, VarId) {
+    let t: Vec<f64> = (0..13).map(|i| i as f64 * 0.25).collect();
+    let y = t
+        .iter()
+        .enumerate()
+        .map(|(i, t)| (TRUE_RATE * t).exp() + TRUE_OFFSET + if i % 2 == 0 { noise } else { -noise })
+        .collect();
+    let mut graph = FactorGraph::new();
+    let x = graph.add_variable(Variable::new(Domain::Euclidean(2), start.to_vec(), false));
+    let n = t.len();
+    graph.add_factor(Box::new(AutoDiffFactor::new(ExponentialFit { t, y }, vec![x], Whitener::identity(n))));
+    (graph, x)
+}
+
+/// `e = [x + 1, λ x² + x − 1]` with λ = −2 (after Dennis & Schnabel's example of a large-residual
+/// problem): the one minimum is x* = 0 with F = 1, where the true curvature F'' = 6 is three
+/// times the Gauss-Newton curvature JᵀJ = 2. Each Gauss-Newton step overshoots by a factor 3, so
+/// x* repels it; Levenberg-Marquardt's damping makes it converge.
+struct LargeResidual;
+
+impl Residual for LargeResidual {
+    fn dim(&self) -> usize {
+        2
+    }
+    fn evaluate<T: Scalar>(&self, x: &[Vec<T>]) -> DVector<T> {
+        let v = x[0][0];
+        DVector::from_vec(vec![v + T::one(), T::cst(-2.0) * v * v + v - T::one()])
+    }
+    fn name(&self) -> &'static str {
+        "LARGE_RESIDUAL"
+    }
+}
+
+fn large_residual_problem(start: f64) -> (FactorGraph, VarId) {
+    let mut graph = FactorGraph::new();
+    let x = graph.add_variable(Variable::new(Domain::Euclidean(1), vec![start], false));
+    graph.add_factor(Box::new(AutoDiffFactor::new(LargeResidual, vec![x], Whitener::identity(2))));
+    (graph, x)
+}
+
+#[test]
+fn levenberg_marquardt_converges_where_gauss_newton_is_repelled_from_the_minimum() {
+    for start in [1.0, -0.7, 3.0] {
+        let (mut graph, x) = large_residual_problem(start);
+        let stats = optimize(&mut graph, &options(SolverMethod::GaussNewton, 60)).unwrap();
+        let gn = graph.variable(x).value[0];
+        assert!(gn.abs() > 1e-3 && graph.cost() > 1.0 + 1e-6, "Gauss-Newton unexpectedly converged: x = {gn} ({stats:?})");
+
+        let (mut graph, x) = large_residual_problem(start);
+        let stats = optimize(&mut graph, &options(SolverMethod::LevenbergMarquardt, 200)).unwrap();
+        let lm = graph.variable(x).value[0];
+        assert!(lm.abs() < 1e-7, "start {start}: LM ended at x = {lm} ({stats:?})");
+        assert!((stats.final_cost - 1.0).abs() < 1e-12, "{stats:?}");
+        assert!(stats.rejected_steps > 0, "{stats:?}");
+    }
+}
+
+#[test]
+fn levenberg_marquardt_reaches_the_zero_cost_optimum_of_a_curve_fit_from_far_away() {
+    let (mut graph, x) = exponential_fit([4.0, 0.0]);
+    let stats = optimize(&mut graph, &options(SolverMethod::LevenbergMarquardt, 200)).unwrap();
+    let [a, b] = [graph.variable(x).value[0], graph.variable(x).value[1]];
+    assert!((a - TRUE_RATE).abs() < 1e-9 && (b - TRUE_OFFSET).abs() < 1e-9, "a = {a}, b = {b}, {stats:?}");
+    assert!(stats.final_cost < 1e-16, "{stats:?}");
+}
+
+#[test]
+fn levenberg_marquardt_never_increases_the_cost_and_undoes_rejected_steps() {
+    let mut previous = f64::INFINITY;
+    let mut rejected = 0;
+    for budget in 1..=40 {
+        let (mut graph, _) = large_residual_problem(1.0);
+        let mut opts = options(SolverMethod::LevenbergMarquardt, budget);
+        opts.initial_lambda = 1e-9; // start almost Gauss-Newton: its overshooting steps must be refused
+        let stats = optimize(&mut graph, &opts).unwrap();
+        // the variables hold the last accepted point: their cost is the reported one
+        assert_eq!(graph.cost(), stats.final_cost, "budget {budget}: {stats:?}");
+        assert!(stats.final_cost <= stats.initial_cost);
+        assert!(stats.final_cost <= previous, "budget {budget}: cost rose from {previous} to {}", stats.final_cost);
+        previous = stats.final_cost;
+        rejected = rejected.max(stats.rejected_steps);
+    }
+    assert!(rejected > 0, "the test never exercised a rejected step");
+    assert!((previous - 1.0).abs() < 1e-10, "{previous}");
+}
+
+#[test]
+fn a_fully_rejected_iteration_leaves_the_variables_bit_for_bit() {
+    // at the exact optimum no step lowers the cost: every trial is undone
+    let (mut graph, x) = exponential_fit([TRUE_RATE, TRUE_OFFSET]);
+    let before = graph.variable(x).value.clone();
+    let stats = optimize(&mut graph, &options(SolverMethod::LevenbergMarquardt, 5)).unwrap();
+    assert_eq!(graph.variable(x).value, before, "{stats:?}");
+    assert_eq!(stats.final_cost, stats.initial_cost);
+    // the step there is zero, below any step tolerance: that is convergence, not a failure
+    assert_eq!(stats.termination, Termination::StepConverged, "{stats:?}");
+}
+
+#[test]
+fn both_methods_report_convergence_on_a_zero_residual_problem() {
+    // each step removes nearly all the cost, so the relative decrease never gets small; the
+    // last steps are below the step tolerance and must end the solve as converged
+    for method in [SolverMethod::GaussNewton, SolverMethod::LevenbergMarquardt] {
+        for start in [[0.5, 0.0], [0.68, 0.35], [1.0, 1.0], [0.2, -1.0]] {
+            let (mut graph, _) = exponential_fit(start);
+            let stats = optimize(&mut graph, &options(method, 50)).unwrap();
+            assert!(
+                matches!(stats.termination, Termination::StepConverged | Termination::CostConverged),
+                "{method:?} from {start:?}: {stats:?}"
+            );
+            assert!(stats.final_cost < 1e-20 && stats.iterations < 50, "{method:?}: {stats:?}");
+        }
+    }
+}
+
+// --- stop criteria -------------------------------------------------------------------------
+
+#[test]
+fn each_stop_criterion_is_reported() {
+    for method in [SolverMethod::GaussNewton, SolverMethod::LevenbergMarquardt] {
+        // budget of one on a nonlinear problem
+        let (mut graph, _) = exponential_fit([0.5, 0.0]);
+        let stats = optimize(&mut graph, &options(method, 1)).unwrap();
+        assert_eq!((stats.termination, stats.iterations), (Termination::MaxIterations, 1), "{method:?}");
+        assert!(stats.final_cost < stats.initial_cost);
+
+        // a loose cost tolerance: near a positive-cost optimum the second iteration barely
+        // lowers the cost
+        let (mut graph, _) = exponential_fit_with_noise([0.68, 0.35], 0.05);
+        let opts = SolverOptions { function_tolerance: 1e-2, step_tolerance: 0.0, ..options(method, 50) };
+        let stats = optimize(&mut graph, &opts).unwrap();
+        assert_eq!(stats.termination, Termination::CostConverged, "{method:?}: {stats:?}");
+        assert!(stats.iterations < 50);
+
+        // a loose step tolerance: the first small step already counts as converged
+        let (mut graph, _) = exponential_fit([0.68, 0.35]);
+        let opts = SolverOptions { function_tolerance: 0.0, step_tolerance: 1.0, ..options(method, 50) };
+        let stats = optimize(&mut graph, &opts).unwrap();
+        assert_eq!((stats.termination, stats.iterations), (Termination::StepConverged, 1), "{method:?}: {stats:?}");
+
+        // everything fixed
+        let (mut graph, x) = exponential_fit([0.5, 0.0]);
+        graph.variable_mut(x).fixed = true;
+        let stats = optimize(&mut graph, &options(method, 10)).unwrap();
+        assert_eq!((stats.termination, stats.iterations), (Termination::NothingToSolve, 0));
+        assert_eq!(graph.variable(x).value, vec![0.5, 0.0]);
+        assert_eq!(stats.initial_cost, graph.cost());
+
+        // every factor disabled: nothing enters the cost
+        let (mut graph, x) = exponential_fit([0.5, 0.0]);
+        graph.factors.values_mut().for_each(|f| f.enabled = false);
+        assert_eq!(graph.cost(), 0.0);
+        let stats = optimize(&mut graph, &options(method, 10)).unwrap();
+        assert_eq!(stats.termination, Termination::NothingToSolve);
+        assert_eq!(graph.variable(x).value, vec![0.5, 0.0]);
+    }
+}
+
+#[test]
+fn non_finite_initial_cost_is_an_error_not_a_panic() {
+    let (mut graph, x) = exponential_fit([800.0, 0.0]); // exp(2400) = inf
+    let before = graph.variable(x).value.clone();
+    for method in [SolverMethod::GaussNewton, SolverMethod::LevenbergMarquardt] {
+        assert_eq!(optimize(&mut graph, &options(method, 5)).unwrap_err(), SolveError::NonFiniteCost);
+        assert_eq!(graph.variable(x).value, before);
+    }
+}
+
+// --- symbolic factorization reuse ---------------------------------------------------------
+
+#[test]
+fn symbolic_factorization_is_reused_until_the_structure_changes() {
+    let mut problem = LinearProblem::new(21);
+    let mut solver = Solver::new();
+    let gn = options(SolverMethod::GaussNewton, 3);
+    assert_eq!(solver.solve(&mut problem.graph, &gn).unwrap().symbolic_factorizations, 1);
+    assert_eq!(solver.solve(&mut problem.graph, &gn).unwrap().symbolic_factorizations, 0);
+    let lm = options(SolverMethod::LevenbergMarquardt, 3);
+    assert_eq!(solver.solve(&mut problem.graph, &lm).unwrap().symbolic_factorizations, 0);
+
+    // a new factor between x0 and x4 adds off-diagonal entries: analysed again, once
+    let blocks = vec![DMatrix::identity(2, 2), -DMatrix::identity(2, 2)];
+    let extra = LinearResidual { blocks, b: DVector::from_vec(vec![0.1, 0.2]) };
+    let (first, last) = (problem.free[0], problem.free[4]);
+    problem.graph.add_factor(Box::new(AutoDiffFactor::new(extra, vec![first, last], Whitener::identity(2))));
+    assert_eq!(solver.solve(&mut problem.graph, &gn).unwrap().symbolic_factorizations, 1);
+    assert_eq!(solver.solve(&mut problem.graph, &gn).unwrap().symbolic_factorizations, 0);
+
+    // fixing a variable changes the layout
+    problem.graph.variable_mut(first).fixed = true;
+    assert_eq!(solver.solve(&mut problem.graph, &gn).unwrap().symbolic_factorizations, 1);
+
+    // and the reused analysis gives the same answer as a fresh one
+    let mut fresh = LinearProblem::new(21);
+    let mut reused = LinearProblem::new(21);
+    let mut warm = Solver::new();
+    warm.solve(&mut reused.graph, &gn).unwrap();
+    for v in reused.graph.variables.values_mut() {
+        if !v.fixed {
+            v.value = vec![0.0, 0.0];
+        }
+    }
+    for v in fresh.graph.variables.values_mut() {
+        if !v.fixed {
+            v.value = vec![0.0, 0.0];
+        }
+    }
+    assert_eq!(warm.solve(&mut reused.graph, &gn).unwrap().symbolic_factorizations, 0);
+    optimize(&mut fresh.graph, &gn).unwrap();
+    assert!((reused.free_values() - fresh.free_values()).amax() < 1e-12);
+}
+
+// --- undetermined variables ---------------------------------------------------------------
+
+#[test]
+fn an_undetermined_variable_fails_gauss_newton_cleanly_and_lm_still_solves_the_rest() {
+    for undetermined in ["a rank-deficient factor", "a rank-deficient factor tied to the rest"] {
+        let mut problem = LinearProblem::new(31);
+        let want = problem.normal_equation_solution();
+        let loose = problem.graph.add_variable(Variable::new(Domain::Euclidean(2), vec![4.0, -4.0], false));
+        // e = x₀ + x₁ − 1 says nothing about x₀ − x₁
+        let sum = DMatrix::from_row_slice(1, 2, &[1.0, 1.0]);
+        let (blocks, vars) = if undetermined == "a rank-deficient factor" {
+            (vec![sum], vec![loose])
+        } else {
+            // the same, written over a determined variable too (its block is zero)
+            (vec![DMatrix::zeros(1, 2), sum], vec![problem.free[2], loose])
+        };
+        let residual = LinearResidual { blocks, b: DVector::from_element(1, 1.0) };
+        problem.graph.add_factor(Box::new(AutoDiffFactor::new(residual, vars, Whitener::identity(1))));
+        let before = values(&problem.graph);
+        let err = optimize(&mut problem.graph, &options(SolverMethod::GaussNewton, 5)).unwrap_err();
+        assert_eq!(err, SolveError::NotPositiveDefinite, "{undetermined}");
+        assert_eq!(values(&problem.graph), before, "{undetermined}: a failed solve must not move the variables");
+
+        let stats = optimize(&mut problem.graph, &options(SolverMethod::LevenbergMarquardt, 100)).unwrap();
+        let got = problem.free_values();
+        assert!((&got - &want).amax() < 1e-6 * want.amax().max(1.0), "{undetermined}: {got} vs {want} ({stats:?})");
+        let x = &problem.graph.variable(loose).value;
+        assert!((x[0] - x[1] - 8.0).abs() < 1e-6, "{undetermined}: the unobserved direction moved: {x:?}");
+    }
+}
+
+#[test]
+fn a_free_variable_no_factor_touches_is_left_alone() {
+    let mut problem = LinearProblem::new(32);
+    let want = problem.normal_equation_solution();
+    let untouched = problem.graph.add_variable(Variable::new(Domain::SO3, vec![0.0, 1.0, 0.0, 0.0], false));
+    for method in [SolverMethod::GaussNewton, SolverMethod::LevenbergMarquardt] {
+        let stats = optimize(&mut problem.graph, &options(method, 50)).unwrap();
+        assert_eq!((stats.free_variables, stats.tangent_dim), (5, 10), "{stats:?}");
+        assert_eq!(problem.graph.variable(untouched).value, vec![0.0, 1.0, 0.0, 0.0]);
+        assert!((problem.free_values() - &want).amax() < 1e-8 * want.amax().max(1.0));
+    }
+}
+
+// --- an SE(3) pose graph -------------------------------------------------------------------
+
+/// Five poses around a loop in 3-D, measured by consecutive between factors, a loop closure and
+/// one diagonal; the first pose is fixed at its true value.
+struct PoseLoop {
+    graph: FactorGraph,
+    ids: Vec<VarId>,
+    truth: Vec<Vec<f64>>,
+}
+
+impl PoseLoop {
+    fn new(seed: u64, measurement_noise: f64) -> Self {
+        let mut rng = SampleRng::new(seed);
+        let truth: Vec<Vec<f64>> = (0..5)
+            .map(|k| {
+                let angle = k as f64 * 2.0 * std::f64::consts::PI / 5.0;
+                let mut x = vec![3.0 * angle.cos(), 3.0 * angle.sin(), 0.3 * k as f64];
+                x.extend(roamfree_core::manifold::so3::from_roll_pitch_yaw(0.1 * k as f64, -0.05 * k as f64, angle + 1.5));
+                x
+            })
+            .collect();
+        let mut graph = FactorGraph::new();
+        let ids: Vec<VarId> = truth
+            .iter()
+            .enumerate()
+            .map(|(k, x)| {
+                let start = if k == 0 { x.clone() } else { Domain::SE3.plus(x, &rng.normal_vector(6, 0.3)) };
+                graph.add_variable(Variable::new(Domain::SE3, start, k == 0))
+            })
+            .collect();
+        let mut edges: Vec<(usize, usize)> = (0..5).map(|k| (k, (k + 1) % 5)).collect();
+        edges.push((1, 3));
+        for (a, b) in edges {
+            let exact = Domain::SE3.compose(&Domain::SE3.inverse(&truth[a]), &truth[b]);
+            let z = Domain::SE3.plus(&exact, &rng.normal_vector(6, measurement_noise));
+            let covariance = DMatrix::from_diagonal(&DVector::from_vec(vec![0.01, 0.01, 0.01, 0.001, 0.001, 0.001]));
+            let whitener = Whitener::from_covariance(&covariance, 6).unwrap();
+            graph.add_factor(Box::new(AutoDiffFactor::new(PoseBetween { z }, vec![ids[a], ids[b]], whitener)));
+        }
+        PoseLoop { graph, ids, truth }
+    }
+
+    fn worst_error(&self) -> f64 {
+        self.ids
+            .iter()
+            .zip(&self.truth)
+            .map(|(id, x)| common::pose_difference(&self.graph.variable(*id).value, x))
+            .fold(0.0, f64::max)
+    }
+}
+
+#[test]
+fn exact_loop_measurements_recover_the_true_poses() {
+    for method in [SolverMethod::GaussNewton, SolverMethod::LevenbergMarquardt] {
+        for seed in 0..3 {
+            let mut problem = PoseLoop::new(seed, 0.0);
+            assert!(problem.worst_error() > 0.1);
+            let stats = optimize(&mut problem.graph, &options(method, 50)).unwrap();
+            assert!(problem.worst_error() < 1e-9, "{method:?} seed {seed}: {} ({stats:?})", problem.worst_error());
+            for id in &problem.ids {
+                let q = &problem.graph.variable(*id).value[3..7];
+                assert!((q.iter().map(|v| v * v).sum::<f64>() - 1.0).abs() < 1e-14, "unit norm lost: {q:?}");
+            }
+        }
+    }
+}
+
+#[test]
+fn noisy_loop_measurements_give_a_stationary_point_of_the_cost() {
+    let mut problem = PoseLoop::new(7, 0.02);
+    let stats = optimize(&mut problem.graph, &options(SolverMethod::LevenbergMarquardt, 100)).unwrap();
+    let optimum = problem.graph.cost();
+    assert!(optimum > 1.0, "noise must leave a residual ({stats:?})");
+    // the cost at the truth is higher (the estimate explains the measurements better)
+    let mut at_truth = PoseLoop::new(7, 0.02);
+    for (id, x) in at_truth.ids.clone().iter().zip(at_truth.truth.clone()) {
+        at_truth.graph.variable_mut(*id).value = x;
+    }
+    assert!(optimum < at_truth.graph.cost());
+    // central differences of the cost through ⊞ vanish in every tangent direction
+    let h = 1e-6;
+    for id in problem.ids.clone() {
+        if problem.graph.variable(id).fixed {
+            continue;
+        }
+        let x = problem.graph.variable(id).value.clone();
+        for c in 0..6 {
+            let mut delta = vec![0.0; 6];
+            delta[c] = h;
+            problem.graph.variable_mut(id).value = Domain::SE3.plus(&x, &delta);
+            let up = problem.graph.cost();
+            delta[c] = -h;
+            problem.graph.variable_mut(id).value = Domain::SE3.plus(&x, &delta);
+            let down = problem.graph.cost();
+            problem.graph.variable_mut(id).value = x.clone();
+            let gradient = (up - down) / (2.0 * h);
+            // a unit tangent step changes the cost by ~1e3·‖r‖: the gradient is zero to ~1e-6 of that
+            assert!(gradient.abs() < 1e-3, "∂F/∂δ[{c}] of pose {id} = {gradient} at the optimum");
+            assert!(up >= optimum - 1e-9 && down >= optimum - 1e-9, "not a minimum along δ[{c}] of pose {id}");
+        }
+    }
+    // a second solve from the optimum stays there
+    let x_before = values(&problem.graph);
+    optimize(&mut problem.graph, &options(SolverMethod::GaussNewton, 5)).unwrap();
+    let moved = values(&problem.graph)
+        .iter()
+        .zip(&x_before)
+        .map(|(a, b)| common::pose_difference(a, b))
+        .fold(0.0, f64::max);
+    assert!(moved < 1e-9, "the optimum moved by {moved}");
+    let _ = random_point(Domain::SE3, &mut SampleRng::new(0));
+}
