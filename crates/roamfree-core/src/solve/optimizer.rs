@@ -111,6 +111,7 @@ impl Solver {
         Self::default()
     }
 
+    /// Minimise `F(x)` over the free variables of `graph`; on error they are left as they were.
     pub fn solve(&mut self, graph: &mut FactorGraph, options: &SolverOptions) -> Result<SolveStats, SolveError> {
         let start = Instant::now();
         let layout = Layout::new(graph);
@@ -139,10 +140,16 @@ impl Solver {
             stats.seconds = start.elapsed().as_secs_f64();
             return Ok(stats);
         }
+        let start_values = snapshot(graph, &layout);
         let result = match options.method {
             SolverMethod::GaussNewton => self.gauss_newton(graph, &layout, options, &mut stats),
             SolverMethod::LevenbergMarquardt => self.levenberg_marquardt(graph, &layout, options, &mut stats),
         };
+        if result.is_err() {
+            // a failed solve must not leave the variables at a diverged (possibly non-finite)
+            // iterate, from which every later solve would fail too
+            restore(graph, start_values);
+        }
         stats.symbolic_factorizations = self.normal_equations.symbolic_factorizations - symbolic_before;
         stats.seconds = start.elapsed().as_secs_f64();
         result.map(|_| stats)
