@@ -327,6 +327,9 @@ fn bad_calls() -> Vec<(&'static str, Call, ExpectedError)> {
         ("unknown sensor to share from", Box::new(|p| p.share_geometric_parameters("marker", "lidar")), |e| {
             matches!(e, Error::UnknownSensor(_))
         }),
+        ("sharing geometry after readings", Box::new(|p| p.share_geometric_parameters("gps", "vo")), |e| {
+            matches!(e, Error::ShareAfterReadings { sensor } if sensor == "gps")
+        }),
         ("unknown parameter read", Box::new(|p| p.get_parameter("odo_gain").map(|_| ())), |e| {
             matches!(e, Error::UnknownParameter(n) if n == "odo_gain")
         }),
@@ -401,6 +404,19 @@ fn every_bad_input_gives_its_error_and_leaves_the_problem_unchanged_and_solvable
         drive(&mut p, 3.0 * DT);
         assert_eq!(p.counts("gps").unwrap().waiting, 0, "{what}");
     }
+}
+
+#[test]
+fn a_problem_can_move_between_threads_and_be_shared() {
+    // the Python binding releases the GIL around the core: the façade must be Send + Sync
+    fn assert_send_sync<T: Send + Sync>() {}
+    assert_send_sync::<FusionProblem>();
+    let mut p = robot_with_three_poses();
+    let handle = std::thread::spawn(move || {
+        p.estimate(3).unwrap();
+        p
+    });
+    assert_eq!(handle.join().unwrap().trajectory().0.len(), 3);
 }
 
 #[test]

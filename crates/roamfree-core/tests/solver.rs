@@ -346,6 +346,43 @@ fn non_finite_initial_cost_is_an_error_not_a_panic() {
     }
 }
 
+/// `e_i = exp(a t_i) − y_i` over one Euclidean(1) variable [a].
+struct RateFit {
+    t: Vec<f64>,
+    y: Vec<f64>,
+}
+
+impl Residual for RateFit {
+    fn dim(&self) -> usize {
+        self.t.len()
+    }
+    fn evaluate<T: Scalar>(&self, x: &[Vec<T>]) -> DVector<T> {
+        DVector::from_fn(self.t.len(), |i, _| (x[0][0] * T::cst(self.t[i])).exp() - T::cst(self.y[i]))
+    }
+    fn name(&self) -> &'static str {
+        "RATE_FIT"
+    }
+}
+
+#[test]
+fn a_solve_that_fails_leaves_the_variables_where_it_started() {
+    // fitting exp(a t) on t ∈ [0, 10] from a = −5: exp(a t) is so flat there that the first
+    // Gauss-Newton step jumps to a ≫ 1, where exp(a t) overflows
+    let t: Vec<f64> = (0..11).map(|i| i as f64).collect();
+    let y: Vec<f64> = t.iter().map(|t| (0.2 * t).exp()).collect();
+    let mut graph = FactorGraph::new();
+    let x = graph.add_variable(Variable::new(Domain::Euclidean(1), vec![-5.0], false));
+    graph.add_factor(Box::new(AutoDiffFactor::new(RateFit { t, y }, vec![x], Whitener::identity(11))));
+    let error = optimize(&mut graph, &options(SolverMethod::GaussNewton, 10)).unwrap_err();
+    assert_eq!(error, SolveError::NonFiniteCost);
+    assert_eq!(graph.variable(x).value, vec![-5.0], "the failed solve left the variables at its last iterate");
+    assert!(graph.cost().is_finite());
+    // so the problem is still usable: Levenberg-Marquardt refuses the overflowing steps
+    let stats = optimize(&mut graph, &options(SolverMethod::LevenbergMarquardt, 200)).unwrap();
+    let a = graph.variable(x).value[0];
+    assert!((a - 0.2).abs() < 1e-8, "a = {a} ({stats:?})");
+}
+
 // --- symbolic factorization reuse ---------------------------------------------------------
 
 #[test]
