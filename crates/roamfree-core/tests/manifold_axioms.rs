@@ -305,3 +305,30 @@ fn se3_minus_is_world_position_difference_and_body_rotation() {
         assert!((d[k] - want[k]).abs() < 1e-15, "{d:?}");
     }
 }
+
+/// The SO(3) left Jacobian and its inverse: inverse of each other on both sides of the
+/// small-angle switch, and J(θ) v equal to the quadrature ∫₀¹ exp(sθ) v ds it stands for.
+#[test]
+fn so3_left_jacobian_is_the_integral_of_the_exponential_and_has_the_stated_inverse() {
+    use nalgebra::{Matrix3, UnitQuaternion, Vector3};
+    use roamfree_core::manifold::so3::{left_jacobian, left_jacobian_inverse};
+    let v = Vector3::new(0.3, -1.2, 0.7);
+    for theta in [
+        Vector3::new(0.0, 0.0, 0.0),
+        Vector3::new(3e-5, -2e-5, 1e-5),
+        Vector3::new(1e-4, 0.0, 0.0),
+        Vector3::new(0.4, -0.3, 1.1),
+        Vector3::new(0.0, 0.0, 3.0),
+    ] {
+        let j = left_jacobian(&theta);
+        assert!((j * left_jacobian_inverse(&theta) - Matrix3::identity()).amax() < 1e-12, "θ = {theta:?}");
+        let panels = 2000;
+        let f = |s: f64| UnitQuaternion::from_scaled_axis(theta * s) * v;
+        let mut integral = f(0.0) + f(1.0);
+        for k in 1..panels {
+            integral += f(k as f64 / panels as f64) * if k % 2 == 1 { 4.0 } else { 2.0 };
+        }
+        integral /= 3.0 * panels as f64;
+        assert!((j * v - integral).norm() < 1e-12, "θ = {theta:?}: {:?} vs {integral:?}", j * v);
+    }
+}

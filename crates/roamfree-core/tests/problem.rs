@@ -101,11 +101,15 @@ fn snapshot(p: &FusionProblem) -> Snapshot {
 
 // --- master readings create poses ----------------------------------------------------------
 
-/// The documented prediction by hand: constant body twist over dt, midpoint heading.
+/// The documented prediction by hand: constant body twist over dt, in the plane. The body
+/// travels along an arc: in its initial axes, forward (sin θ/θ, (1 − cos θ)/θ) · v_forward dt
+/// and left (−(1 − cos θ)/θ, sin θ/θ) · v_left dt, θ = ω dt.
 fn planar_step(x: f64, y: f64, yaw: f64, v_forward: f64, v_left: f64, w: f64, dt: f64) -> (f64, f64, f64) {
-    let mid = yaw + w * dt / 2.0;
-    let (s, c) = mid.sin_cos();
-    (x + (c * v_forward - s * v_left) * dt, y + (s * v_forward + c * v_left) * dt, yaw + w * dt)
+    let theta = w * dt;
+    let (a, b) = if theta.abs() < 1e-9 { (1.0, theta / 2.0) } else { (theta.sin() / theta, (1.0 - theta.cos()) / theta) };
+    let (fx, fy) = ((a * v_forward - b * v_left) * dt, (b * v_forward + a * v_left) * dt);
+    let (s, c) = yaw.sin_cos();
+    (x + c * fx - s * fy, y + s * fx + c * fy, yaw + theta)
 }
 
 #[test]
@@ -485,7 +489,7 @@ const TRUE_BASELINE: f64 = 0.5;
 const TRUE_LEVER_ARM: [f64; 3] = [0.3, -0.2, 0.5];
 
 /// A robot driving a varying curve (speed and turn rate change, both turn directions) for
-/// `seconds` at 20 Hz, simulated by the midpoint rule in the plane: wheel speeds from
+/// `seconds` at 20 Hz, simulated by exact arcs in the plane: wheel speeds from
 /// equation 3 inverted, GPS antenna positions p + R S at every second pose.
 struct Drive {
     times: Vec<f64>,

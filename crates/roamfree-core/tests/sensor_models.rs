@@ -4,9 +4,9 @@
 //! placement (lever arm S, misalignment q_OS) must give zero error, and a perturbed reading
 //! must give exactly the perturbation with the documented sign (e = ẑ − z).
 //!
-//! The order-1 predictor is the midpoint (chord) rule: on an exact circular arc it recovers
-//! ω exactly and no lateral speed, but the forward speed is the chord speed v·sin φ/φ,
-//! φ = ω dt/2 — the closed form is checked, so the size of the approximation is pinned down.
+//! The order-1 predictor is the exact constant-twist rule: on a circular arc it recovers the
+//! true speed, no lateral speed and the true turn rate (a chord-over-dt rule would read the
+//! speed low by v·φ²/6, φ = ω dt/2; the arc test would catch it).
 
 mod common;
 
@@ -44,7 +44,7 @@ fn arc_pose(v: f64, w: f64, psi0: f64, t: f64, tilt: &UnitQuaternion<f64>, shift
 }
 
 #[test]
-fn twist_between_on_a_circular_arc_is_the_turn_rate_and_the_chord_speed() {
+fn twist_between_on_a_circular_arc_is_the_turn_rate_and_the_true_speed() {
     let tilt = UnitQuaternion::from_euler_angles(0.3, -0.2, 1.0);
     let shift = Vector3::new(4.0, -2.0, 1.5);
     for (v, w, dt, psi0) in [(1.0, 0.5, 0.05, 0.0), (0.7, -1.3, 0.1, 2.0), (2.0, 3.0, 0.02, -1.0), (0.3, 2.5, 0.5, 0.4)] {
@@ -52,13 +52,8 @@ fn twist_between_on_a_circular_arc_is_the_turn_rate_and_the_chord_speed() {
             let x0 = arc_pose(v, w, psi0, 0.0, &frame, &shift);
             let x1 = arc_pose(v, w, psi0, dt, &frame, &shift);
             let (got_v, got_w) = twist_between(&x0, &x1, dt);
-            // chord length 2 (v/ω) sin φ, along the heading at mid-interval, covered in dt
-            let phi = w * dt / 2.0;
-            let chord_speed = v * phi.sin() / phi;
             assert_close(&got_w, &Vector3::new(0.0, 0.0, w), EXACT, "turn rate");
-            assert_close(&got_v, &Vector3::new(chord_speed, 0.0, 0.0), EXACT, "speed");
-            // the approximation: |v − chord speed| ≈ v φ²/6
-            assert!((v - chord_speed - v * phi * phi / 6.0).abs() < v * phi.powi(4) / 100.0);
+            assert_close(&got_v, &Vector3::new(v, 0.0, 0.0), EXACT, "speed");
         }
     }
 }
@@ -71,8 +66,7 @@ fn predicted_state_on_an_arc_places_the_sensor_by_its_lever_arm_and_misalignment
     let lever_arm = Vector3::new(0.4, -0.1, 0.3);
     let q_os = UnitQuaternion::from_euler_angles(0.1, 0.5, -0.7);
     let state = predict_sensor_state(&[&x0, &x1], &[10.0, 10.0 + dt], lever_arm.as_slice(), &common::wxyz(&q_os));
-    let phi = w * dt / 2.0;
-    let body_v = Vector3::new(v * phi.sin() / phi, 0.0, 0.0);
+    let body_v = Vector3::new(v, 0.0, 0.0);
     let body_w = Vector3::new(0.0, 0.0, w);
     // a point of a rigid body moves at v + ω × S; the sensor reads it in its own axes
     assert_close(&state.velocity, &(q_os.inverse() * (body_v + body_w.cross(&lever_arm))), EXACT, "velocity");
@@ -87,16 +81,24 @@ fn predicted_state_on_an_arc_places_the_sensor_by_its_lever_arm_and_misalignment
 
 // --- integrate_twist and twist_between ----------------------------------------------------
 
-/// The documented midpoint rule, by hand with nalgebra: q₁ = q₀ exp(ω dt),
-/// p₁ = p₀ + R₀ exp(ω dt/2) v dt.
-fn midpoint_step(x0: &[f64], v: &Vector3<f64>, w: &Vector3<f64>, dt: f64) -> Vec<f64> {
+/// Constant body twist for dt, by quadrature: q₁ = q₀ exp(ω dt) and p₁ = p₀ + ∫₀^dt R₀ exp(ω s) v ds
+/// (composite Simpson, 2000 panels: error far below 1e-13 for these steps), with nalgebra's
+/// own exponential, independent of the core's closed form.
+fn constant_twist_step(x0: &[f64], v: &Vector3<f64>, w: &Vector3<f64>, dt: f64) -> Vec<f64> {
     let q0 = unit(&x0[3..]);
-    let p1 = position(x0) + q0 * (UnitQuaternion::from_scaled_axis(w * (dt / 2.0)) * (v * dt));
+    let panels = 2000;
+    let h = dt / panels as f64;
+    let f = |s: f64| q0 * (UnitQuaternion::from_scaled_axis(w * s) * v);
+    let mut travel = f(0.0) + f(dt);
+    for k in 1..panels {
+        travel += f(k as f64 * h) * if k % 2 == 1 { 4.0 } else { 2.0 };
+    }
+    let p1 = position(x0) + travel * (h / 3.0);
     pose(&p1, &(q0 * UnitQuaternion::from_scaled_axis(w * dt)))
 }
 
 #[test]
-fn integrate_twist_is_the_midpoint_rule_and_twist_between_inverts_it() {
+fn integrate_twist_is_the_constant_twist_motion_and_twist_between_inverts_it() {
     let mut rng = SampleRng::new(1);
     for _ in 0..50 {
         let x0 = random_point(Domain::SE3, &mut rng);
@@ -104,7 +106,7 @@ fn integrate_twist_is_the_midpoint_rule_and_twist_between_inverts_it() {
         let dt = rng.range(0.02, 0.1);
         let w = vector(&rng.rotation_vector(0.0, PI - 0.01)) / dt; // |ω dt| < π
         let x1 = integrate_twist(&x0, &v, &w, dt);
-        assert!(common::pose_difference(&x1, &midpoint_step(&x0, &v, &w, dt)) < EXACT, "{x1:?}");
+        assert!(common::pose_difference(&x1, &constant_twist_step(&x0, &v, &w, dt)) < EXACT, "{x1:?}");
         let (got_v, got_w) = twist_between(&x0, &x1, dt);
         assert_close(&got_v, &v, 1e-10, "v");
         assert_close(&got_w, &w, 1e-10, "ω");
@@ -157,7 +159,7 @@ impl Scene {
         let x0 = random_point(Domain::SE3, &mut rng);
         let dt = rng.range(0.02, 0.1);
         let t0 = rng.range(0.0, 50.0);
-        let x1 = midpoint_step(&x0, &v, &w, dt);
+        let x1 = constant_twist_step(&x0, &v, &w, dt);
         let lever_arm = vector(&rng.normal_vector(3, 0.4));
         let q_os = unit(&rng.unit_quaternion());
         Scene { t: [t0, t0 + dt], x0, x1, v, w, lever_arm, q_os }
@@ -258,7 +260,7 @@ fn diff_drive_twist_is_equation_3_and_its_constraints_see_slip() {
     let x0 = Domain::SE3.identity();
     let slip = Vector3::new(0.75, 0.2, -0.05);
     let tumble = Vector3::new(0.03, -0.04, 0.6);
-    let x1 = midpoint_step(&x0, &slip, &tumble, 0.05);
+    let x1 = constant_twist_step(&x0, &slip, &tumble, 0.05);
     let state = predict_sensor_state(&[&x0, &x1], &[0.0, 0.05], &[0.0; 3], &[1.0, 0.0, 0.0, 0.0]);
     let e = diff_drive::error(&state, &[&[radius], &[baseline]], &[left, right]);
     let want = [0.0, 0.0, 0.2, -0.05, 0.03, -0.04];

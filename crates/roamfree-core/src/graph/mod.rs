@@ -3,7 +3,7 @@
 //!
 //! * The **master** (forward-kinematic) sensor's readings create pose nodes: a reading at `t`
 //!   newer than the newest pose `x_n` creates `x(t)`, initialised by integrating the twist the
-//!   reading implies from `x_n` (midpoint rule, [`frame::integrate_twist`]), and a factor over
+//!   reading implies from `x_n` (constant twist, [`frame::integrate_twist`]), and a factor over
 //!   `(x_n, x(t))`. A master reading not newer than the newest pose is rejected with a reason.
 //! * Every **other** reading attaches to existing poses by its order:
 //!   order 0 → the pose nearest to `t` (the earlier one on a tie);

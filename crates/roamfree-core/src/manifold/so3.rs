@@ -94,3 +94,38 @@ pub fn from_roll_pitch_yaw(roll: f64, pitch: f64, yaw: f64) -> [f64; 4] {
         cr * cp * sy - sr * sp * cy,
     ]
 }
+
+/// `[u]×`, the cross-product matrix: `[u]× v = u × v`.
+pub fn hat<T: Scalar>(u: &Vector3<T>) -> nalgebra::Matrix3<T> {
+    let z = T::zero();
+    nalgebra::Matrix3::new(z, -u.z, u.y, u.z, z, -u.x, -u.y, u.x, z)
+}
+
+/// Left Jacobian of SO(3), `J(θ) = I + (1 − cos θ)/θ² [θ]× + (θ − sin θ)/θ³ [θ]×²`: a body
+/// moving with the constant twist (v, ω) for dt travels `J(ω dt) v dt` (in its initial axes).
+pub fn left_jacobian<T: Scalar>(theta: &Vector3<T>) -> nalgebra::Matrix3<T> {
+    let t2 = theta.norm_squared();
+    let (a, b) = if t2.re() < 1e-8 {
+        // series: 1/2 − θ²/24,  1/6 − θ²/120
+        (T::cst(0.5) - t2 / T::cst(24.0), T::cst(1.0 / 6.0) - t2 / T::cst(120.0))
+    } else {
+        let t = t2.sqrt();
+        ((T::one() - t.cos()) / t2, (t - t.sin()) / (t2 * t))
+    };
+    let k = hat(theta);
+    nalgebra::Matrix3::identity() + k * a + k * k * b
+}
+
+/// `J(θ)⁻¹ = I − ½[θ]× + (1/θ²)(1 − (θ/2) sin θ/(1 − cos θ)) [θ]×²`, for |θ| < 2π.
+pub fn left_jacobian_inverse<T: Scalar>(theta: &Vector3<T>) -> nalgebra::Matrix3<T> {
+    let t2 = theta.norm_squared();
+    let c = if t2.re() < 1e-8 {
+        // series: 1/12 + θ²/720
+        T::cst(1.0 / 12.0) + t2 / T::cst(720.0)
+    } else {
+        let t = t2.sqrt();
+        (T::one() - t * T::cst(0.5) * t.sin() / (T::one() - t.cos())) / t2
+    };
+    let k = hat(theta);
+    nalgebra::Matrix3::identity() - k * T::cst(0.5) + k * k * c
+}

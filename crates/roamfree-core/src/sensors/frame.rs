@@ -15,11 +15,12 @@
 //! differences of consecutive poses, according to the order of the sensor:
 //!
 //! * order 0 (one pose x₁): position and orientation at x₁;
-//! * order 1 (poses x₀, x₁, `dt = t₁ − t₀`): the constant twist that carries x₀ to x₁ by the
-//!   midpoint rule used by the forward-kinematic prediction ([`integrate_twist`]):
-//!   `ω = log(q₀⁻¹ q₁)/dt`, `v = exp(−ω dt/2) R₀ᵀ (p₁ − p₀)/dt` (the chord of an arc points along
-//!   the heading at mid-interval, so `v` has no spurious lateral component on a turn); position and
-//!   orientation at x₁;
+//! * order 1 (poses x₀, x₁, `dt = t₁ − t₀`): the constant body twist that carries x₀ to x₁ —
+//!   the rigid-body motion the forward-kinematic prediction ([`integrate_twist`]) integrates
+//!   exactly: `ω = log(q₀⁻¹ q₁)/dt`, `v = J(ω dt)⁻¹ R₀ᵀ (p₁ − p₀)/dt`, with `J` the left
+//!   Jacobian of SO(3) ([`so3::left_jacobian`]). On a circular arc this is the true speed and
+//!   heading (a chord-over-dt rule would under-read the speed by `φ²/6`, φ = ω dt/2, and point
+//!   it off the heading); position and orientation at x₁;
 //! * order 2 (poses x₀, x₁, x₂): central differences at the middle pose x₁:
 //!   `v = R₁ᵀ (p₂ − p₀)/(t₂ − t₀)`, `a = R₁ᵀ ((p₂ − p₁)/dt₂ − (p₁ − p₀)/dt₁) · 2/(t₂ − t₀)`,
 //!   `ω = (ω₀₁ + ω₁₂)/2`, `α = (ω₁₂ − ω₀₁) · 2/(t₂ − t₀)`; position and orientation at x₁.
@@ -44,22 +45,21 @@ pub struct SensorState<T: Scalar> {
     pub angular_acceleration: Vector3<T>,
 }
 
-/// Body-frame twist of a robot moving from pose `x0` to `x1` in `dt` seconds (order-1 rule).
+/// Body-frame twist `(v, ω)` of a robot moving from pose `x0` to `x1` in `dt` seconds with
+/// constant twist (order-1 rule; inverse of [`integrate_twist`]).
 pub fn twist_between<T: Scalar>(x0: &[T], x1: &[T], dt: f64) -> (Vector3<T>, Vector3<T>) {
     let inv_dt = T::cst(1.0 / dt);
     let q0 = se3::orientation(x0);
-    let w = so3::minus(&se3::orientation(x1), &q0) * inv_dt;
-    let half_back = so3::exp((w * T::cst(-0.5 * dt)).as_slice());
-    let chord = so3::rotate_inverse(&q0, &(se3::position(x1) - se3::position(x0))) * inv_dt;
-    (so3::rotate(&half_back, &chord), w)
+    let rotation = so3::minus(&se3::orientation(x1), &q0);
+    let travel = so3::rotate_inverse(&q0, &(se3::position(x1) - se3::position(x0)));
+    (so3::left_jacobian_inverse(&rotation) * travel * inv_dt, rotation * inv_dt)
 }
 
-/// The pose reached from `x0` by the constant body twist `(v, ω)` in `dt` seconds, midpoint rule:
-/// `q₁ = q₀ ⊗ exp(ω dt)`, `p₁ = p₀ + R₀ exp(ω dt/2) v dt`. Inverse of [`twist_between`].
+/// The pose reached from `x0` by the constant body twist `(v, ω)` in `dt` seconds, exactly:
+/// `q₁ = q₀ ⊗ exp(ω dt)`, `p₁ = p₀ + R₀ J(ω dt) v dt`. Inverse of [`twist_between`].
 pub fn integrate_twist(x0: &[f64], v: &Vector3<f64>, w: &Vector3<f64>, dt: f64) -> Vec<f64> {
     let q0 = se3::orientation(x0);
-    let half = so3::exp((w * (0.5 * dt)).as_slice());
-    let p1 = se3::position(x0) + so3::rotate(&q0, &so3::rotate(&half, &(v * dt)));
+    let p1 = se3::position(x0) + so3::rotate(&q0, &(so3::left_jacobian(&(w * dt)) * (v * dt)));
     let mut q1 = q0 * so3::exp((w * dt).as_slice());
     q1 /= q1.norm();
     se3::from_parts(&p1, &q1)
