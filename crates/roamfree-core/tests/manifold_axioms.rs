@@ -317,6 +317,8 @@ fn so3_left_jacobian_is_the_integral_of_the_exponential_and_has_the_stated_inver
         Vector3::new(0.0, 0.0, 0.0),
         Vector3::new(3e-5, -2e-5, 1e-5),
         Vector3::new(1e-4, 0.0, 0.0),
+        Vector3::new(0.0, 0.0099, 0.0),
+        Vector3::new(0.0, 0.0101, 0.0),
         Vector3::new(0.4, -0.3, 1.1),
         Vector3::new(0.0, 0.0, 3.0),
     ] {

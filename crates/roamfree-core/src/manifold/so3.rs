@@ -95,6 +95,9 @@ pub fn from_roll_pitch_yaw(roll: f64, pitch: f64, yaw: f64) -> [f64; 4] {
     ]
 }
 
+/// Below this squared angle the left-Jacobian coefficients use their series.
+const JACOBIAN_SERIES_BELOW: f64 = 1e-4;
+
 /// `[u]×`, the cross-product matrix: `[u]× v = u × v`.
 pub fn hat<T: Scalar>(u: &Vector3<T>) -> nalgebra::Matrix3<T> {
     let z = T::zero();
@@ -105,12 +108,19 @@ pub fn hat<T: Scalar>(u: &Vector3<T>) -> nalgebra::Matrix3<T> {
 /// moving with the constant twist (v, ω) for dt travels `J(ω dt) v dt` (in its initial axes).
 pub fn left_jacobian<T: Scalar>(theta: &Vector3<T>) -> nalgebra::Matrix3<T> {
     let t2 = theta.norm_squared();
-    let (a, b) = if t2.re() < 1e-8 {
-        // series: 1/2 − θ²/24,  1/6 − θ²/120
-        (T::cst(0.5) - t2 / T::cst(24.0), T::cst(1.0 / 6.0) - t2 / T::cst(120.0))
+    // (θ − sin θ)/θ³ cancels catastrophically for small θ: below θ² = 1e-4 use the series,
+    // whose first omitted term (θ⁶/362880) is below 3e-18 there
+    let (a, b) = if t2.re() < JACOBIAN_SERIES_BELOW {
+        let t4 = t2 * t2;
+        (
+            T::cst(0.5) - t2 / T::cst(24.0) + t4 / T::cst(720.0),
+            T::cst(1.0 / 6.0) - t2 / T::cst(120.0) + t4 / T::cst(5040.0),
+        )
     } else {
         let t = t2.sqrt();
-        ((T::one() - t.cos()) / t2, (t - t.sin()) / (t2 * t))
+        let s = (t * T::cst(0.5)).sin();
+        // 1 − cos θ = 2 sin²(θ/2), without cancellation
+        (T::cst(2.0) * s * s / t2, (t - t.sin()) / (t2 * t))
     };
     let k = hat(theta);
     nalgebra::Matrix3::identity() + k * a + k * k * b
@@ -119,12 +129,14 @@ pub fn left_jacobian<T: Scalar>(theta: &Vector3<T>) -> nalgebra::Matrix3<T> {
 /// `J(θ)⁻¹ = I − ½[θ]× + (1/θ²)(1 − (θ/2) sin θ/(1 − cos θ)) [θ]×²`, for |θ| < 2π.
 pub fn left_jacobian_inverse<T: Scalar>(theta: &Vector3<T>) -> nalgebra::Matrix3<T> {
     let t2 = theta.norm_squared();
-    let c = if t2.re() < 1e-8 {
-        // series: 1/12 + θ²/720
-        T::cst(1.0 / 12.0) + t2 / T::cst(720.0)
+    let c = if t2.re() < JACOBIAN_SERIES_BELOW {
+        // series: 1/12 + θ²/720 + θ⁴/30240 (first omitted term θ⁶/1209600)
+        T::cst(1.0 / 12.0) + t2 / T::cst(720.0) + t2 * t2 / T::cst(30240.0)
     } else {
+        // (θ/2) sin θ/(1 − cos θ) = (θ/2) cot(θ/2)
         let t = t2.sqrt();
-        (T::one() - t * T::cst(0.5) * t.sin() / (T::one() - t.cos())) / t2
+        let half = t * T::cst(0.5);
+        (T::one() - half * half.cos() / half.sin()) / t2
     };
     let k = hat(theta);
     nalgebra::Matrix3::identity() - k * T::cst(0.5) + k * k * c
