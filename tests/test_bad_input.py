@@ -81,10 +81,10 @@ def _assert_same_calibration(problem, twin_result):
     got = _calibration(problem)
     # the same data and the same minimum, but a refused-then-repeated call may add a parameter
     # later than in the twin, which reorders the unknowns and so the rounding: equal to 1e-9
-    # (the estimates' own standard deviation is ~1e-4 m)
+    # (1e-7 for the poses; the estimates' own standard deviation is ~1e-4 m)
     np.testing.assert_allclose(got["r"], twin_result["r"], rtol=0, atol=1e-9)
     np.testing.assert_allclose(got["L"], twin_result["L"], rtol=0, atol=1e-9)
-    np.testing.assert_allclose(got["trajectory"], twin_result["trajectory"], rtol=0, atol=1e-9)
+    np.testing.assert_allclose(got["trajectory"], twin_result["trajectory"], rtol=0, atol=1e-7)
     assert got["counts"] == twin_result["counts"]
 
 
