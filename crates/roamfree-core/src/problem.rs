@@ -33,8 +33,8 @@ pub enum Error {
     SecondMaster { sensor: String, existing: String },
     #[error("sensor '{sensor}' of type {sensor_type} cannot be the master: it does not predict motion")]
     NotKinematic { sensor: String, sensor_type: &'static str },
-    #[error("sensor '{sensor}' at t={t}: z must have {expected} values ({sensor_type}), got {got}")]
-    WrongMeasurementSize { sensor: String, sensor_type: &'static str, t: f64, expected: usize, got: usize },
+    #[error("sensor '{sensor}' at t={t}: z must have {} values ({sensor_type}), got {got}", one_of(.expected))]
+    WrongMeasurementSize { sensor: String, sensor_type: &'static str, t: f64, expected: Vec<usize>, got: usize },
     #[error("sensor '{sensor}' at t={t}: z[{index}] is not finite ({value})")]
     NonFiniteMeasurement { sensor: String, t: f64, index: usize, value: f64 },
     #[error("sensor '{sensor}': timestamp {t} is not finite")]
@@ -56,6 +56,11 @@ pub enum Error {
 }
 
 pub type Result<T> = std::result::Result<T, Error>;
+
+/// "3", "2 or 3".
+fn one_of(sizes: &[usize]) -> String {
+    sizes.iter().map(|n| n.to_string()).collect::<Vec<_>>().join(" or ")
+}
 
 /// How a problem is set up.
 #[derive(Clone, Debug)]
@@ -137,7 +142,7 @@ impl FusionProblem {
         }
         // parameters added before their sensor must have the domain the sensor reads
         for spec in sensor_type.parameters() {
-            let p = format!("{name}_{}", spec.suffix);
+            let p = spec.name_for(name);
             if let Some(&id) = self.graph.parameters.get(&p) {
                 let got = self.graph.factors.variable(id).domain;
                 if got != spec.domain {
@@ -206,13 +211,20 @@ impl FusionProblem {
 
     // --- parameters -----------------------------------------------------------------------
 
+    /// Add a parameter, or enable one that stands at its sensor's nominal value (a gain, a
+    /// bias, gravity): it then takes `value` and `fixed` like any other.
     pub fn add_parameter(&mut self, name: &str, domain: Domain, value: &[f64], fixed: bool) -> Result<()> {
-        if self.graph.parameters.contains_key(name) {
+        let placeholder = self.graph.is_placeholder(name);
+        if self.graph.parameters.contains_key(name) && !placeholder {
             return Err(Error::DuplicateParameter(name.into()));
         }
         let value = domain.validate(value).map_err(|source| Error::InvalidValue { what: name.into(), source })?;
         self.check_expected_domain(name, domain)?;
-        self.graph.add_parameter(name, Variable::new(domain, value, fixed));
+        if placeholder {
+            self.graph.enable_placeholder(name, value, fixed);
+        } else {
+            self.graph.add_parameter(name, Variable::new(domain, value, fixed));
+        }
         Ok(())
     }
 
@@ -220,7 +232,7 @@ impl FusionProblem {
     fn check_expected_domain(&self, name: &str, got: Domain) -> Result<()> {
         for s in &self.graph.sensors {
             for p in s.sensor_type.parameters() {
-                if name == format!("{}_{}", s.name, p.suffix) && p.domain != got {
+                if name == p.name_for(&s.name) && p.domain != got {
                     return Err(Error::ParameterDomain { parameter: name.into(), expected: p.domain, got });
                 }
             }
@@ -284,16 +296,17 @@ impl FusionProblem {
         if t < t0 {
             return Err(Error::TimeBeforeStart { sensor: sensor.into(), t, t0 });
         }
-        let expected = sensor_type.measurement_dim();
-        if z.len() != expected {
+        let allowed = sensor_type.measurement_dims();
+        if !allowed.contains(&z.len()) {
             return Err(Error::WrongMeasurementSize {
                 sensor: sensor.into(),
                 sensor_type: sensor_type.name(),
                 t,
-                expected,
+                expected: allowed,
                 got: z.len(),
             });
         }
+        let expected = z.len();
         if let Some((index, &value)) = z.iter().enumerate().find(|(_, v)| !v.is_finite()) {
             return Err(Error::NonFiniteMeasurement { sensor: sensor.into(), t, index, value });
         }
@@ -302,7 +315,7 @@ impl FusionProblem {
             return Err(Error::MissingParameter { sensor: sensor.into(), parameter });
         }
         let error_cov = self.graph.error_covariance(id, cov);
-        let whitener = Whitener::from_covariance(&error_cov, sensor_type.error_dim())
+        let whitener = Whitener::from_covariance(&error_cov, sensor_type.error_dim_for(z.len()))
             .map_err(|source| Error::Covariance { sensor: sensor.into(), t, source })?;
         Ok(self.graph.add_reading(Reading { sensor: id, t, z: z.to_vec(), whitener }))
     }

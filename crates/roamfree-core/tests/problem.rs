@@ -282,10 +282,10 @@ fn bad_calls() -> Vec<(&'static str, Call, ExpectedError)> {
     let z3 = vec![1.0, 2.0, 0.4];
     vec![
         ("z too short", measurement("gps", 0.3, vec![1.0, 2.0], cov(3, 1e-2)), |e| {
-            matches!(e, Error::WrongMeasurementSize { expected: 3, got: 2, .. })
+            matches!(e, Error::WrongMeasurementSize { ref expected, got: 2, .. } if expected == &vec![3])
         }),
         ("z too long for the master", measurement("odo", 1.0, vec![1.0, 2.0, 3.0], cov(2, 1e-2)), |e| {
-            matches!(e, Error::WrongMeasurementSize { expected: 2, got: 3, .. })
+            matches!(e, Error::WrongMeasurementSize { ref expected, got: 3, .. } if expected == &vec![2])
         }),
         ("NaN in z", measurement("gps", 0.3, vec![1.0, f64::NAN, 0.4], cov(3, 1e-2)), |e| {
             matches!(e, Error::NonFiniteMeasurement { index: 1, .. })

@@ -19,7 +19,7 @@
 
 pub mod time;
 
-use std::collections::{BTreeMap, HashMap};
+use std::collections::{BTreeMap, BTreeSet, HashMap};
 use std::ops::Bound::{Excluded, Unbounded};
 
 use nalgebra::DMatrix;
@@ -111,6 +111,8 @@ pub struct PoseGraph {
     counts: Vec<SensorCounts>,
     /// Which sensor each factor came from.
     factor_sensor: HashMap<FactorId, usize>,
+    /// Parameters standing at their sensor's nominal value, not added by the user.
+    placeholders: BTreeSet<String>,
 }
 
 impl PoseGraph {
@@ -129,6 +131,7 @@ impl PoseGraph {
             pending: Vec::new(),
             counts: Vec::new(),
             factor_sensor: HashMap::new(),
+            placeholders: BTreeSet::new(),
         }
     }
 
@@ -140,8 +143,17 @@ impl PoseGraph {
         self.sensors.iter().position(|s| s.master)
     }
 
-    /// Register a sensor with fixed zero displacement and identity misalignment.
+    /// Register a sensor with fixed zero displacement and identity misalignment, and its
+    /// parameters that have a nominal value as fixed placeholders at that value (the user
+    /// enables one by adding it: [`Self::is_placeholder`]).
     pub fn add_sensor(&mut self, name: &str, sensor_type: SensorType, master: bool) -> usize {
+        for spec in sensor_type.parameters() {
+            let full = spec.name_for(name);
+            if let (Some(nominal), false) = (spec.nominal, self.parameters.contains_key(&full)) {
+                self.add_parameter(&full, Variable::new(spec.domain, nominal.to_vec(), true));
+                self.placeholders.insert(full);
+            }
+        }
         let displacement = self.add_parameter(
             &format!("{name}_displacement"),
             Variable::new(DISPLACEMENT_DOMAIN, DISPLACEMENT_DOMAIN.identity(), true),
@@ -170,6 +182,21 @@ impl PoseGraph {
         id
     }
 
+    /// Whether `name` still stands at the nominal value its sensor gave it (not yet added by
+    /// the user).
+    pub fn is_placeholder(&self, name: &str) -> bool {
+        self.placeholders.contains(name)
+    }
+
+    /// The user adds a parameter that was a nominal placeholder: it takes the given value and
+    /// fixed flag, and keeps its variable (edges already attached keep reading it).
+    pub fn enable_placeholder(&mut self, name: &str, value: Vec<f64>, fixed: bool) {
+        self.placeholders.remove(name);
+        let var = self.factors.variable_mut(self.parameters[name]);
+        var.value = value;
+        var.fixed = fixed;
+    }
+
     /// Let parameter name `alias` denote the variable `target` (sharing).
     pub fn alias_parameter(&mut self, alias: &str, target: VarId) {
         self.parameters.insert(alias.to_string(), target);
@@ -181,7 +208,7 @@ impl PoseGraph {
         s.sensor_type
             .parameters()
             .iter()
-            .map(|p| format!("{}_{}", s.name, p.suffix))
+            .map(|p| p.name_for(&s.name))
             .filter(|name| !self.parameters.contains_key(name))
             .collect()
     }
@@ -275,7 +302,7 @@ impl PoseGraph {
         s.sensor_type
             .parameters()
             .iter()
-            .map(|p| self.parameters[&format!("{}_{}", s.name, p.suffix)])
+            .map(|p| self.parameters[&p.name_for(&s.name)])
             .collect()
     }
 

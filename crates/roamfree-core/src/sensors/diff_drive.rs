@@ -22,17 +22,24 @@
 
 use nalgebra::{DMatrix, DVector, Vector3};
 
-use super::{ParameterSpec, SensorState};
+use super::{ParameterScope, ParameterSpec, SensorState};
 use crate::manifold::{Domain, Scalar};
 
 pub const ERROR_DIM: usize = 6;
 
 pub const PARAMETERS: &[ParameterSpec] = &[
-    ParameterSpec { suffix: "r", domain: Domain::Euclidean(1), nominal: None, doc: "wheel radius (m)" },
+    ParameterSpec {
+        suffix: "r",
+        domain: Domain::Euclidean(1),
+        nominal: None,
+        scope: ParameterScope::Sensor,
+        doc: "wheel radius (m)",
+    },
     ParameterSpec {
         suffix: "L",
         domain: Domain::Euclidean(1),
         nominal: None,
+        scope: ParameterScope::Sensor,
         doc: "baseline: distance between the wheels (m)",
     },
 ];

@@ -10,13 +10,14 @@
 
 use nalgebra::{DVector, Vector3};
 
-use super::{ParameterSpec, SensorState};
+use super::{ParameterScope, ParameterSpec, SensorState};
 use crate::manifold::{so3, Domain, Scalar};
 
 pub const PARAMETERS: &[ParameterSpec] = &[ParameterSpec {
     suffix: "Fposition",
     domain: Domain::Euclidean(3),
     nominal: None,
+        scope: ParameterScope::Sensor,
     doc: "position of the feature in the world frame (m)",
 }];
 

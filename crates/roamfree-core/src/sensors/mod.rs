@@ -25,14 +25,34 @@ use crate::solve::Residual;
 
 pub use frame::{predict_sensor_state, SensorState};
 
-/// A calibration parameter a logical sensor reads, named `<sensor>_<suffix>`.
+/// Whose parameter it is: the sensor's own (`<sensor>_<suffix>`) or the world's (`<suffix>`,
+/// shared by every sensor that reads it, e.g. gravity).
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum ParameterScope {
+    Sensor,
+    World,
+}
+
+/// A calibration parameter a logical sensor reads.
 #[derive(Clone, Copy, Debug)]
 pub struct ParameterSpec {
     pub suffix: &'static str,
     pub domain: Domain,
-    /// The value it takes when the user does not add it; `None`: the user must add it.
+    /// The value it takes when the user does not add it (held fixed there); `None`: the user
+    /// must add it before the sensor's readings.
     pub nominal: Option<&'static [f64]>,
+    pub scope: ParameterScope,
     pub doc: &'static str,
+}
+
+impl ParameterSpec {
+    /// The parameter's name for the sensor `sensor`.
+    pub fn name_for(&self, sensor: &str) -> String {
+        match self.scope {
+            ParameterScope::Sensor => format!("{sensor}_{}", self.suffix),
+            ParameterScope::World => self.suffix.to_string(),
+        }
+    }
 }
 
 /// The kinds of logical sensor.
@@ -66,7 +86,20 @@ impl SensorType {
         Self::ALL.into_iter().find(|t| t.name().eq_ignore_ascii_case(name))
     }
 
-    /// Length of a reading `z`.
+    /// The lengths a reading `z` may have (e.g. range-bearing with or without elevation).
+    pub fn measurement_dims(&self) -> Vec<usize> {
+        vec![self.measurement_dim()]
+    }
+
+    /// Length of the error vector for a reading of length `z_len`.
+    pub fn error_dim_for(&self, z_len: usize) -> usize {
+        match self {
+            SensorType::DiffDriveKinematic => diff_drive::ERROR_DIM,
+            _ => z_len,
+        }
+    }
+
+    /// Length of a reading `z` (the first of [`Self::measurement_dims`]).
     pub fn measurement_dim(&self) -> usize {
         match self {
             SensorType::AbsolutePosition => 3,
@@ -76,12 +109,9 @@ impl SensorType {
         }
     }
 
-    /// Length of the error vector.
+    /// Length of the error vector for a reading of length [`Self::measurement_dim`].
     pub fn error_dim(&self) -> usize {
-        match self {
-            SensorType::DiffDriveKinematic => diff_drive::ERROR_DIM,
-            other => other.measurement_dim(),
-        }
+        self.error_dim_for(self.measurement_dim())
     }
 
     /// 0: constrains a pose; 1: velocities (two poses); 2: accelerations (three poses).
@@ -160,7 +190,7 @@ pub struct SensorEdge {
 
 impl Residual for SensorEdge {
     fn dim(&self) -> usize {
-        self.sensor_type.error_dim()
+        self.sensor_type.error_dim_for(self.z.len())
     }
 
     fn evaluate<T: Scalar>(&self, x: &[Vec<T>]) -> DVector<T> {
