@@ -15,3 +15,4 @@ pub mod testing;
 
 pub use problem::{Error, FusionProblem, ProblemConfig};
 pub use nalgebra;
+pub mod params;

@@ -13,6 +13,7 @@ use thiserror::Error;
 
 use crate::graph::{Outcome, PoseGraph, Reading, SensorCounts};
 use crate::manifold::{Domain, DomainError};
+use crate::params::{ProcessModel, TimeDependency, TimeVaryingParameter};
 use crate::sensors::SensorType;
 use crate::solve::optimizer::Solver;
 use crate::solve::{CovarianceError, SolveError, SolveStats, SolverMethod, SolverOptions, Variable, Whitener};
@@ -53,6 +54,14 @@ pub enum Error {
     Unsupported(String),
     #[error("sensor '{sensor}' already has readings: share geometric parameters before adding its readings")]
     ShareAfterReadings { sensor: String },
+    #[error("parameter '{parameter}' is already read by edges: share it before adding those readings")]
+    ShareInUse { parameter: String },
+    #[error("parameter '{parameter}' varies with time: give the time t")]
+    NeedsTime { parameter: String },
+    #[error("parameter '{parameter}': {what}")]
+    InvalidTimeDependency { parameter: String, what: String },
+    #[error("prior on {what}: {source}")]
+    PriorCovariance { what: String, source: CovarianceError },
 }
 
 pub type Result<T> = std::result::Result<T, Error>;
@@ -152,7 +161,7 @@ impl FusionProblem {
         }
         for suffix in ["displacement", "misalignment"] {
             let p = format!("{name}_{suffix}");
-            if self.graph.parameters.contains_key(&p) {
+            if self.graph.has_parameter(&p) {
                 return Err(Error::DuplicateParameter(p));
             }
         }
@@ -166,14 +175,14 @@ impl FusionProblem {
 
     /// Set the sensor's displacement `S` (its origin in the robot frame, m).
     pub fn set_sensor_displacement(&mut self, sensor: &str, value: &[f64], fixed: bool) -> Result<()> {
-        let id = self.graph.sensors[self.sensor(sensor)?].displacement;
-        self.set_variable(&format!("{sensor}_displacement"), id, value, Some(fixed))
+        let name = self.graph.sensors[self.sensor(sensor)?].displacement.clone();
+        self.set_parameter_value(&name, value, Some(fixed))
     }
 
     /// Set the sensor's misalignment `q_OS` (unit quaternion w x y z).
     pub fn set_sensor_misalignment(&mut self, sensor: &str, q: &[f64], fixed: bool) -> Result<()> {
-        let id = self.graph.sensors[self.sensor(sensor)?].misalignment;
-        self.set_variable(&format!("{sensor}_misalignment"), id, q, Some(fixed))
+        let name = self.graph.sensors[self.sensor(sensor)?].misalignment.clone();
+        self.set_parameter_value(&name, q, Some(fixed))
     }
 
     /// Make `sensor` use the displacement and misalignment of `from` (one physical sensor seen
@@ -186,11 +195,24 @@ impl FusionProblem {
         if c.attached + c.waiting > 0 {
             return Err(Error::ShareAfterReadings { sensor: sensor.into() });
         }
-        let (d, m) = (self.graph.sensors[src].displacement, self.graph.sensors[src].misalignment);
+        let (d, m) = (self.graph.sensors[src].displacement.clone(), self.graph.sensors[src].misalignment.clone());
+        self.graph.alias_parameter(&format!("{sensor}_displacement"), &d);
+        self.graph.alias_parameter(&format!("{sensor}_misalignment"), &m);
         self.graph.sensors[to].displacement = d;
         self.graph.sensors[to].misalignment = m;
-        self.graph.alias_parameter(&format!("{sensor}_displacement"), d);
-        self.graph.alias_parameter(&format!("{sensor}_misalignment"), m);
+        Ok(())
+    }
+
+    /// Make parameter name `to` denote the parameter `from` (e.g. two gyroscopes of one IMU
+    /// with one bias). `to` must not be read by any edge yet; if some sensor reads `to`, the
+    /// domains must agree.
+    pub fn share_parameter(&mut self, from: &str, to: &str) -> Result<()> {
+        let domain = self.parameter_domain(from)?;
+        if self.graph.has_parameter(to) && self.graph.parameter_in_use(to) {
+            return Err(Error::ShareInUse { parameter: to.into() });
+        }
+        self.check_expected_domain(to, domain)?;
+        self.graph.alias_parameter(to, from);
         Ok(())
     }
 
@@ -211,11 +233,11 @@ impl FusionProblem {
 
     // --- parameters -----------------------------------------------------------------------
 
-    /// Add a parameter, or enable one that stands at its sensor's nominal value (a gain, a
-    /// bias, gravity): it then takes `value` and `fixed` like any other.
+    /// Add a constant parameter, or enable one that stands at its sensor's nominal value (a
+    /// gain, a bias, gravity): it then takes `value` and `fixed` like any other.
     pub fn add_parameter(&mut self, name: &str, domain: Domain, value: &[f64], fixed: bool) -> Result<()> {
         let placeholder = self.graph.is_placeholder(name);
-        if self.graph.parameters.contains_key(name) && !placeholder {
+        if self.graph.has_parameter(name) && !placeholder {
             return Err(Error::DuplicateParameter(name.into()));
         }
         let value = domain.validate(value).map_err(|source| Error::InvalidValue { what: name.into(), source })?;
@@ -226,6 +248,73 @@ impl FusionProblem {
             self.graph.add_parameter(name, Variable::new(domain, value, fixed));
         }
         Ok(())
+    }
+
+    /// Add a time-varying parameter (limited bandwidth or linearly interpolated samples,
+    /// optionally tied by a process model; see [`crate::params`]). It may replace a sensor's
+    /// default placement or a nominal placeholder that no edge reads yet.
+    pub fn add_time_varying_parameter(
+        &mut self,
+        name: &str,
+        domain: Domain,
+        value: &[f64],
+        fixed: bool,
+        time: TimeDependency,
+        process: ProcessModel,
+    ) -> Result<()> {
+        let replaceable = self.graph.is_placeholder(name) || self.is_default_placement(name);
+        if self.graph.has_parameter(name) && !(replaceable && !self.graph.parameter_in_use(name)) {
+            return Err(Error::DuplicateParameter(name.into()));
+        }
+        let value = domain.validate(value).map_err(|source| Error::InvalidValue { what: name.into(), source })?;
+        self.check_expected_domain(name, domain)?;
+        let bad = |what: &str| Error::InvalidTimeDependency { parameter: name.into(), what: what.into() };
+        match time {
+            TimeDependency::Constant => return self.add_parameter(name, domain, &value, fixed),
+            TimeDependency::LimitedBandwidth { bandwidth, a } => {
+                if !(bandwidth.is_finite() && bandwidth > 0.0) {
+                    return Err(bad("bandwidth must be a positive number of Hz"));
+                }
+                if a < 1 {
+                    return Err(bad("the Lanczos kernel size a must be at least 1"));
+                }
+            }
+            TimeDependency::LinearInterpolation { spacing } => {
+                if !(spacing.is_finite() && spacing > 0.0) {
+                    return Err(bad("spacing must be a positive number of seconds"));
+                }
+            }
+        }
+        let n = domain.tangent_dim();
+        let check_cov = |cov: &DMatrix<f64>, what: &str| {
+            Whitener::from_covariance(cov, n)
+                .map(|_| ())
+                .map_err(|e| Error::InvalidTimeDependency { parameter: name.into(), what: format!("{what}: {e}") })
+        };
+        match &process {
+            ProcessModel::None => {}
+            ProcessModel::RandomWalk { q } => check_cov(q, "random-walk covariance")?,
+            ProcessModel::GaussMarkov { tau, sigma } => {
+                if !(tau.is_finite() && *tau > 0.0) {
+                    return Err(bad("the Gauss-Markov time constant must be positive"));
+                }
+                check_cov(sigma, "Gauss-Markov covariance")?
+            }
+        }
+        let t_ref = self.graph.first_time();
+        self.graph.add_time_varying(name, TimeVaryingParameter::new(domain, value, fixed, time, process, t_ref));
+        Ok(())
+    }
+
+    /// Whether `name` is a sensor's own displacement or misalignment at its default.
+    fn is_default_placement(&self, name: &str) -> bool {
+        self.graph.sensors.iter().any(|s| {
+            (name == format!("{}_displacement", s.name) || name == format!("{}_misalignment", s.name))
+                && self.graph.parameters.get(name).is_some_and(|&id| {
+                    let v = self.graph.factors.variable(id);
+                    v.fixed && v.value == v.domain.identity()
+                })
+        })
     }
 
     /// If `name` is a parameter some sensor reads, its domain must be the one it reads.
@@ -240,46 +329,138 @@ impl FusionProblem {
         Ok(())
     }
 
-    fn parameter_id(&self, name: &str) -> Result<usize> {
-        self.graph.parameters.get(name).copied().ok_or_else(|| Error::UnknownParameter(name.into()))
+    fn require_parameter(&self, name: &str) -> Result<()> {
+        if self.graph.has_parameter(name) {
+            Ok(())
+        } else {
+            Err(Error::UnknownParameter(name.into()))
+        }
     }
 
+    /// Value of a constant parameter; a time-varying one needs a time ([`Self::get_parameter_at`]).
     pub fn get_parameter(&self, name: &str) -> Result<Vec<f64>> {
-        Ok(self.graph.factors.variable(self.parameter_id(name)?).value.clone())
+        self.require_parameter(name)?;
+        if self.graph.time_varying(name).is_some() {
+            return Err(Error::NeedsTime { parameter: name.into() });
+        }
+        Ok(self.graph.value_at(name, 0.0))
+    }
+
+    /// Value of a parameter at time `t` (any time for a constant one).
+    pub fn get_parameter_at(&self, name: &str, t: f64) -> Result<Vec<f64>> {
+        self.require_parameter(name)?;
+        if !t.is_finite() {
+            return Err(Error::NonFiniteTime { sensor: name.into(), t });
+        }
+        Ok(self.graph.value_at(name, t))
+    }
+
+    /// The samples of a time-varying parameter: (times, values); one sample at t0 for a constant.
+    pub fn parameter_samples(&self, name: &str) -> Result<(Vec<f64>, Vec<Vec<f64>>)> {
+        self.require_parameter(name)?;
+        Ok(match self.graph.time_varying(name) {
+            Some(p) => p
+                .samples
+                .iter()
+                .map(|(&k, &id)| (p.sample_time(k), self.graph.factors.variable(id).value.clone()))
+                .unzip(),
+            None => (vec![self.graph.first_time()], vec![self.graph.value_at(name, 0.0)]),
+        })
     }
 
     pub fn parameter_domain(&self, name: &str) -> Result<Domain> {
-        Ok(self.graph.factors.variable(self.parameter_id(name)?).domain)
+        self.require_parameter(name)?;
+        Ok(match self.graph.time_varying(name) {
+            Some(p) => p.domain,
+            None => self.graph.factors.variable(self.graph.parameters[name]).domain,
+        })
+    }
+
+    pub fn is_time_varying(&self, name: &str) -> Result<bool> {
+        self.require_parameter(name)?;
+        Ok(self.graph.time_varying(name).is_some())
     }
 
     pub fn parameter_names(&self) -> Vec<String> {
-        self.graph.parameters.keys().cloned().collect()
+        self.graph.parameter_names()
     }
 
     pub fn set_parameter(&mut self, name: &str, value: &[f64]) -> Result<()> {
-        let id = self.parameter_id(name)?;
-        self.set_variable(name, id, value, None)
+        self.set_parameter_value(name, value, None)
     }
 
     pub fn set_parameter_fixed(&mut self, name: &str, fixed: bool) -> Result<()> {
-        let id = self.parameter_id(name)?;
-        self.graph.factors.variable_mut(id).fixed = fixed;
+        self.require_parameter(name)?;
+        self.for_each_variable_of(name, |v| v.fixed = fixed);
+        if let Some(p) = self.graph.time_varying_mut(name) {
+            p.fixed = fixed;
+        }
         Ok(())
     }
 
     pub fn is_parameter_fixed(&self, name: &str) -> Result<bool> {
-        Ok(self.graph.factors.variable(self.parameter_id(name)?).fixed)
+        self.require_parameter(name)?;
+        Ok(match self.graph.time_varying(name) {
+            Some(p) => p.fixed,
+            None => self.graph.factors.variable(self.graph.parameters[name]).fixed,
+        })
     }
 
-    fn set_variable(&mut self, what: &str, id: usize, value: &[f64], fixed: Option<bool>) -> Result<()> {
-        let var = self.graph.factors.variable(id);
-        let value = var.domain.validate(value).map_err(|source| Error::InvalidValue { what: what.into(), source })?;
-        let var = self.graph.factors.variable_mut(id);
-        var.value = value;
-        if let Some(f) = fixed {
-            var.fixed = f;
+    /// Set a parameter's value (every sample, and the initial value, if time-varying).
+    fn set_parameter_value(&mut self, name: &str, value: &[f64], fixed: Option<bool>) -> Result<()> {
+        let domain = self.parameter_domain(name)?;
+        let value = domain.validate(value).map_err(|source| Error::InvalidValue { what: name.into(), source })?;
+        self.for_each_variable_of(name, |v| {
+            v.value = value.clone();
+            if let Some(f) = fixed {
+                v.fixed = f;
+            }
+        });
+        if let Some(p) = self.graph.time_varying_mut(name) {
+            p.initial = value;
+            if let Some(f) = fixed {
+                p.fixed = f;
+            }
         }
         Ok(())
+    }
+
+    fn for_each_variable_of(&mut self, name: &str, mut f: impl FnMut(&mut Variable)) {
+        let ids: Vec<usize> = match self.graph.time_varying(name) {
+            Some(p) => p.samples.values().copied().collect(),
+            None => vec![self.graph.parameters[name]],
+        };
+        for id in ids {
+            f(self.graph.factors.variable_mut(id));
+        }
+    }
+
+    /// A prior on parameter `name`: `value` with covariance `cov` (tangent space), at time
+    /// `t` for a time-varying parameter.
+    pub fn add_parameter_prior(&mut self, name: &str, value: &[f64], cov: &DMatrix<f64>, t: Option<f64>) -> Result<()> {
+        let domain = self.parameter_domain(name)?;
+        let value = domain.validate(value).map_err(|source| Error::InvalidValue { what: name.into(), source })?;
+        let whitener = Whitener::from_covariance(cov, domain.tangent_dim())
+            .map_err(|source| Error::PriorCovariance { what: name.into(), source })?;
+        let t = match (self.graph.time_varying(name).is_some(), t) {
+            (true, None) => return Err(Error::NeedsTime { parameter: name.into() }),
+            (_, Some(t)) if !t.is_finite() => return Err(Error::NonFiniteTime { sensor: name.into(), t }),
+            (_, t) => t.unwrap_or(0.0),
+        };
+        self.graph.add_parameter_prior(name, t, value, whitener);
+        Ok(())
+    }
+
+    /// A prior on the pose node nearest to `t` (covariance in the tangent [δp (world), δθ
+    /// (body)]); returns that node's time.
+    pub fn add_pose_prior(&mut self, t: f64, pose: &[f64], cov: &DMatrix<f64>) -> Result<f64> {
+        if !t.is_finite() {
+            return Err(Error::NonFiniteTime { sensor: "pose prior".into(), t });
+        }
+        let pose = Domain::SE3.validate(pose).map_err(|source| Error::InvalidValue { what: "pose prior".into(), source })?;
+        let whitener = Whitener::from_covariance(cov, 6)
+            .map_err(|source| Error::PriorCovariance { what: "pose prior".into(), source })?;
+        Ok(self.graph.add_pose_prior(t, pose, whitener))
     }
 
     // --- readings -------------------------------------------------------------------------

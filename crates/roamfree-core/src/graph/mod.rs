@@ -25,6 +25,7 @@ use std::ops::Bound::{Excluded, Unbounded};
 use nalgebra::DMatrix;
 
 use crate::manifold::{se3, Domain};
+use crate::params::{self, Interpolated, PriorResidual, ProcessModel, ProcessResidual, TimeVaryingParameter};
 use crate::sensors::{frame, SensorEdge, SensorType, DISPLACEMENT_DOMAIN, MISALIGNMENT_DOMAIN};
 use crate::solve::{AutoDiffFactor, Factor, FactorGraph, FactorId, VarId, Variable, Whitener};
 
@@ -36,8 +37,9 @@ pub struct Sensor {
     pub name: String,
     pub sensor_type: SensorType,
     pub master: bool,
-    pub displacement: VarId,
-    pub misalignment: VarId,
+    /// Names of the parameters that place it (its own, or another sensor's when shared).
+    pub displacement: String,
+    pub misalignment: String,
     /// Standard deviations of the kinematic constraints the error adds (see the sensor's docs).
     pub constraint_std: Vec<f64>,
 }
@@ -111,6 +113,9 @@ pub struct PoseGraph {
     counts: Vec<SensorCounts>,
     /// Which sensor each factor came from.
     factor_sensor: HashMap<FactorId, usize>,
+    /// Time-varying parameters, and their names (several names when shared).
+    time_varying: Vec<TimeVaryingParameter>,
+    varying_names: BTreeMap<String, usize>,
     /// Parameters standing at their sensor's nominal value, not added by the user.
     placeholders: BTreeSet<String>,
 }
@@ -132,6 +137,8 @@ impl PoseGraph {
             counts: Vec::new(),
             factor_sensor: HashMap::new(),
             placeholders: BTreeSet::new(),
+            time_varying: Vec::new(),
+            varying_names: BTreeMap::new(),
         }
     }
 
@@ -154,14 +161,9 @@ impl PoseGraph {
                 self.placeholders.insert(full);
             }
         }
-        let displacement = self.add_parameter(
-            &format!("{name}_displacement"),
-            Variable::new(DISPLACEMENT_DOMAIN, DISPLACEMENT_DOMAIN.identity(), true),
-        );
-        let misalignment = self.add_parameter(
-            &format!("{name}_misalignment"),
-            Variable::new(MISALIGNMENT_DOMAIN, MISALIGNMENT_DOMAIN.identity(), true),
-        );
+        let (displacement, misalignment) = (format!("{name}_displacement"), format!("{name}_misalignment"));
+        self.add_parameter(&displacement, Variable::new(DISPLACEMENT_DOMAIN, DISPLACEMENT_DOMAIN.identity(), true));
+        self.add_parameter(&misalignment, Variable::new(MISALIGNMENT_DOMAIN, MISALIGNMENT_DOMAIN.identity(), true));
         self.sensors.push(Sensor {
             name: name.to_string(),
             sensor_type,
@@ -197,9 +199,148 @@ impl PoseGraph {
         var.fixed = fixed;
     }
 
-    /// Let parameter name `alias` denote the variable `target` (sharing).
-    pub fn alias_parameter(&mut self, alias: &str, target: VarId) {
-        self.parameters.insert(alias.to_string(), target);
+    /// Let parameter name `alias` denote what `target` denotes (sharing), constant or not.
+    pub fn alias_parameter(&mut self, alias: &str, target: &str) {
+        if let Some(&id) = self.parameters.get(target) {
+            self.varying_names.remove(alias);
+            self.parameters.insert(alias.to_string(), id);
+        } else if let Some(&k) = self.varying_names.get(target) {
+            self.parameters.remove(alias);
+            self.varying_names.insert(alias.to_string(), k);
+        }
+        self.placeholders.remove(alias);
+    }
+
+    /// Make `name` a time-varying parameter (replacing a constant of that name, which must
+    /// not be in use).
+    pub fn add_time_varying(&mut self, name: &str, parameter: TimeVaryingParameter) {
+        self.parameters.remove(name);
+        self.placeholders.remove(name);
+        self.time_varying.push(parameter);
+        self.varying_names.insert(name.to_string(), self.time_varying.len() - 1);
+    }
+
+    pub fn time_varying(&self, name: &str) -> Option<&TimeVaryingParameter> {
+        self.varying_names.get(name).map(|&k| &self.time_varying[k])
+    }
+
+    pub fn time_varying_mut(&mut self, name: &str) -> Option<&mut TimeVaryingParameter> {
+        self.varying_names.get(name).map(|&k| &mut self.time_varying[k])
+    }
+
+    /// Whether a parameter of this name exists (constant or time-varying).
+    pub fn has_parameter(&self, name: &str) -> bool {
+        self.parameters.contains_key(name) || self.varying_names.contains_key(name)
+    }
+
+    /// All parameter names.
+    pub fn parameter_names(&self) -> Vec<String> {
+        let mut names: Vec<String> = self.parameters.keys().chain(self.varying_names.keys()).cloned().collect();
+        names.sort();
+        names
+    }
+
+    /// Whether any factor reads the parameter `name` (one of its samples, if time-varying).
+    pub fn parameter_in_use(&self, name: &str) -> bool {
+        let ids: BTreeSet<VarId> = match (self.parameters.get(name), self.time_varying(name)) {
+            (Some(&id), _) => [id].into(),
+            (None, Some(p)) => p.samples.values().copied().collect(),
+            (None, None) => return false,
+        };
+        self.factors.factors.values().any(|e| e.factor.variables().iter().any(|v| ids.contains(v)))
+    }
+
+    /// Value of parameter `name` at time `t`, from the samples that exist (a time-varying
+    /// parameter with no sample near t gives its initial value there).
+    pub fn value_at(&self, name: &str, t: f64) -> Vec<f64> {
+        if let Some(&id) = self.parameters.get(name) {
+            return self.factors.variable(id).value.clone();
+        }
+        let p = self.time_varying(name).expect("parameter names are checked before use");
+        let present: Vec<(i64, f64)> = p.weights(t).into_iter().filter(|(k, _)| p.samples.contains_key(k)).collect();
+        if present.is_empty() {
+            return p.initial.clone();
+        }
+        let total: f64 = present.iter().map(|(_, w)| w).sum();
+        let values: Vec<&[f64]> = present.iter().map(|(k, _)| self.factors.variable(p.samples[k]).value.as_slice()).collect();
+        let weights: Vec<f64> = present.iter().map(|(_, w)| w / total).collect();
+        params::combine(p.domain, &values, &weights)
+    }
+
+    /// The variables and weights that make up parameter `name` at time `t`, creating the
+    /// samples it lacks (each starting from its nearest existing sample) and their process
+    /// factors.
+    fn slot(&mut self, name: &str, t: f64) -> (Domain, Vec<VarId>, Vec<f64>) {
+        if let Some(&id) = self.parameters.get(name) {
+            return (self.factors.variable(id).domain, vec![id], vec![1.0]);
+        }
+        let k_param = self.varying_names[name];
+        let weights = self.time_varying[k_param].weights(t);
+        let mut ids = Vec::with_capacity(weights.len());
+        for &(k, _) in &weights {
+            ids.push(self.sample(k_param, k));
+        }
+        (self.time_varying[k_param].domain, ids, weights.iter().map(|w| w.1).collect())
+    }
+
+    /// Sample `k` of time-varying parameter `k_param`, created if missing.
+    fn sample(&mut self, k_param: usize, k: i64) -> VarId {
+        if let Some(&id) = self.time_varying[k_param].samples.get(&k) {
+            return id;
+        }
+        let p = &self.time_varying[k_param];
+        let before = p.samples.range(..k).next_back();
+        let after = p.samples.range(k..).next();
+        let nearest = match (before, after) {
+            (Some(b), Some(a)) => Some(if k - b.0 <= a.0 - k { *b.1 } else { *a.1 }),
+            (Some(b), None) => Some(*b.1),
+            (None, Some(a)) => Some(*a.1),
+            (None, None) => None,
+        };
+        let value = nearest.map_or_else(|| p.initial.clone(), |id| self.factors.variable(id).value.clone());
+        let id = self.factors.add_variable(Variable::new(p.domain, value, p.fixed));
+        self.time_varying[k_param].samples.insert(k, id);
+        for pair in [k - 1, k] {
+            self.link_samples(k_param, pair);
+        }
+        id
+    }
+
+    /// The process factor between samples `k` and `k + 1`, once both exist.
+    fn link_samples(&mut self, k_param: usize, k: i64) {
+        let p = &self.time_varying[k_param];
+        let (Some(&a), Some(&b)) = (p.samples.get(&k), p.samples.get(&(k + 1))) else { return };
+        if p.linked.contains(&k) {
+            return;
+        }
+        let dt = p.spacing();
+        let (gauss_markov, cov) = match &p.process {
+            ProcessModel::None => return,
+            ProcessModel::RandomWalk { q } => (None, q * dt),
+            ProcessModel::GaussMarkov { tau, sigma } => {
+                let phi = (-dt / tau).exp();
+                (Some((p.initial.clone(), phi)), sigma * (1.0 - phi * phi))
+            }
+        };
+        let residual = ProcessResidual { domain: p.domain, gauss_markov };
+        let whitener = Whitener::from_covariance(&cov, p.domain.tangent_dim()).expect("process covariance checked on creation");
+        self.factors.add_factor(Box::new(AutoDiffFactor::new(residual, vec![a, b], whitener)));
+        self.time_varying[k_param].linked.insert(k);
+    }
+
+    /// Add a prior `e = b(t) ⊟ value` on parameter `name` (at `t`, if time-varying).
+    pub fn add_parameter_prior(&mut self, name: &str, t: f64, value: Vec<f64>, whitener: Whitener) -> FactorId {
+        let (domain, ids, weights) = self.slot(name, t);
+        let residual = PriorResidual { domain, prior: value, weights };
+        self.factors.add_factor(Box::new(AutoDiffFactor::new(residual, ids, whitener)))
+    }
+
+    /// Add a prior on the pose node nearest to `t`; returns that node's time.
+    pub fn add_pose_prior(&mut self, t: f64, value: Vec<f64>, whitener: Whitener) -> f64 {
+        let (tp, id) = self.poses_for(0, t.min(self.newest().0)).expect("a pose always exists")[0];
+        let residual = PriorResidual { domain: Domain::SE3, prior: value, weights: vec![1.0] };
+        self.factors.add_factor(Box::new(AutoDiffFactor::new(residual, vec![id], whitener)));
+        tp
     }
 
     /// Names of the parameters a reading of `sensor` needs that do not exist yet.
@@ -209,7 +350,7 @@ impl PoseGraph {
             .parameters()
             .iter()
             .map(|p| p.name_for(&s.name))
-            .filter(|name| !self.parameters.contains_key(name))
+            .filter(|name| !self.has_parameter(name))
             .collect()
     }
 
@@ -281,29 +422,23 @@ impl PoseGraph {
     /// Initial guess of the pose `dt` after `from`: integrate the reading's twist.
     fn predict_pose(&self, reading: &Reading, from: VarId, dt: f64) -> Vec<f64> {
         let s = &self.sensors[reading.sensor];
-        let params = self.parameter_values(reading.sensor);
+        let params: Vec<Vec<f64>> =
+            self.parameter_names_of(reading.sensor).iter().map(|n| self.value_at(n, reading.t)).collect();
         let param_refs: Vec<&[f64]> = params.iter().map(|p| p.as_slice()).collect();
         let (v_s, w_s) = s.sensor_type.sensor_twist(&param_refs, &reading.z).expect("the master is kinematic");
         let (v_o, w_o) = frame::robot_twist_from_sensor(
             &v_s,
             &w_s,
-            &self.factors.variable(s.displacement).value,
-            &self.factors.variable(s.misalignment).value,
+            &self.value_at(&s.displacement, reading.t),
+            &self.value_at(&s.misalignment, reading.t),
         );
         frame::integrate_twist(&self.factors.variable(from).value, &v_o, &w_o, dt)
     }
 
-    fn parameter_values(&self, sensor: usize) -> Vec<Vec<f64>> {
-        self.parameter_ids(sensor).iter().map(|id| self.factors.variable(*id).value.clone()).collect()
-    }
-
-    fn parameter_ids(&self, sensor: usize) -> Vec<VarId> {
+    /// Names of the sensor's own parameters, in the order its error function takes them.
+    fn parameter_names_of(&self, sensor: usize) -> Vec<String> {
         let s = &self.sensors[sensor];
-        s.sensor_type
-            .parameters()
-            .iter()
-            .map(|p| self.parameters[&p.name_for(&s.name)])
-            .collect()
+        s.sensor_type.parameters().iter().map(|p| p.name_for(&s.name)).collect()
     }
 
     fn attach_or_wait(&mut self, reading: Reading) -> Outcome {
@@ -350,17 +485,29 @@ impl PoseGraph {
 
     fn attach(&mut self, reading: Reading, poses: Vec<(f64, VarId)>) -> Outcome {
         let s = &self.sensors[reading.sensor];
+        let sensor_type = s.sensor_type;
+        let mut names = vec![s.displacement.clone(), s.misalignment.clone()];
+        names.extend(self.parameter_names_of(reading.sensor));
         let mut variables: Vec<VarId> = poses.iter().map(|p| p.1).collect();
-        variables.push(s.displacement);
-        variables.push(s.misalignment);
-        variables.extend(self.parameter_ids(reading.sensor));
+        let mut slots = Vec::with_capacity(names.len());
+        for name in &names {
+            let (domain, ids, weights) = self.slot(name, reading.t);
+            variables.extend(ids);
+            slots.push((domain, weights));
+        }
         let pose_times: Vec<f64> = poses.iter().map(|p| p.0).collect();
-        let edge = SensorEdge { sensor_type: s.sensor_type, z: reading.z, pose_times: pose_times.clone() };
-        let factor = AutoDiffFactor::new(edge, variables, reading.whitener);
-        if !factor.residual(&self.factors.variables_of(&factor)).norm_squared().is_finite() {
+        let edge = SensorEdge { sensor_type, z: reading.z, pose_times: pose_times.clone() };
+        let factor: Box<dyn Factor> = if slots.iter().all(|(_, w)| w.len() == 1) {
+            Box::new(AutoDiffFactor::new(edge, variables, reading.whitener))
+        } else {
+            let direct = pose_times.len();
+            Box::new(AutoDiffFactor::new(Interpolated { inner: edge, direct, slots }, variables, reading.whitener))
+        };
+        if !factor.residual(&self.factors.variables_of(factor.as_ref())).norm_squared().is_finite() {
+            // samples the slot created for it stay: they are harmless unconstrained variables
             return Outcome::Rejected(RejectReason::NonFiniteResidual);
         }
-        let factor = self.factors.add_factor(Box::new(factor));
+        let factor = self.factors.add_factor(factor);
         self.factor_sensor.insert(factor, reading.sensor);
         Outcome::Attached { factor, pose_times }
     }
