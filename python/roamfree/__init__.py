@@ -12,10 +12,12 @@ from .api import (
     MeasurementResult,
     MeasurementStatus,
     ParameterType,
+    ProcessModel,
     SensorType,
     SolverError,
     SolverMethod,
     SolveStats,
+    TimeDependency,
     rpy_degrees_to_quaternion,
 )
 
@@ -25,10 +27,12 @@ __all__ = [
     "MeasurementResult",
     "MeasurementStatus",
     "ParameterType",
+    "ProcessModel",
     "SensorType",
     "SolverError",
     "SolverMethod",
     "SolveStats",
+    "TimeDependency",
     "rpy_degrees_to_quaternion",
     "sim",
 ]

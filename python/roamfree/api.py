@@ -67,6 +67,27 @@ _DOMAINS = {
 }
 
 
+class TimeDependency(str, enum.Enum):
+    """How a parameter changes with time (the paper's section 4.2)."""
+
+    #: one value for the whole run
+    CONSTANT = "CONSTANT"
+    #: samples at 2*bandwidth Hz combined by the Lanczos kernel of size a
+    LIMITED_BANDWIDTH = "LIMITED_BANDWIDTH"
+    #: samples every `spacing` seconds, linearly interpolated
+    LINEAR_INTERPOLATION = "LINEAR_INTERPOLATION"
+
+
+class ProcessModel(str, enum.Enum):
+    """What ties consecutive samples of a time-varying parameter together."""
+
+    NONE = "NONE"
+    #: increment covariance process_cov * spacing (process_cov per second, full matrix)
+    RANDOM_WALK = "RANDOM_WALK"
+    #: first order, time constant tau (s), stationary covariance process_cov, around the initial value
+    GAUSS_MARKOV = "GAUSS_MARKOV"
+
+
 class SolverMethod(str, enum.Enum):
     #: fixed cost per iteration, for online tracking
     GAUSS_NEWTON = "GAUSS_NEWTON"
@@ -246,23 +267,92 @@ class FusionProblem:
 
     # --- parameters ------------------------------------------------------------------------
 
-    def add_parameter(self, ptype: ParameterType, name: str, value: Sequence[float], fixed: bool = False) -> None:
-        """Add a calibration parameter ``name`` (e.g. ``'Odo_r'``) with initial value ``value``."""
+    def add_parameter(
+        self,
+        ptype: ParameterType,
+        name: str,
+        value: Sequence[float],
+        fixed: bool = False,
+        time: TimeDependency = TimeDependency.CONSTANT,
+        bandwidth: Optional[float] = None,
+        a: int = 3,
+        spacing: Optional[float] = None,
+        process: ProcessModel = ProcessModel.NONE,
+        process_cov=None,
+        tau: Optional[float] = None,
+    ) -> None:
+        """Add a calibration parameter ``name`` (e.g. ``'Odo_r'``) with initial value ``value``.
+
+        Adding a parameter a sensor gives a nominal value (a gain, a bias, gravity) enables it
+        for estimation. ``time``: :class:`TimeDependency`; ``LIMITED_BANDWIDTH`` needs
+        ``bandwidth`` (Hz) and takes the Lanczos kernel size ``a``; ``LINEAR_INTERPOLATION``
+        needs ``spacing`` (s). ``process``: :class:`ProcessModel` between samples, with
+        ``process_cov`` (tangent-space covariance, matrix or variances; per second for a random
+        walk, stationary for Gauss-Markov) and ``tau`` (s) for Gauss-Markov.
+        """
         try:
             ptype = ParameterType(ptype)
         except ValueError:
             raise ValueError(f"parameter '{name}': unknown type {ptype!r}") from None
+        try:
+            time = TimeDependency(time)
+            process = ProcessModel(process)
+        except ValueError as e:
+            raise ValueError(f"parameter '{name}': {e}") from None
         v = _vector(value, f"parameter '{name}'")
         domain, dim = _DOMAINS[ptype]
         if domain == "EUCLIDEAN" and dim is None:
             dim = v.shape[0]
         if dim is not None and v.shape[0] != dim:
             raise ValueError(f"parameter '{name}': {ptype.value} needs {dim} values, got {v.shape[0]}")
-        self._core.add_parameter(str(name), domain, dim, v.tolist(), bool(fixed))
+        if time == TimeDependency.CONSTANT:
+            if process != ProcessModel.NONE:
+                raise ValueError(f"parameter '{name}': a process model needs a time-varying parameter")
+            self._core.add_parameter(str(name), domain, dim, v.tolist(), bool(fixed))
+            return
+        if time == TimeDependency.LIMITED_BANDWIDTH:
+            if bandwidth is None:
+                raise ValueError(f"parameter '{name}': LIMITED_BANDWIDTH needs bandwidth (Hz)")
+            rate = float(bandwidth)
+        else:
+            if spacing is None:
+                raise ValueError(f"parameter '{name}': LINEAR_INTERPOLATION needs spacing (s)")
+            rate = float(spacing)
+        tangent = {"EUCLIDEAN": dim, "QUATERNION": 3, "SE3": 6}[domain]
+        cov = None if process_cov is None else _covariance(process_cov, tangent, f"parameter '{name}': process_cov")
+        self._core.add_time_varying_parameter(
+            str(name), domain, dim, v.tolist(), bool(fixed), time.value, rate, int(a), process.value, cov,
+            None if tau is None else float(tau),
+        )
 
-    def get_parameter(self, name: str) -> np.ndarray:
-        """Current value of a parameter (after :meth:`estimate`, the estimate)."""
-        return self._core.get_parameter(name)
+    def get_parameter(self, name: str, t: Optional[float] = None) -> np.ndarray:
+        """Current value of a parameter (after :meth:`estimate`, the estimate); at time ``t``
+        (s) for a time-varying one."""
+        return self._core.get_parameter(name, None if t is None else float(t))
+
+    def get_parameter_samples(self, name: str) -> Tuple[np.ndarray, np.ndarray]:
+        """Sample times (N,) and values (N, n) of a time-varying parameter."""
+        return self._core.parameter_samples(name)
+
+    def is_time_varying(self, name: str) -> bool:
+        return self._core.is_time_varying(name)
+
+    def add_prior(self, name: str, value: Sequence[float], cov, t: Optional[float] = None) -> None:
+        """A prior on parameter ``name``: ``value`` with covariance ``cov`` in its tangent space
+        (matrix or variances), at time ``t`` for a time-varying parameter."""
+        v = _vector(value, f"prior on '{name}'")
+        cov = _covariance(cov, self._core.parameter_tangent_dim(name), f"prior on '{name}': cov")
+        self._core.add_parameter_prior(name, v.tolist(), cov, None if t is None else float(t))
+
+    def add_pose_prior(self, t: float, pose: Sequence[float], cov) -> float:
+        """A prior on the pose node nearest to ``t``: ``pose`` [x y z qw qx qy qz] with a 6×6
+        covariance (or 6 variances) on [δp (world, m), δθ (body, rad)]. Returns the node's time."""
+        return self._core.add_pose_prior(float(t), _vector(pose, "pose prior").tolist(),
+                                         _covariance(cov, 6, "pose prior: cov"))
+
+    def share_parameter(self, from_name: str, to_name: str) -> None:
+        """Make parameter name ``to_name`` denote the parameter ``from_name``."""
+        self._core.share_parameter(from_name, to_name)
 
     def set_parameter(self, name: str, value: Sequence[float]) -> None:
         self._core.set_parameter(name, _vector(value, f"parameter '{name}'").tolist())

@@ -236,7 +236,9 @@ impl FusionProblem {
     /// Add a constant parameter, or enable one that stands at its sensor's nominal value (a
     /// gain, a bias, gravity): it then takes `value` and `fixed` like any other.
     pub fn add_parameter(&mut self, name: &str, domain: Domain, value: &[f64], fixed: bool) -> Result<()> {
-        let placeholder = self.graph.is_placeholder(name);
+        // a sensor's default placement (fixed zero / identity) is there to be replaced too
+        let placeholder = self.graph.is_placeholder(name)
+            || (self.is_default_placement(name) && self.parameter_domain(name).ok() == Some(domain));
         if self.graph.has_parameter(name) && !placeholder {
             return Err(Error::DuplicateParameter(name.into()));
         }

@@ -15,6 +15,8 @@ use pyo3::types::PyDict;
 
 use roamfree_core::graph::Outcome;
 use roamfree_core::manifold::Domain;
+use roamfree_core::nalgebra::DMatrix;
+use roamfree_core::params::{ProcessModel, TimeDependency};
 use roamfree_core::sensors::SensorType;
 use roamfree_core::solve::{SolverMethod, SolverOptions, Termination};
 use roamfree_core::{Error, FusionProblem, ProblemConfig};
@@ -58,6 +60,11 @@ fn termination_name(t: Termination) -> &'static str {
         Termination::NothingToSolve => "nothing_to_solve",
         Termination::NoDescent => "no_descent",
     }
+}
+
+fn matrix(a: &PyReadonlyArray2<'_, f64>) -> DMatrix<f64> {
+    let a = a.as_array();
+    DMatrix::from_fn(a.nrows(), a.ncols(), |r, c| a[(r, c)])
 }
 
 /// The core problem behind a lock: readings may be added from any Python thread.
@@ -150,9 +157,81 @@ impl Problem {
         self.with(|p| p.add_parameter(name, d, &value, fixed))
     }
 
-    fn get_parameter<'py>(&self, py: Python<'py>, name: &str) -> PyResult<Bound<'py, PyArray1<f64>>> {
-        let v = self.with(|p| p.get_parameter(name))?;
+    #[pyo3(signature = (name, t=None))]
+    fn get_parameter<'py>(&self, py: Python<'py>, name: &str, t: Option<f64>) -> PyResult<Bound<'py, PyArray1<f64>>> {
+        let v = self.with(|p| match t {
+            Some(t) => p.get_parameter_at(name, t),
+            None => p.get_parameter(name),
+        })?;
         Ok(PyArray1::from_vec(py, v))
+    }
+
+    /// time: "LIMITED_BANDWIDTH" (rate = bandwidth Hz, a) or "LINEAR_INTERPOLATION" (rate =
+    /// spacing s); process: "NONE", "RANDOM_WALK" (cov per second), "GAUSS_MARKOV" (tau, cov).
+    #[pyo3(signature = (name, domain, dim, value, fixed, time, rate, a, process, process_cov, tau))]
+    #[allow(clippy::too_many_arguments)]
+    fn add_time_varying_parameter(
+        &self,
+        name: &str,
+        domain: &str,
+        dim: Option<usize>,
+        value: Vec<f64>,
+        fixed: bool,
+        time: &str,
+        rate: f64,
+        a: usize,
+        process: &str,
+        process_cov: Option<PyReadonlyArray2<'_, f64>>,
+        tau: Option<f64>,
+    ) -> PyResult<()> {
+        let d = parse_domain(domain, dim)?;
+        let time = match time {
+            "LIMITED_BANDWIDTH" => TimeDependency::LimitedBandwidth { bandwidth: rate, a },
+            "LINEAR_INTERPOLATION" => TimeDependency::LinearInterpolation { spacing: rate },
+            other => return Err(PyValueError::new_err(format!("parameter '{name}': unknown time dependency '{other}'"))),
+        };
+        let cov = process_cov.map(|c| matrix(&c));
+        let need_cov = || cov.clone().ok_or_else(|| PyValueError::new_err(format!("parameter '{name}': {process} needs process_cov")));
+        let process = match process {
+            "NONE" => ProcessModel::None,
+            "RANDOM_WALK" => ProcessModel::RandomWalk { q: need_cov()? },
+            "GAUSS_MARKOV" => ProcessModel::GaussMarkov {
+                tau: tau.ok_or_else(|| PyValueError::new_err(format!("parameter '{name}': GAUSS_MARKOV needs tau")))?,
+                sigma: need_cov()?,
+            },
+            other => return Err(PyValueError::new_err(format!("parameter '{name}': unknown process model '{other}'"))),
+        };
+        self.with(|p| p.add_time_varying_parameter(name, d, &value, fixed, time, process))
+    }
+
+    /// Degrees of freedom of a parameter (the size of its covariance).
+    fn parameter_tangent_dim(&self, name: &str) -> PyResult<usize> {
+        self.with(|p| Ok(p.parameter_domain(name)?.tangent_dim()))
+    }
+
+    fn is_time_varying(&self, name: &str) -> PyResult<bool> {
+        self.with(|p| p.is_time_varying(name))
+    }
+
+    fn parameter_samples<'py>(&self, py: Python<'py>, name: &str) -> PyResult<(Bound<'py, PyArray1<f64>>, Bound<'py, PyArray2<f64>>)> {
+        let (t, x) = self.with(|p| p.parameter_samples(name))?;
+        let values = PyArray2::from_vec2(py, &x).map_err(|e| PyRuntimeError::new_err(e.to_string()))?;
+        Ok((PyArray1::from_vec(py, t), values))
+    }
+
+    #[pyo3(signature = (name, value, cov, t=None))]
+    fn add_parameter_prior(&self, name: &str, value: Vec<f64>, cov: PyReadonlyArray2<'_, f64>, t: Option<f64>) -> PyResult<()> {
+        let cov = matrix(&cov);
+        self.with(|p| p.add_parameter_prior(name, &value, &cov, t))
+    }
+
+    fn add_pose_prior(&self, t: f64, pose: Vec<f64>, cov: PyReadonlyArray2<'_, f64>) -> PyResult<f64> {
+        let cov = matrix(&cov);
+        self.with(|p| p.add_pose_prior(t, &pose, &cov))
+    }
+
+    fn share_parameter(&self, from: &str, to: &str) -> PyResult<()> {
+        self.with(|p| p.share_parameter(from, to))
     }
 
     fn set_parameter(&self, name: &str, value: Vec<f64>) -> PyResult<()> {
@@ -180,8 +259,7 @@ impl Problem {
         cov: PyReadonlyArray2<'_, f64>,
     ) -> PyResult<(&'static str, Option<String>, Vec<f64>)> {
         let z = z.as_slice()?.to_vec();
-        let cov = cov.as_array();
-        let cov = roamfree_core::nalgebra::DMatrix::from_fn(cov.nrows(), cov.ncols(), |r, c| cov[(r, c)]);
+        let cov = matrix(&cov);
         let outcome = self.with(|p| p.add_measurement(sensor, t, &z, &cov))?;
         Ok(match outcome {
             Outcome::Attached { pose_times, .. } => ("ATTACHED", None, pose_times),

@@ -298,8 +298,16 @@ impl PoseGraph {
             (None, None) => None,
         };
         let value = nearest.map_or_else(|| p.initial.clone(), |id| self.factors.variable(id).value.clone());
+        let first = p.samples.is_empty();
         let id = self.factors.add_variable(Variable::new(p.domain, value, p.fixed));
         self.time_varying[k_param].samples.insert(k, id);
+        if let (true, ProcessModel::GaussMarkov { sigma, .. }) = (first, &self.time_varying[k_param].process) {
+            // the process starts in its stationary distribution N(μ, Σ)
+            let p = &self.time_varying[k_param];
+            let whitener = Whitener::from_covariance(sigma, p.domain.tangent_dim()).expect("checked on creation");
+            let prior = PriorResidual { domain: p.domain, prior: p.initial.clone(), weights: vec![1.0] };
+            self.factors.add_factor(Box::new(AutoDiffFactor::new(prior, vec![id], whitener)));
+        }
         for pair in [k - 1, k] {
             self.link_samples(k_param, pair);
         }

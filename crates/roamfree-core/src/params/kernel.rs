@@ -38,6 +38,10 @@ impl TimeDependency {
     pub fn weights(&self, x: f64) -> Vec<(i64, f64)> {
         let base = x.floor();
         let k0 = base as i64;
+        if x == base && *self != TimeDependency::Constant {
+            // at a sample time the value is that sample (sin(πk) is not exactly 0 in floating point)
+            return vec![(k0, 1.0)];
+        }
         let raw: Vec<(i64, f64)> = match self {
             TimeDependency::Constant => vec![(0, 1.0)],
             TimeDependency::LimitedBandwidth { a, .. } => {

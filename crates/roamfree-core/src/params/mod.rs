@@ -26,7 +26,7 @@
 //! * random walk: `e = b_{k+1} ⊟ b_k`, covariance `Q Δ` (Q: full covariance per second);
 //! * first-order Gauss-Markov with time constant τ around the initial value μ:
 //!   `e = (b_{k+1} ⊟ μ) − φ (b_k ⊟ μ)`, `φ = exp(−Δ/τ)`, covariance `Σ (1 − φ²)` (Σ: the
-//!   stationary covariance).
+//!   stationary covariance); the first sample gets the stationary prior `N(μ, Σ)`.
 
 pub mod kernel;
 pub mod residuals;

@@ -1,0 +1,137 @@
+//! Time-varying parameters (`params`): the interpolation kernels against closed forms, the
+//! manifold combination against slerp, and every parameter factor (sensor edges over sample
+//! sets, priors, random walk, Gauss-Markov) through the generic Jacobian check, on every domain
+//! a parameter can have.
+
+use std::f64::consts::PI;
+
+use nalgebra::{DMatrix, UnitQuaternion, Vector3};
+use roamfree_core::manifold::Domain;
+use roamfree_core::params::{combine, lanczos, Interpolated, PriorResidual, ProcessResidual, TimeDependency};
+use roamfree_core::sensors::{SensorEdge, SensorType};
+use roamfree_core::solve::{AutoDiffFactor, Variable, Whitener};
+use roamfree_core::testing::{check_factor_jacobians, random_point, SampleRng};
+
+const LB3: TimeDependency = TimeDependency::LimitedBandwidth { bandwidth: 0.5, a: 3 };
+const LINEAR: TimeDependency = TimeDependency::LinearInterpolation { spacing: 0.25 };
+
+#[test]
+fn lanczos_kernel_is_one_at_zero_zero_at_other_integers_and_compact() {
+    for a in [2, 3, 4] {
+        assert_eq!(lanczos(0.0, a), 1.0);
+        for k in 1..=a as i32 + 2 {
+            assert!(lanczos(k as f64, a).abs() < 1e-15 && lanczos(-(k as f64), a).abs() < 1e-15);
+        }
+        assert_eq!(lanczos(a as f64 + 0.01, a), 0.0);
+        // sinc(u) sinc(u/a) by hand at u = 0.5
+        let want = (PI * 0.5).sin() / (PI * 0.5) * (PI * 0.5 / a as f64).sin() / (PI * 0.5 / a as f64);
+        assert!((lanczos(0.5, a) - want).abs() < 1e-15);
+    }
+}
+
+#[test]
+fn weights_pick_the_sample_at_sample_times_and_sum_to_one_between() {
+    for time in [LB3, LINEAR] {
+        assert_eq!(time.weights(4.0), vec![(4, 1.0)]);
+        for x in [0.1, 2.5, -3.7, 10.99] {
+            let w = time.weights(x);
+            assert!((w.iter().map(|p| p.1).sum::<f64>() - 1.0).abs() < 1e-14);
+            let n = if time == LB3 { 6 } else { 2 };
+            assert_eq!(w.len(), n, "{time:?} at {x}");
+            assert!(w.iter().all(|(k, _)| (*k as f64 - x).abs() < 3.0 + 1e-9));
+        }
+    }
+}
+
+#[test]
+fn linear_interpolation_is_exact_for_linear_signals_and_lanczos_tracks_a_slow_sine() {
+    // b(t) = 2 − 0.3 t sampled every 0.25 s
+    let signal = |t: f64| 2.0 - 0.3 * t;
+    for t in [0.1, 0.37, 1.9, 3.0] {
+        let w = LINEAR.weights(t / 0.25);
+        let got: f64 = w.iter().map(|(k, w)| w * signal(*k as f64 * 0.25)).sum();
+        assert!((got - signal(t)).abs() < 1e-14);
+    }
+    // a 0.05 Hz sine through samples at 2f = 1 Hz (bandwidth 0.5 Hz): Lanczos-3's pass-band
+    // ripple leaves at most 0.53 % of the amplitude (computed independently with numpy's sinc:
+    // 5.23e-3 with the weights normalized, 6.06e-3 without)
+    let sine = |t: f64| (2.0 * PI * 0.05 * t).sin();
+    let mut worst: f64 = 0.0;
+    for i in 0..200 {
+        let t = 5.0 + i as f64 * 0.05;
+        let w = LB3.weights(t);
+        let got: f64 = w.iter().map(|(k, w)| w * sine(*k as f64)).sum();
+        worst = worst.max((got - sine(t)).abs());
+    }
+    assert!(worst < 5.3e-3, "Lanczos-3 error on a slow sine: {worst}");
+}
+
+#[test]
+fn combining_two_quaternion_samples_is_slerp() {
+    let axis = Vector3::new(0.3, -0.5, 0.8).normalize();
+    let q0 = UnitQuaternion::from_axis_angle(&nalgebra::Unit::new_normalize(axis), 0.4);
+    let q1 = UnitQuaternion::from_axis_angle(&nalgebra::Unit::new_normalize(axis), 1.3);
+    let s = |q: &UnitQuaternion<f64>| vec![q.w, q.i, q.j, q.k];
+    for u in [0.0, 0.2, 0.5, 0.9] {
+        let got = combine(Domain::SO3, &[&s(&q0), &s(&q1)], &[1.0 - u, u]);
+        let want = q0.slerp(&q1, u);
+        let got = UnitQuaternion::from_quaternion(nalgebra::Quaternion::new(got[0], got[1], got[2], got[3]));
+        assert!(got.angle_to(&want) < 1e-12, "u = {u}");
+    }
+    // R^n: the weighted mean
+    let got = combine(Domain::Euclidean(2), &[&[1.0, 2.0], &[3.0, -2.0], &[5.0, 0.0]], &[0.2, 0.5, 0.3]);
+    assert!((got[0] - 3.2).abs() < 1e-14 && (got[1] + 0.6).abs() < 1e-14);
+}
+
+fn variables(domains: &[Domain], rng: &mut SampleRng) -> Vec<Variable> {
+    domains.iter().map(|d| Variable::new(*d, random_point(*d, rng), false)).collect()
+}
+
+#[test]
+fn parameter_factors_pass_the_generic_jacobian_check_on_every_domain() {
+    let mut rng = SampleRng::new(7);
+    for domain in [Domain::Euclidean(1), Domain::Euclidean(3), Domain::Euclidean(9), Domain::SO3, Domain::SE3] {
+        let n = domain.tangent_dim();
+        let weights = LB3.weights(2.3).into_iter().map(|w| w.1).collect::<Vec<_>>();
+        let vars = variables(&vec![domain; weights.len()], &mut rng);
+        let refs: Vec<&Variable> = vars.iter().collect();
+        let ids: Vec<usize> = (0..vars.len()).collect();
+        let prior = PriorResidual { domain, prior: random_point(domain, &mut rng), weights: weights.clone() };
+        let factor = AutoDiffFactor::new(prior, ids, Whitener::from_covariance(&rng.spd_matrix(n, 0.1), n).unwrap());
+        check_factor_jacobians(&factor, &refs, 1e-6).unwrap();
+        for gauss_markov in [None, Some((random_point(domain, &mut rng), 0.8))] {
+            let pair = variables(&[domain, domain], &mut rng);
+            let refs: Vec<&Variable> = pair.iter().collect();
+            let process = ProcessResidual { domain, gauss_markov };
+            let factor = AutoDiffFactor::new(process, vec![0, 1], Whitener::from_covariance(&rng.spd_matrix(n, 0.1), n).unwrap());
+            check_factor_jacobians(&factor, &refs, 1e-6).unwrap();
+        }
+    }
+}
+
+#[test]
+fn a_sensor_edge_over_interpolated_placement_passes_the_generic_jacobian_check() {
+    // a velocity reading whose misalignment (SO3) and displacement (R^3) are time-varying
+    let mut rng = SampleRng::new(11);
+    let x0 = random_point(Domain::SE3, &mut rng);
+    let mut x1 = x0.clone();
+    x1[0] += 0.03;
+    x1[1] -= 0.01;
+    let pose_vars = vec![Variable::new(Domain::SE3, x0, false), Variable::new(Domain::SE3, x1, false)];
+    let lin = LINEAR.weights(1.3).into_iter().map(|w| w.1).collect::<Vec<_>>();
+    let lb = LB3.weights(1.3).into_iter().map(|w| w.1).collect::<Vec<_>>();
+    let mut all = pose_vars;
+    all.extend(variables(&vec![Domain::Euclidean(3); lin.len()], &mut rng));
+    all.extend(variables(&vec![Domain::SO3; lb.len()], &mut rng));
+    let edge = SensorEdge {
+        sensor_type: SensorType::GenericOdometer,
+        z: rng.normal_vector(6, 0.5),
+        pose_times: vec![10.0, 10.05],
+    };
+    let slots = vec![(Domain::Euclidean(3), lin), (Domain::SO3, lb)];
+    let residual = Interpolated { inner: edge, direct: 2, slots };
+    let ids: Vec<usize> = (0..all.len()).collect();
+    let factor = AutoDiffFactor::new(residual, ids, Whitener::from_covariance(&DMatrix::identity(6, 6), 6).unwrap());
+    let refs: Vec<&Variable> = all.iter().collect();
+    check_factor_jacobians(&factor, &refs, 1e-6).unwrap();
+}
