@@ -38,6 +38,9 @@ class SensorType(str, enum.Enum):
     GENERIC_ODOMETER = "GENERIC_ODOMETER"
     #: z = position of a world-fixed feature in the sensor frame (m); parameter <name>_Fposition; order 0.
     FIXED_FEATURE_POSITION = "FIXED_FEATURE_POSITION"
+    #: z = [dx dy dz qw qx qy qz] pose of the sensor frame relative to its previous reading
+    #: (visual / LiDAR odometry increments); cov 6x6 on [dp (m), dtheta (rad)].
+    DISPLACEMENT = "DISPLACEMENT"
 
 
 class ParameterType(str, enum.Enum):
@@ -381,7 +384,8 @@ class FusionProblem:
         if stype is None:
             raise KeyError(f"unknown sensor '{sensor}'")
         z = _vector(z, f"sensor '{sensor}' at t={t}: z")
-        cov = _covariance(cov, z.shape[0], f"sensor '{sensor}' at t={t}: cov")
+        n = _core.covariance_dim(stype.value, z.shape[0]) if z.shape[0] > 0 else 0
+        cov = _covariance(cov, n, f"sensor '{sensor}' at t={t}: cov")
         if isinstance(t, bool):
             raise ValueError(f"sensor '{sensor}': timestamp {t!r} is not a number")
         try:

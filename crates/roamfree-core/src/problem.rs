@@ -493,14 +493,24 @@ impl FusionProblem {
         if let Some((index, &value)) = z.iter().enumerate().find(|(_, v)| !v.is_finite()) {
             return Err(Error::NonFiniteMeasurement { sensor: sensor.into(), t, index, value });
         }
-        Whitener::from_covariance(cov, expected).map_err(|source| Error::Covariance { sensor: sensor.into(), t, source })?;
+        let mut z = z.to_vec();
+        if let Some(start) = sensor_type.quaternion_in_reading() {
+            let q = Domain::SO3.validate(&z[start..start + 4]).map_err(|source| Error::InvalidValue {
+                what: format!("sensor '{sensor}' at t={t}: quaternion z[{start}..{}] (w x y z)", start + 4),
+                source,
+            })?;
+            z[start..start + 4].copy_from_slice(&q);
+        }
+        let z = z.as_slice();
+        Whitener::from_covariance(cov, sensor_type.covariance_dim(expected))
+            .map_err(|source| Error::Covariance { sensor: sensor.into(), t, source })?;
         if let Some(parameter) = self.graph.missing_parameters(id).into_iter().next() {
             return Err(Error::MissingParameter { sensor: sensor.into(), parameter });
         }
         let error_cov = self.graph.error_covariance(id, cov);
         let whitener = Whitener::from_covariance(&error_cov, sensor_type.error_dim_for(z.len()))
             .map_err(|source| Error::Covariance { sensor: sensor.into(), t, source })?;
-        Ok(self.graph.add_reading(Reading { sensor: id, t, z: z.to_vec(), whitener }))
+        Ok(self.graph.add_reading(Reading { sensor: id, t, z: z.to_vec(), previous_t: None, whitener }))
     }
 
     pub fn counts(&self, sensor: &str) -> Result<&SensorCounts> {

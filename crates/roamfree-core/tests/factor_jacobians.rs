@@ -70,6 +70,11 @@ fn random_reading(sensor_type: SensorType, rng: &mut SampleRng) -> (Vec<f64>, Ve
             let feature = euclidean(rng.normal_vector(3, 5.0));
             (rng.normal_vector(3, 3.0), vec![feature])
         }
+        SensorType::Displacement => {
+            let mut z = rng.normal_vector(3, 1.0);
+            z.extend(rng.unit_quaternion());
+            (z, vec![])
+        }
     }
 }
 
@@ -82,7 +87,7 @@ struct Case {
 /// fixed when `fixed(i)`.
 fn random_case(sensor_type: SensorType, seed: u64, motion: Motion, fixed: impl Fn(usize) -> bool) -> Case {
     let mut rng = SampleRng::new(seed);
-    let (pose_times, poses) = random_poses(&mut rng, sensor_type.order() + 1, motion);
+    let (pose_times, poses) = random_poses(&mut rng, sensor_type.pose_count(), motion);
     let (z, parameters) = random_reading(sensor_type, &mut rng);
     assert_eq!(z.len(), sensor_type.measurement_dim(), "{}: reading size", sensor_type.name());
     let specs = sensor_type.parameters();
@@ -134,7 +139,7 @@ fn every_sensor_type_has_correct_jacobians_without_rotation_between_poses() {
 #[test]
 fn fixed_variables_get_no_jacobian_block_and_free_ones_stay_correct() {
     for sensor_type in SensorType::ALL {
-        let count = sensor_type.order() + 1 + 2 + sensor_type.parameters().len();
+        let count = sensor_type.pose_count() + 2 + sensor_type.parameters().len();
         for fixed_one in 0..count {
             check(&random_case(sensor_type, 200 + fixed_one as u64, Motion::Random, |i| i == fixed_one));
             check(&random_case(sensor_type, 300 + fixed_one as u64, Motion::Random, |i| i != fixed_one));

@@ -167,8 +167,8 @@ impl Scene {
 
     /// The error of `sensor_type` for reading `z` and parameters `params` in this scene.
     fn error(&self, sensor_type: SensorType, z: &[f64], params: &[Vec<f64>]) -> Vec<f64> {
-        let (poses, pose_times) = match sensor_type.order() {
-            0 => (vec![self.x1.clone()], vec![self.t[1]]),
+        let (poses, pose_times) = match sensor_type.pose_count() {
+            1 => (vec![self.x1.clone()], vec![self.t[1]]),
             _ => (vec![self.x0.clone(), self.x1.clone()], self.t.to_vec()),
         };
         let mut x = poses;
@@ -220,6 +220,15 @@ fn simulated_reading(sensor_type: SensorType, seed: u64) -> (Scene, Vec<f64>, Ve
             let z = r_ws.inverse() * (feature - scene.sensor_position());
             (scene, z.as_slice().to_vec(), vec![feature.as_slice().to_vec()])
         }
+        SensorType::Displacement => {
+            // the sensor frame's pose at both ends, composed by hand with nalgebra
+            let scene = Scene::new(seed, Vector3::new(1.0, 0.2, -0.1), Vector3::new(0.3, -0.2, 0.9));
+            let (q0, q1) = (unit(&scene.x0[3..]) * scene.q_os, unit(&scene.x1[3..]) * scene.q_os);
+            let p0 = position(&scene.x0) + unit(&scene.x0[3..]) * scene.lever_arm;
+            let dp = q0.inverse() * (scene.sensor_position() - p0);
+            let dq = q0.inverse() * q1;
+            (scene, vec![dp.x, dp.y, dp.z, dq.w, dq.i, dq.j, dq.k], vec![])
+        }
     }
 }
 
@@ -232,8 +241,9 @@ fn every_sensor_type_gives_zero_error_for_a_hand_simulated_reading() {
             assert_eq!(e.len(), sensor_type.error_dim());
             let worst = e.iter().fold(0.0f64, |m, v| m.max(v.abs()));
             assert!(worst < 1e-10, "{} (seed {seed}): error {e:?} for a consistent reading", sensor_type.name());
-            // e = ẑ − z: raising z[k] by 0.01 lowers e[k] by 0.01 and leaves the rest
-            for k in 0..z.len() {
+            // e = ẑ − z: raising z[k] by 0.01 lowers e[k] by 0.01 and leaves the rest (for the
+            // vector part of a reading; a quaternion part is checked through its own test)
+            for k in 0..sensor_type.quaternion_in_reading().unwrap_or(z.len()) {
                 let mut bumped = z.clone();
                 bumped[k] += 0.01;
                 let eb = scene.error(sensor_type, &bumped, &params);
@@ -381,4 +391,18 @@ fn sensor_state_of_order_0_evaluates_with_dual_numbers_too() {
         assert_eq!(dual.position[k].re, plain.position[k]);
     }
     assert_eq!(dual.orientation.w.re, plain.orientation.w);
+}
+
+#[test]
+fn displacement_error_is_the_rotation_vector_of_a_perturbed_relative_rotation() {
+    let (scene, z, params) = simulated_reading(SensorType::Displacement, 3);
+    // the reported relative rotation is off by a known small rotation ε (z_q = Δq ⊗ exp(−ε))
+    let eps = Vector3::new(0.01, -0.02, 0.015);
+    let zq = unit(&z[3..]) * UnitQuaternion::from_scaled_axis(-eps);
+    let mut bumped = z.clone();
+    bumped[3..].copy_from_slice(&common::wxyz(&zq));
+    let e = scene.error(SensorType::Displacement, &bumped, &params);
+    // e_rot = log(z_q⁻¹ Δq̂) = ε
+    assert_close(&Vector3::new(e[3], e[4], e[5]), &eps, 1e-12, "rotation error");
+    assert!(e[..3].iter().all(|v| v.abs() < 1e-12));
 }

@@ -317,6 +317,14 @@ impl Problem {
     }
 }
 
+/// Size of the covariance of a reading of `z_len` values of a sensor type.
+#[pyfunction]
+fn covariance_dim(sensor_type: &str, z_len: usize) -> PyResult<usize> {
+    let t = SensorType::from_name(sensor_type)
+        .ok_or_else(|| PyValueError::new_err(format!("unknown sensor type '{sensor_type}'")))?;
+    Ok(t.covariance_dim(z_len))
+}
+
 /// Sensor type names with their reading size, order and parameter suffixes.
 #[pyfunction]
 fn sensor_types() -> Vec<(&'static str, usize, usize, Vec<&'static str>, bool)> {
@@ -330,6 +338,7 @@ fn sensor_types() -> Vec<(&'static str, usize, usize, Vec<&'static str>, bool)> 
 fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_class::<Problem>()?;
     m.add_function(wrap_pyfunction!(sensor_types, m)?)?;
+    m.add_function(wrap_pyfunction!(covariance_dim, m)?)?;
     m.add("SolverError", m.py().get_type::<SolverError>())?;
     Ok(())
 }

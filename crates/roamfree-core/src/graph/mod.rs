@@ -52,6 +52,10 @@ pub enum RejectReason {
     /// Its whitened residual at the current estimate overflows (an absurd value or a
     /// vanishing covariance): it would make the cost non-finite for good.
     NonFiniteResidual,
+    /// The first reading of a relative sensor (DISPLACEMENT): it only sets the reference.
+    RelativeReference,
+    /// A relative reading whose previous and current ends fall on the same pose node.
+    RelativeSamePose,
 }
 
 impl std::fmt::Display for RejectReason {
@@ -62,6 +66,12 @@ impl std::fmt::Display for RejectReason {
                 "master reading not newer than the newest pose (a master reading creates the pose at its \
                  timestamp; out-of-order master readings are not supported)"
             ),
+            RejectReason::RelativeReference => {
+                write!(f, "first reading of a relative sensor: it sets the reference the next one is relative to")
+            }
+            RejectReason::RelativeSamePose => {
+                write!(f, "relative reading whose previous and current readings fall on the same pose node")
+            }
             RejectReason::NonFiniteResidual => write!(
                 f,
                 "its weighted residual at the current estimate is not finite (value or covariance out of range)"
@@ -98,6 +108,8 @@ impl SensorCounts {
 pub struct Reading {
     pub sensor: usize,
     pub t: f64,
+    /// For a relative sensor: the time of its previous reading (set by the graph).
+    pub previous_t: Option<f64>,
     pub z: Vec<f64>,
     pub whitener: Whitener,
 }
@@ -116,6 +128,8 @@ pub struct PoseGraph {
     /// Time-varying parameters, and their names (several names when shared).
     time_varying: Vec<TimeVaryingParameter>,
     varying_names: BTreeMap<String, usize>,
+    /// Time of the previous reading of each relative sensor.
+    last_relative_time: HashMap<usize, f64>,
     /// Parameters standing at their sensor's nominal value, not added by the user.
     placeholders: BTreeSet<String>,
 }
@@ -139,6 +153,7 @@ impl PoseGraph {
             placeholders: BTreeSet::new(),
             time_varying: Vec::new(),
             varying_names: BTreeMap::new(),
+            last_relative_time: HashMap::new(),
         }
     }
 
@@ -391,7 +406,14 @@ impl PoseGraph {
     /// Route a validated reading: create a pose (master), attach, or keep it waiting.
     pub fn add_reading(&mut self, reading: Reading) -> Outcome {
         let sensor = reading.sensor;
-        let outcome = if self.sensors[sensor].master {
+        let mut reading = reading;
+        let relative = self.sensors[sensor].sensor_type.is_relative();
+        if relative {
+            reading.previous_t = self.last_relative_time.insert(sensor, reading.t);
+        }
+        let outcome = if relative && reading.previous_t.is_none() {
+            Outcome::Rejected(RejectReason::RelativeReference)
+        } else if self.sensors[sensor].master {
             self.add_master_reading(reading)
         } else {
             self.attach_or_wait(reading)
@@ -450,12 +472,26 @@ impl PoseGraph {
     }
 
     fn attach_or_wait(&mut self, reading: Reading) -> Outcome {
-        match self.poses_for(self.sensors[reading.sensor].sensor_type.order(), reading.t) {
+        match self.poses_for_reading(&reading) {
             Some(poses) => self.attach(reading, poses),
             None => {
                 self.pending.push(reading);
                 Outcome::Waiting
             }
+        }
+    }
+
+    /// The poses a reading needs, if they exist: by its order, or, for a relative sensor, the
+    /// nearest to its previous reading and the nearest to it.
+    fn poses_for_reading(&self, reading: &Reading) -> Option<Vec<(f64, VarId)>> {
+        let sensor_type = self.sensors[reading.sensor].sensor_type;
+        match reading.previous_t {
+            Some(previous) if sensor_type.is_relative() => {
+                let mut ends = self.poses_for(0, previous)?;
+                ends.extend(self.poses_for(0, reading.t)?);
+                Some(ends)
+            }
+            _ => self.poses_for(sensor_type.order(), reading.t),
         }
     }
 
@@ -492,6 +528,9 @@ impl PoseGraph {
     }
 
     fn attach(&mut self, reading: Reading, poses: Vec<(f64, VarId)>) -> Outcome {
+        if self.sensors[reading.sensor].sensor_type.is_relative() && poses[0].1 == poses[1].1 {
+            return Outcome::Rejected(RejectReason::RelativeSamePose);
+        }
         let s = &self.sensors[reading.sensor];
         let sensor_type = s.sensor_type;
         let mut names = vec![s.displacement.clone(), s.misalignment.clone()];
@@ -525,7 +564,7 @@ impl PoseGraph {
         let pending = std::mem::take(&mut self.pending);
         for reading in pending {
             let sensor = reading.sensor;
-            match self.poses_for(self.sensors[sensor].sensor_type.order(), reading.t) {
+            match self.poses_for_reading(&reading) {
                 Some(poses) => {
                     let outcome = self.attach(reading, poses);
                     let counts = &mut self.counts[sensor];

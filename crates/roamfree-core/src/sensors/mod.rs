@@ -14,6 +14,7 @@
 
 pub mod absolute_position;
 pub mod diff_drive;
+pub mod displacement;
 pub mod fixed_feature_position;
 pub mod frame;
 pub mod generic_odometer;
@@ -62,14 +63,16 @@ pub enum SensorType {
     DiffDriveKinematic,
     GenericOdometer,
     FixedFeaturePosition,
+    Displacement,
 }
 
 impl SensorType {
-    pub const ALL: [SensorType; 4] = [
+    pub const ALL: [SensorType; 5] = [
         SensorType::AbsolutePosition,
         SensorType::DiffDriveKinematic,
         SensorType::GenericOdometer,
         SensorType::FixedFeaturePosition,
+        SensorType::Displacement,
     ];
 
     /// The name used in the Python API and configuration files.
@@ -79,6 +82,7 @@ impl SensorType {
             SensorType::DiffDriveKinematic => "DIFF_DRIVE_KINEMATIC",
             SensorType::GenericOdometer => "GENERIC_ODOMETER",
             SensorType::FixedFeaturePosition => "FIXED_FEATURE_POSITION",
+            SensorType::Displacement => "DISPLACEMENT",
         }
     }
 
@@ -95,6 +99,7 @@ impl SensorType {
     pub fn error_dim_for(&self, z_len: usize) -> usize {
         match self {
             SensorType::DiffDriveKinematic => diff_drive::ERROR_DIM,
+            SensorType::Displacement => displacement::ERROR_DIM,
             _ => z_len,
         }
     }
@@ -106,6 +111,7 @@ impl SensorType {
             SensorType::DiffDriveKinematic => 2,
             SensorType::GenericOdometer => 6,
             SensorType::FixedFeaturePosition => 3,
+            SensorType::Displacement => 7,
         }
     }
 
@@ -117,14 +123,43 @@ impl SensorType {
     /// 0: constrains a pose; 1: velocities (two poses); 2: accelerations (three poses).
     pub fn order(&self) -> usize {
         match self {
-            SensorType::AbsolutePosition | SensorType::FixedFeaturePosition => 0,
+            SensorType::AbsolutePosition | SensorType::FixedFeaturePosition | SensorType::Displacement => 0,
             SensorType::DiffDriveKinematic | SensorType::GenericOdometer => 1,
+        }
+    }
+
+    /// Whether a reading relates the sensor's previous reading to this one (two order-0 ends)
+    /// rather than consecutive poses.
+    pub fn is_relative(&self) -> bool {
+        matches!(self, SensorType::Displacement)
+    }
+
+    /// How many pose nodes one reading's factor touches.
+    pub fn pose_count(&self) -> usize {
+        if self.is_relative() {
+            2
+        } else {
+            self.order() + 1
+        }
+    }
+
+    /// Size of a reading's covariance: the reading's length, less one for a quaternion in it
+    /// (whose uncertainty is a 3-vector in its tangent space).
+    pub fn covariance_dim(&self, z_len: usize) -> usize {
+        z_len - usize::from(self.quaternion_in_reading().is_some())
+    }
+
+    /// Where a unit quaternion (w x y z) starts in `z`, for the sensors whose reading has one.
+    pub fn quaternion_in_reading(&self) -> Option<usize> {
+        match self {
+            SensorType::Displacement => Some(3),
+            _ => None,
         }
     }
 
     pub fn parameters(&self) -> &'static [ParameterSpec] {
         match self {
-            SensorType::AbsolutePosition => &[],
+            SensorType::AbsolutePosition | SensorType::Displacement => &[],
             SensorType::DiffDriveKinematic => diff_drive::PARAMETERS,
             SensorType::GenericOdometer => &[],
             SensorType::FixedFeaturePosition => fixed_feature_position::PARAMETERS,
@@ -143,6 +178,7 @@ impl SensorType {
             SensorType::DiffDriveKinematic => diff_drive::error(state, params, z),
             SensorType::GenericOdometer => generic_odometer::error(state, z),
             SensorType::FixedFeaturePosition => fixed_feature_position::error(state, params, z),
+            SensorType::Displacement => unreachable!("a relative sensor's error takes two states: SensorEdge"),
         }
     }
 
@@ -196,6 +232,10 @@ impl Residual for SensorEdge {
     fn evaluate<T: Scalar>(&self, x: &[Vec<T>]) -> DVector<T> {
         let n = self.pose_times.len();
         let poses: Vec<&[T]> = x[..n].iter().map(|v| v.as_slice()).collect();
+        if self.sensor_type.is_relative() {
+            let at = |i: usize| predict_sensor_state(&poses[i..=i], &self.pose_times[i..=i], &x[n], &x[n + 1]);
+            return displacement::error(&at(0), &at(1), &self.z);
+        }
         let state = predict_sensor_state(&poses, &self.pose_times, &x[n], &x[n + 1]);
         let params: Vec<&[T]> = x[n + 2..].iter().map(|v| v.as_slice()).collect();
         self.sensor_type.error(&state, &params, &self.z)
