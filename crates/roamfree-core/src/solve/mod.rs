@@ -16,11 +16,13 @@
 
 pub mod factor;
 pub mod graph;
+pub mod marginalize;
 pub mod normal_equations;
 pub mod optimizer;
 pub mod whitener;
 
 pub use factor::{AutoDiffFactor, Factor, Linearization, Residual};
 pub use graph::{FactorGraph, FactorId, VarId, Variable};
+pub use marginalize::{marginalize, LinearPrior, Marginalization};
 pub use optimizer::{optimize, SolveError, SolveStats, SolverMethod, SolverOptions, Termination};
 pub use whitener::{CovarianceError, Whitener};
