@@ -2,8 +2,8 @@
 
 Every bad call must
 
-1. raise a Python exception (``ValueError``, ``KeyError`` for an unknown name,
-   ``NotImplementedError`` for what is not built yet) whose message names the culprit: the
+1. raise a Python exception (``ValueError``, ``KeyError`` for an unknown name) whose message
+   names the culprit: the
    sensor, parameter or field, and the timestamp where there is one;
 2. leave the problem exactly as it was: same sensors, counts, parameters (values and fixed
    flags), trajectory and last statistics;
@@ -328,9 +328,9 @@ def test_bad_construction_raises_value_error_naming_the_argument(kwargs, culprit
     _assert_names_culprit(str(raised.value), culprits)
 
 
-@pytest.mark.parametrize("length", [5.0, 1, 0.0])
-def test_fixed_lag_length_is_not_silently_ignored(length):
-    with pytest.raises(NotImplementedError, match="fixed_lag_length"):
+@pytest.mark.parametrize("length", [0.0, -5.0, float("nan"), float("inf")])
+def test_a_fixed_lag_length_that_is_not_a_positive_duration_is_refused(length):
+    with pytest.raises(ValueError, match="fixed_lag_length"):
         rf.FusionProblem(fixed_lag_length=length, t0=0.0, x0=[0, 0, 0, 1, 0, 0, 0])
 
 

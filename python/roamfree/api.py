@@ -198,6 +198,12 @@ class FusionProblem:
     the first pose ``[x y z qw qx qy qz]`` in the world frame, held fixed unless
     ``x0_fixed=False`` (it anchors position and heading, which odometry alone leaves free).
     ``solver``: :class:`SolverMethod`.
+
+    With a ``fixed_lag_length``, poses older than newest − lag are marginalized into a linear
+    prior on what they were connected to (no information is dropped), readings older than the
+    window are rejected with that reason, and ``keep_history`` says whether the last estimate
+    of the poses that left the window is kept (:meth:`get_trajectory` then returns them too)
+    or dropped, so that memory does not grow with the length of the log.
     """
 
     def __init__(
@@ -207,6 +213,7 @@ class FusionProblem:
         x0: Sequence[float] = (0, 0, 0, 1, 0, 0, 0),
         solver: SolverMethod = SolverMethod.GAUSS_NEWTON,
         x0_fixed: bool = True,
+        keep_history: bool = True,
     ):
         self._solver = SolverMethod(solver)
         self._core = _core.Problem(
@@ -215,6 +222,7 @@ class FusionProblem:
             self._solver.value,
             x0_fixed=bool(x0_fixed),
             fixed_lag_length=None if fixed_lag_length is None else float(fixed_lag_length),
+            keep_history=bool(keep_history),
         )
         self._sensor_types: Dict[str, SensorType] = {}
 
@@ -437,8 +445,23 @@ class FusionProblem:
         return self._core.newest_pose()
 
     def get_trajectory(self) -> Tuple[np.ndarray, np.ndarray]:
-        """All pose nodes, oldest first: times (N,) and poses (N, 7) [x y z qw qx qy qz]."""
+        """All poses, oldest first: times (N,) and poses (N, 7) [x y z qw qx qy qz] — with a
+        fixed lag, the kept history of marginalized poses followed by the window."""
+        return self._core.full_trajectory()
+
+    def get_window(self) -> Tuple[np.ndarray, np.ndarray]:
+        """The pose nodes currently in the window (all of them in batch mode)."""
         return self._core.trajectory()
+
+    @property
+    def window_start(self) -> float:
+        """Start of the fixed-lag window (s); -inf in batch mode."""
+        return self._core.window_info()[0]
+
+    @property
+    def marginalizations(self) -> int:
+        """How many times old nodes were marginalized."""
+        return self._core.window_info()[1]
 
 
 #: The paper's name for the same class.

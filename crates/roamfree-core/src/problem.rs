@@ -52,6 +52,8 @@ pub enum Error {
     Solve(#[from] SolveError),
     #[error("{0}")]
     Unsupported(String),
+    #[error("fixed_lag_length must be a positive number of seconds or None, got {lag}")]
+    InvalidWindow { lag: f64 },
     #[error("sensor '{sensor}' already has readings: share geometric parameters before adding its readings")]
     ShareAfterReadings { sensor: String },
     #[error("parameter '{parameter}' is already read by edges: share it before adding those readings")]
@@ -82,6 +84,9 @@ pub struct ProblemConfig {
     pub x0_fixed: bool,
     /// Window length (s); `None` keeps everything (batch).
     pub fixed_lag_length: Option<f64>,
+    /// Keep the last estimate of the poses that leave the window (memory grows with the log)
+    /// or drop them (memory bounded by the window).
+    pub keep_history: bool,
     pub solver: SolverOptions,
 }
 
@@ -92,12 +97,28 @@ impl Default for ProblemConfig {
             x0: Domain::SE3.identity(),
             x0_fixed: true,
             fixed_lag_length: None,
+            keep_history: true,
             solver: SolverOptions::default(),
         }
     }
 }
 
+/// A solve in progress on a snapshot of the graph (see [`FusionProblem::begin_estimate`]).
+pub struct EstimateJob {
+    graph: crate::solve::FactorGraph,
+    solver: Solver,
+    options: SolverOptions,
+}
+
+impl EstimateJob {
+    pub fn run(&mut self) -> Result<SolveStats> {
+        Ok(self.solver.solve(&mut self.graph, &self.options)?)
+    }
+}
+
 pub struct FusionProblem {
+    /// Timestamp of the first pose (the window may have marginalized it since).
+    t0: f64,
     graph: PoseGraph,
     solver: Solver,
     options: SolverOptions,
@@ -109,14 +130,18 @@ impl FusionProblem {
         if !config.t0.is_finite() {
             return Err(Error::NonFiniteTime { sensor: "t0".into(), t: config.t0 });
         }
-        if config.fixed_lag_length.is_some() {
-            return Err(Error::Unsupported(
-                "fixed_lag_length: the sliding-window smoother is not implemented yet; use None (batch)".into(),
-            ));
+        if let Some(lag) = config.fixed_lag_length {
+            if !(lag.is_finite() && lag > 0.0) {
+                return Err(Error::InvalidWindow { lag });
+            }
         }
         let x0 = Domain::SE3.validate(&config.x0).map_err(|source| Error::InvalidValue { what: "x0".into(), source })?;
+        let mut graph = PoseGraph::new(config.t0, x0, config.x0_fixed);
+        graph.set_window(config.fixed_lag_length);
+        graph.set_keep_history(config.keep_history);
         Ok(Self {
-            graph: PoseGraph::new(config.t0, x0, config.x0_fixed),
+            t0: config.t0,
+            graph,
             solver: Solver::new(),
             options: config.solver,
             last_stats: None,
@@ -303,7 +328,7 @@ impl FusionProblem {
                 check_cov(sigma, "Gauss-Markov covariance")?
             }
         }
-        let t_ref = self.graph.first_time();
+        let t_ref = self.t0;
         self.graph.add_time_varying(name, TimeVaryingParameter::new(domain, value, fixed, time, process, t_ref));
         Ok(())
     }
@@ -366,7 +391,7 @@ impl FusionProblem {
                 .iter()
                 .map(|(&k, &id)| (p.sample_time(k), self.graph.factors.variable(id).value.clone()))
                 .unzip(),
-            None => (vec![self.graph.first_time()], vec![self.graph.value_at(name, 0.0)]),
+            None => (vec![self.t0], vec![self.graph.value_at(name, 0.0)]),
         })
     }
 
@@ -475,7 +500,7 @@ impl FusionProblem {
         if !t.is_finite() {
             return Err(Error::NonFiniteTime { sensor: sensor.into(), t });
         }
-        let t0 = self.graph.first_time();
+        let t0 = self.t0;
         if t < t0 {
             return Err(Error::TimeBeforeStart { sensor: sensor.into(), t, t0 });
         }
@@ -525,9 +550,26 @@ impl FusionProblem {
 
     /// Run the solver for at most `iterations` iterations; returns the newest pose.
     pub fn estimate(&mut self, iterations: usize) -> Result<Vec<f64>> {
+        let mut job = self.begin_estimate(iterations);
+        let result = job.run();
+        self.finish_estimate(job, result)
+    }
+
+    /// Freeze the graph for a solve that may run without the problem (e.g. outside its lock,
+    /// while other threads keep adding readings): a snapshot of the graph (factors are shared,
+    /// values copied) and the solver with its cached symbolic analysis.
+    pub fn begin_estimate(&mut self, iterations: usize) -> EstimateJob {
         let mut options = self.options.clone();
         options.max_iterations = iterations;
-        let stats = self.solver.solve(&mut self.graph.factors, &options)?;
+        EstimateJob { graph: self.graph.factors.clone(), solver: self.solver.take(), options }
+    }
+
+    /// Publish a solve begun by [`Self::begin_estimate`]: the estimates of the variables that
+    /// still exist are written back (readings added meanwhile keep their own initial guesses).
+    pub fn finish_estimate(&mut self, job: EstimateJob, result: Result<SolveStats>) -> Result<Vec<f64>> {
+        self.solver = job.solver;
+        let stats = result?;
+        self.graph.factors.update_values_from(&job.graph);
         self.last_stats = Some(stats);
         Ok(self.graph.newest_pose())
     }

@@ -96,13 +96,21 @@ impl Problem {
 #[pymethods]
 impl Problem {
     #[new]
-    #[pyo3(signature = (t0, x0, solver, x0_fixed=true, fixed_lag_length=None))]
-    fn new(t0: f64, x0: Vec<f64>, solver: &str, x0_fixed: bool, fixed_lag_length: Option<f64>) -> PyResult<Self> {
+    #[pyo3(signature = (t0, x0, solver, x0_fixed=true, fixed_lag_length=None, keep_history=true))]
+    fn new(
+        t0: f64,
+        x0: Vec<f64>,
+        solver: &str,
+        x0_fixed: bool,
+        fixed_lag_length: Option<f64>,
+        keep_history: bool,
+    ) -> PyResult<Self> {
         let config = ProblemConfig {
             t0,
             x0,
             x0_fixed,
             fixed_lag_length,
+            keep_history,
             solver: SolverOptions { method: parse_method(solver)?, ..SolverOptions::default() },
         };
         Ok(Self { inner: Mutex::new(FusionProblem::new(config).map_err(to_py)?) })
@@ -278,10 +286,26 @@ impl Problem {
         Ok(d)
     }
 
-    /// Solve with the GIL released; returns the newest pose.
+    /// Solve on a snapshot of the graph with the GIL and the problem's lock released, so that
+    /// other threads keep adding readings meanwhile; returns the newest pose.
     fn estimate<'py>(&self, py: Python<'py>, iterations: usize) -> PyResult<Bound<'py, PyArray1<f64>>> {
-        let pose = py.detach(|| self.with(|p| p.estimate(iterations)))?;
+        let mut job = self.with(|p| Ok(p.begin_estimate(iterations)))?;
+        let result = py.detach(|| {
+            std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| job.run()))
+                .map_err(|_| PyRuntimeError::new_err("internal error in roamfree-core's solver (please report)"))
+        })?;
+        let pose = self.with(|p| p.finish_estimate(job, result))?;
         Ok(PyArray1::from_vec(py, pose))
+    }
+
+    fn window_info(&self) -> PyResult<(f64, usize, usize)> {
+        self.with(|p| Ok((p.graph().window_start(), p.graph().marginalizations(), p.graph().pose_count())))
+    }
+
+    fn full_trajectory<'py>(&self, py: Python<'py>) -> PyResult<(Bound<'py, PyArray1<f64>>, Bound<'py, PyArray2<f64>>)> {
+        let (t, x) = self.with(|p| Ok(p.graph().full_trajectory()))?;
+        let poses = PyArray2::from_vec2(py, &x).map_err(|e| PyRuntimeError::new_err(e.to_string()))?;
+        Ok((PyArray1::from_vec(py, t), poses))
     }
 
     fn newest_pose<'py>(&self, py: Python<'py>) -> PyResult<(f64, Bound<'py, PyArray1<f64>>)> {

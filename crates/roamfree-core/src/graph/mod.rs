@@ -27,7 +27,7 @@ use nalgebra::DMatrix;
 use crate::manifold::{se3, Domain};
 use crate::params::{self, Interpolated, PriorResidual, ProcessModel, ProcessResidual, TimeVaryingParameter};
 use crate::sensors::{frame, SensorEdge, SensorType, DISPLACEMENT_DOMAIN, MISALIGNMENT_DOMAIN};
-use crate::solve::{AutoDiffFactor, Factor, FactorGraph, FactorId, VarId, Variable, Whitener};
+use crate::solve::{marginalize, AutoDiffFactor, Factor, FactorGraph, FactorId, Marginalization, VarId, Variable, Whitener};
 
 pub use time::Time;
 
@@ -56,6 +56,9 @@ pub enum RejectReason {
     RelativeReference,
     /// A relative reading whose previous and current ends fall on the same pose node.
     RelativeSamePose,
+    /// Older than the window of the fixed-lag smoother (or, for a relative reading, its
+    /// previous reading is).
+    OlderThanWindow,
 }
 
 impl std::fmt::Display for RejectReason {
@@ -69,6 +72,7 @@ impl std::fmt::Display for RejectReason {
             RejectReason::RelativeReference => {
                 write!(f, "first reading of a relative sensor: it sets the reference the next one is relative to")
             }
+            RejectReason::OlderThanWindow => write!(f, "older than the fixed-lag window"),
             RejectReason::RelativeSamePose => {
                 write!(f, "relative reading whose previous and current readings fall on the same pose node")
             }
@@ -130,6 +134,12 @@ pub struct PoseGraph {
     varying_names: BTreeMap<String, usize>,
     /// Time of the previous reading of each relative sensor.
     last_relative_time: HashMap<usize, f64>,
+    /// Window length (s); `None`: batch.
+    window: Option<f64>,
+    window_start: f64,
+    /// Marginalized poses, if kept.
+    history: Option<Vec<(f64, Vec<f64>)>>,
+    marginalizations: usize,
     /// Parameters standing at their sensor's nominal value, not added by the user.
     placeholders: BTreeSet<String>,
 }
@@ -154,7 +164,106 @@ impl PoseGraph {
             time_varying: Vec::new(),
             varying_names: BTreeMap::new(),
             last_relative_time: HashMap::new(),
+            window: None,
+            window_start: f64::NEG_INFINITY,
+            history: Some(Vec::new()),
+            marginalizations: 0,
         }
+    }
+
+    /// Keep only the last `lag` seconds of poses (marginalizing older ones); `None`: batch.
+    pub fn set_window(&mut self, lag: Option<f64>) {
+        self.window = lag;
+    }
+
+    /// Whether poses that leave the window are kept (their last estimate) for
+    /// [`Self::full_trajectory`], or dropped so that memory does not grow with the log.
+    pub fn set_keep_history(&mut self, keep: bool) {
+        self.history = keep.then(Vec::new);
+    }
+
+    /// Start of the window: readings before it are rejected.
+    pub fn window_start(&self) -> f64 {
+        self.window_start
+    }
+
+    pub fn marginalizations(&self) -> usize {
+        self.marginalizations
+    }
+
+    /// Slide the window to end at the newest pose: marginalize the poses older than
+    /// `newest − lag` and the samples of time-varying parameters no reading in the window can
+    /// reach; reject the waiting readings that fell out of it.
+    pub fn slide_window(&mut self) -> Option<Marginalization> {
+        let lag = self.window?;
+        let start = self.newest().0 - lag;
+        if start <= self.window_start {
+            return None;
+        }
+        self.window_start = start;
+        let old_poses: Vec<(Time, VarId)> = self.poses.range(..Time(start)).map(|(t, v)| (*t, *v)).collect();
+        let mut old: BTreeSet<VarId> = old_poses.iter().map(|p| p.1).collect();
+        for p in &self.time_varying {
+            let support = p.support();
+            old.extend(p.samples.iter().filter(|(k, _)| p.sample_time(**k) + support < start).map(|(_, v)| *v));
+        }
+        for p in &mut self.time_varying {
+            let gone: Vec<i64> = p.samples.iter().filter(|(_, v)| old.contains(v)).map(|(k, _)| *k).collect();
+            for k in gone {
+                p.samples.remove(&k);
+            }
+        }
+        if let Some(history) = &mut self.history {
+            history.extend(old_poses.iter().map(|(t, v)| (t.0, self.factors.variable(*v).value.clone())));
+        }
+        for (t, _) in &old_poses {
+            self.poses.remove(t);
+        }
+        let pending = std::mem::take(&mut self.pending);
+        for reading in pending {
+            if reading.t < start || reading.previous_t.is_some_and(|p| p < start) {
+                let counts = &mut self.counts[reading.sensor];
+                counts.waiting -= 1;
+                *counts.rejected.entry(RejectReason::OlderThanWindow.to_string()).or_default() += 1;
+            } else {
+                self.pending.push(reading);
+            }
+        }
+        if old.is_empty() {
+            return None;
+        }
+        let factors_before: BTreeSet<FactorId> = self.factors.factors.keys().copied().collect();
+        let report = marginalize(&mut self.factors, &old);
+        self.factor_sensor.retain(|f, _| self.factors.factors.contains_key(f) || !factors_before.contains(f));
+        self.marginalizations += 1;
+        Some(report)
+    }
+
+    /// Whether a reading needs a pose the window has already marginalized.
+    fn outside_window(&self, reading: &Reading) -> bool {
+        if self.window_start == f64::NEG_INFINITY {
+            return false;
+        }
+        let first = self.first_time();
+        let order = self.sensors[reading.sensor].sensor_type.order();
+        let t = reading.t;
+        t < self.window_start
+            || reading.previous_t.is_some_and(|p| p < self.window_start)
+            // its interval, or its centre's predecessor, started before the first pose left
+            || (order == 1 && t <= first)
+            || (order == 2 && self.poses.range(Time(t)..).next().is_some_and(|(after, _)| {
+                self.poses.range(..Time(t)).next_back().is_none_or(|(before, _)| t - before.0 <= after.0 - t && before.0 == first)
+                    || after.0 == first
+            }))
+    }
+
+    /// Marginalized poses (if kept) followed by the poses in the window, oldest first.
+    pub fn full_trajectory(&self) -> (Vec<f64>, Vec<Vec<f64>>) {
+        let (mut t, mut x): (Vec<f64>, Vec<Vec<f64>>) = self.history.iter().flatten().cloned().unzip();
+        let (tw, xw) = self.trajectory();
+        t.extend(tw);
+        x.extend(xw);
+        (t, x)
     }
 
     pub fn sensor_id(&self, name: &str) -> Option<usize> {
@@ -411,7 +520,9 @@ impl PoseGraph {
         if relative {
             reading.previous_t = self.last_relative_time.insert(sensor, reading.t);
         }
-        let outcome = if relative && reading.previous_t.is_none() {
+        let outcome = if self.outside_window(&reading) {
+            Outcome::Rejected(RejectReason::OlderThanWindow)
+        } else if relative && reading.previous_t.is_none() {
             Outcome::Rejected(RejectReason::RelativeReference)
         } else if self.sensors[sensor].master {
             self.add_master_reading(reading)
@@ -441,6 +552,7 @@ impl PoseGraph {
         let outcome = self.attach(reading, vec![(t_newest, newest), (self.newest().0, pose)]);
         if outcome != Outcome::Rejected(RejectReason::NonFiniteResidual) {
             self.attach_pending();
+            self.slide_window();
         } else {
             // the pose exists only for this reading: take it back
             self.poses.remove(&Time(self.newest().0));

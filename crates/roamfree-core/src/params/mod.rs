@@ -81,6 +81,14 @@ impl TimeVaryingParameter {
         self.t_ref + k as f64 * self.spacing()
     }
 
+    /// How far from a sample's time a reading can still give it weight (s).
+    pub fn support(&self) -> f64 {
+        match self.time {
+            TimeDependency::LimitedBandwidth { a, .. } => a as f64 * self.spacing(),
+            _ => self.spacing(),
+        }
+    }
+
     /// The samples (index, weight) that make up the value at time t.
     pub fn weights(&self, t: f64) -> Vec<(i64, f64)> {
         self.time.weights((t - self.t_ref) / self.spacing())

@@ -4,6 +4,7 @@
 //! variables come and go (the sliding window removes old ones).
 
 use std::collections::BTreeMap;
+use std::sync::Arc;
 
 use crate::manifold::Domain;
 
@@ -27,13 +28,16 @@ impl Variable {
     }
 }
 
+#[derive(Clone)]
 pub struct FactorEntry {
-    pub factor: Box<dyn Factor>,
+    /// Shared, so that a snapshot of the graph for a solve in another thread costs one
+    /// reference count per factor.
+    pub factor: Arc<dyn Factor>,
     /// Disabled factors stay in the graph but do not enter the cost.
     pub enabled: bool,
 }
 
-#[derive(Default)]
+#[derive(Default, Clone)]
 pub struct FactorGraph {
     pub variables: BTreeMap<VarId, Variable>,
     pub factors: BTreeMap<FactorId, FactorEntry>,
@@ -58,7 +62,7 @@ impl FactorGraph {
         debug_assert!(factor.variables().iter().all(|v| self.variables.contains_key(v)));
         let id = self.next_factor;
         self.next_factor += 1;
-        self.factors.insert(id, FactorEntry { factor, enabled: true });
+        self.factors.insert(id, FactorEntry { factor: Arc::from(factor), enabled: true });
         id
     }
 
@@ -73,6 +77,18 @@ impl FactorGraph {
     /// The variables of a factor, in the factor's order.
     pub fn variables_of(&self, factor: &dyn Factor) -> Vec<&Variable> {
         factor.variables().iter().map(|id| &self.variables[id]).collect()
+    }
+
+    /// Copy the values of `other`'s variables into the ones of this graph that still exist and
+    /// are still free (the user may have fixed or removed some meanwhile).
+    pub fn update_values_from(&mut self, other: &FactorGraph) {
+        for (id, var) in &other.variables {
+            if let Some(mine) = self.variables.get_mut(id) {
+                if !mine.fixed && !var.fixed {
+                    mine.value.clone_from(&var.value);
+                }
+            }
+        }
     }
 
     /// `F(x) = ½ Σ ‖r_k‖²` over the enabled factors.

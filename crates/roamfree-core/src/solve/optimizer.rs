@@ -111,6 +111,11 @@ impl Solver {
         Self::default()
     }
 
+    /// Move the solver (and its cached symbolic analysis) out, leaving a fresh one.
+    pub fn take(&mut self) -> Self {
+        std::mem::take(self)
+    }
+
     /// Minimise `F(x)` over the free variables of `graph`; on error they are left as they were.
     pub fn solve(&mut self, graph: &mut FactorGraph, options: &SolverOptions) -> Result<SolveStats, SolveError> {
         let start = Instant::now();

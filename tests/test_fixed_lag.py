@@ -1,0 +1,157 @@
+"""The online fixed-lag smoother (issue 4, points 1, 2, 4, 9): marginalized, not dropped, poses;
+readings in any order; readings older than the window rejected with that reason; concurrent
+readers while estimating; memory bounded by the window.
+
+References: the simulator's ground truth, and the batch estimate of the same readings (the
+smoother must stay close to it: it differs only through the fixed linearization points of the
+marginal priors).
+"""
+
+import threading
+import time
+
+import numpy as np
+import pytest
+
+import roamfree as rf
+from roamfree import sim
+
+TRUE_R, TRUE_L = 0.159, 0.545
+GPS_ARM = (0.3, 0.0, 0.0)
+
+
+def _problem(lag, keep_history=True, solver=rf.SolverMethod.GAUSS_NEWTON):
+    RF = rf.FusionProblem(fixed_lag_length=lag, t0=0.0, solver=solver, keep_history=keep_history)
+    RF.add_sensor("Odo", type=rf.SensorType.DIFF_DRIVE_KINEMATIC, master=True)
+    RF.add_parameter(rf.ParameterType.EUCLIDEAN_1D, "Odo_r", [TRUE_R], fixed=True)
+    RF.add_parameter(rf.ParameterType.EUCLIDEAN_1D, "Odo_L", [TRUE_L], fixed=True)
+    RF.add_sensor("GPS", type=rf.SensorType.ABSOLUTE_POSITION)
+    RF.set_sensor_displacement("GPS", GPS_ARM)
+    return RF
+
+
+def _stream(scenario):
+    """All readings, time-ordered: (sensor, t, z, cov)."""
+    enc, gps = scenario.encoders(), scenario.gps(displacement=GPS_ARM, std=0.02)
+    items = [("Odo", t, z, enc.cov) for t, z in zip(enc.t, enc.z)]
+    items += [("GPS", t, z, gps.cov) for t, z in zip(gps.t, gps.z)]
+    return sorted(items, key=lambda i: (i[1], i[0] != "Odo"))
+
+
+@pytest.fixture(scope="module")
+def scenario():
+    return sim.DiffDriveScenario(duration=60.0, r=TRUE_R, L=TRUE_L, seed=4)
+
+
+def test_fixed_lag_stays_close_to_batch_and_to_the_truth_with_a_bounded_window(scenario):
+    stream = _stream(scenario)
+    batch = _problem(None, solver=rf.SolverMethod.LEVENBERG_MARQUARDT)
+    for item in stream:
+        batch.add_measurement(*item)
+    batch.estimate(iterations=20)
+
+    online = _problem(10.0)
+    window_sizes = []
+    next_estimate = 1.0
+    for item in stream:
+        online.add_measurement(*item)
+        if item[1] >= next_estimate:  # estimate once per second of data, 5 GN iterations
+            online.estimate(iterations=5)
+            window_sizes.append(len(online.get_window()[0]))
+            next_estimate += 1.0
+    online.estimate(iterations=5)
+    assert online.marginalizations > 0 and online.window_start == pytest.approx(50.0, abs=0.03)
+    # the window holds 10 s of 50 Hz poses, never more
+    assert max(window_sizes) <= 10.0 * 50 + 2
+    t_window, x_window = online.get_window()
+    t_batch, x_batch = batch.get_trajectory()
+    in_window = np.isin(np.round(t_batch, 6), np.round(t_window, 6))
+    gap = np.linalg.norm(x_window[:, :3] - x_batch[in_window, :3], axis=1)
+    # same readings, same model: the smoother's window is within a few mm of batch
+    assert gap.max() < 0.01, gap.max()
+    # and the whole online trajectory (history + window) tracks the ground truth
+    t_all, x_all = online.get_trajectory()
+    truth = scenario.ground_truth()
+    assert np.allclose(t_all, truth.t)
+    error = np.linalg.norm(x_all[:, :3] - truth.poses[:, :3], axis=1)
+    assert np.sqrt(np.mean(error**2)) < 0.03 and error.max() < 0.08
+
+
+def test_readings_older_than_the_window_are_rejected_with_that_reason(scenario):
+    RF = _problem(2.0)
+    for item in _stream(scenario)[:400]:
+        RF.add_measurement(*item)
+    start = RF.window_start
+    assert start > 0
+    late = RF.add_measurement("GPS", start - 0.5, [0.0, 0.0, 0.0], [4e-4] * 3)
+    assert late == rf.MeasurementStatus.REJECTED and "window" in late.reason
+    assert RF.get_counts("GPS")["rejected_reasons"] == {late.reason: 1}
+    # inside the window an old GPS fix still attaches to its past pose
+    ok = RF.add_measurement("GPS", start + 0.5, [0.0, 0.0, 0.0], [4e-4] * 3)
+    assert ok == rf.MeasurementStatus.ATTACHED
+
+
+def test_shuffled_readings_give_the_same_estimate_as_sorted(scenario):
+    stream = _stream(scenario)[:1500]
+    rng = np.random.default_rng(0)
+    sorted_problem, shuffled_problem = _problem(None), _problem(None)
+    for item in stream:
+        sorted_problem.add_measurement(*item)
+    # the master's readings keep their order (they create the poses); the GPS fixes arrive
+    # shuffled, many before the pose they need exists
+    odo = [i for i in stream if i[0] == "Odo"]
+    gps = [i for i in stream if i[0] == "GPS"]
+    order = rng.permutation(len(odo) + len(gps))
+    merged = odo + gps
+    odo_iter = iter(odo)
+    for k in order:
+        item = merged[k]
+        if item[0] == "GPS":
+            shuffled_problem.add_measurement(*item)
+        else:
+            shuffled_problem.add_measurement(*next(odo_iter))
+    for p in (sorted_problem, shuffled_problem):
+        p.estimate(iterations=5)
+    assert shuffled_problem.get_counts("GPS")["attached"] == len(gps)
+    a, b = sorted_problem.get_trajectory()[1], shuffled_problem.get_trajectory()[1]
+    assert np.abs(a - b).max() < 1e-8
+
+
+def test_four_threads_add_readings_while_a_loop_estimates_and_every_reading_is_accounted_for(scenario):
+    RF = _problem(5.0, keep_history=False)
+    stream = _stream(scenario)[:2000]
+    odo = [i for i in stream if i[0] == "Odo"]
+    gps = [i for i in stream if i[0] == "GPS"]
+    # the master's readings come in order from one thread; three more threads send GPS fixes
+    # (one of them each third fix), all racing the estimator
+    chunks = [odo, gps[0::3], gps[1::3], gps[2::3]]
+    errors = []
+
+    def feed(items):
+        try:
+            for item in items:
+                RF.add_measurement(*item)
+                time.sleep(0)
+        except Exception as e:  # pragma: no cover - reported below
+            errors.append(e)
+
+    threads = [threading.Thread(target=feed, args=(c,)) for c in chunks]
+    for th in threads:
+        th.start()
+    estimates = 0
+    while any(th.is_alive() for th in threads):
+        RF.estimate(iterations=2)
+        estimates += 1
+        time.sleep(0.01)
+    for th in threads:
+        th.join()
+    RF.estimate(iterations=2)
+    assert not errors, errors
+    assert estimates > 1
+    counts = RF.counts
+    odo_total = sum(counts["Odo"][k] for k in ("attached", "waiting", "rejected"))
+    gps_total = sum(counts["GPS"][k] for k in ("attached", "waiting", "rejected"))
+    assert odo_total == len(odo) and counts["Odo"]["attached"] == len(odo)
+    assert gps_total == len(gps)
+    # a GPS fix is only lost to the window if its thread fell more than 5 s behind
+    assert all("window" in reason for reason in counts["GPS"]["rejected_reasons"])
