@@ -70,6 +70,35 @@ fn random_reading(sensor_type: SensorType, rng: &mut SampleRng) -> (Vec<f64>, Ve
             let feature = euclidean(rng.normal_vector(3, 5.0));
             (rng.normal_vector(3, 3.0), vec![feature])
         }
+        SensorType::AckermannKinematic => {
+            // forwards, in reverse, and (a third of the cases) below the steering's minimum speed
+            let speed = if rng.uniform() < 0.33 {
+                rng.range(-0.09, 0.09)
+            } else {
+                rng.range(0.5, 5.0) * if rng.uniform() < 0.5 { -1.0 } else { 1.0 }
+            };
+            let reading = vec![speed, rng.range(-0.5, 0.5)];
+            let gains = [euclidean(vec![rng.range(0.8, 1.2)]), euclidean(vec![rng.range(0.8, 1.2)])];
+            let offset = euclidean(vec![rng.range(-0.05, 0.05)]);
+            let wheelbase = euclidean(vec![rng.range(2.0, 3.0)]);
+            let [kv, ks] = gains;
+            (reading, vec![kv, ks, offset, wheelbase])
+        }
+        SensorType::SkidSteerKinematic => {
+            let wheel_speeds = vec![rng.range(-10.0, 10.0), rng.range(-10.0, 10.0)];
+            let radius = euclidean(vec![rng.range(0.1, 0.2)]);
+            let baseline = euclidean(vec![rng.range(0.4, 0.9)]);
+            let slip = euclidean(vec![rng.range(0.8, 1.0)]);
+            (wheel_speeds, vec![radius, baseline, slip])
+        }
+        SensorType::OmnidirectionalKinematic => {
+            // mecanum (4 wheels) or three-wheel omni, both reading lengths
+            let wheels = if rng.uniform() < 0.5 { 4 } else { 3 };
+            let wheel_speeds = (0..wheels).map(|_| rng.range(-10.0, 10.0)).collect();
+            let radius = euclidean(vec![rng.range(0.03, 0.1)]);
+            let geometry = euclidean(vec![rng.range(0.2, 0.6)]);
+            (wheel_speeds, vec![radius, geometry])
+        }
     }
 }
 
@@ -81,10 +110,22 @@ struct Case {
 /// A factor of `sensor_type` over random poses, placement and parameters; variable `i` is
 /// fixed when `fixed(i)`.
 fn random_case(sensor_type: SensorType, seed: u64, motion: Motion, fixed: impl Fn(usize) -> bool) -> Case {
+    case_with_reading(sensor_type, seed, motion, None, fixed)
+}
+
+/// As [`random_case`], with the reading `reading` instead of a random one if given.
+fn case_with_reading(
+    sensor_type: SensorType,
+    seed: u64,
+    motion: Motion,
+    reading: Option<Vec<f64>>,
+    fixed: impl Fn(usize) -> bool,
+) -> Case {
     let mut rng = SampleRng::new(seed);
     let (pose_times, poses) = random_poses(&mut rng, sensor_type.order() + 1, motion);
-    let (z, parameters) = random_reading(sensor_type, &mut rng);
-    assert_eq!(z.len(), sensor_type.measurement_dim(), "{}: reading size", sensor_type.name());
+    let (random_z, parameters) = random_reading(sensor_type, &mut rng);
+    let z = reading.unwrap_or(random_z);
+    assert!(sensor_type.measurement_dims().contains(&z.len()), "{}: reading size", sensor_type.name());
     let specs = sensor_type.parameters();
     assert_eq!(parameters.len(), specs.len(), "{}: parameter list", sensor_type.name());
     for (p, spec) in parameters.iter().zip(specs) {
@@ -100,7 +141,7 @@ fn random_case(sensor_type: SensorType, seed: u64, motion: Motion, fixed: impl F
     for (i, v) in variables.iter_mut().enumerate() {
         v.fixed = fixed(i);
     }
-    let n = sensor_type.error_dim();
+    let n = sensor_type.error_dim_for(z.len());
     let covariance = rng.spd_matrix(n, 0.1);
     let whitener = Whitener::from_covariance(&covariance, n).expect("a random SPD covariance");
     let edge = SensorEdge { sensor_type, z, pose_times };
@@ -152,7 +193,7 @@ fn whitened_residual_is_the_inverse_cholesky_factor_times_the_error() {
     for sensor_type in SensorType::ALL {
         let case = random_case(sensor_type, 7, Motion::Random, |_| false);
         let refs: Vec<&Variable> = case.variables.iter().collect();
-        let n = sensor_type.error_dim();
+        let n = case.factor.residual.dim();
         let covariance = SampleRng::new(70).spd_matrix(n, 0.1);
         let factor = AutoDiffFactor::new(
             case.factor.residual.clone(),
@@ -176,6 +217,28 @@ fn whitened_residual_is_the_inverse_cholesky_factor_times_the_error() {
         let (jw, je) = (white.jacobians[0].as_ref().unwrap(), plain.jacobians[0].as_ref().unwrap());
         let want = je.transpose() * &information * je;
         assert!((jw.transpose() * jw - &want).amax() <= 1e-8 * want.amax().max(1.0));
+    }
+}
+
+#[test]
+fn ackermann_jacobians_are_correct_in_every_steering_regime() {
+    // forwards, in reverse, at the minimum steering speed on either side, at rest, full lock
+    let readings = [[3.0, 0.3], [-2.0, -0.4], [0.1, 0.2], [0.0999, 0.2], [0.0, 0.5], [-0.05, -0.6], [8.0, 0.0]];
+    for (k, z) in readings.iter().enumerate() {
+        for seed in 0..3 {
+            let case = case_with_reading(SensorType::AckermannKinematic, 600 + 10 * k as u64 + seed, Motion::Random, Some(z.to_vec()), |_| false);
+            check(&case);
+        }
+    }
+}
+
+#[test]
+fn omnidirectional_jacobians_are_correct_for_both_wheel_layouts() {
+    for wheels in [3usize, 4] {
+        for seed in 0..6 {
+            let z: Vec<f64> = (0..wheels).map(|i| 2.0 - i as f64 * 1.3).collect();
+            check(&case_with_reading(SensorType::OmnidirectionalKinematic, 700 + seed, Motion::Random, Some(z), |_| false));
+        }
     }
 }
 

@@ -179,6 +179,15 @@ impl Scene {
         edge.evaluate::<f64>(&x).as_slice().to_vec()
     }
 
+    /// A scene in which the *sensor frame* moves with the twist `(v_s, ω_s)` in its own axes;
+    /// the robot frame's twist follows from the placement: ω_O = R_OS ω_S, v_O = R_OS v_S − ω_O × S.
+    fn with_sensor_twist(seed: u64, v_s: Vector3<f64>, w_s: Vector3<f64>) -> Self {
+        let probe = Scene::new(seed, Vector3::zeros(), Vector3::zeros());
+        let w_o = probe.q_os * w_s;
+        let v_o = probe.q_os * v_s - w_o.cross(&probe.lever_arm);
+        Scene::new(seed, v_o, w_o)
+    }
+
     fn sensor_position(&self) -> Vector3<f64> {
         position(&self.x1) + unit(&self.x1[3..]) * self.lever_arm
     }
@@ -220,6 +229,49 @@ fn simulated_reading(sensor_type: SensorType, seed: u64) -> (Scene, Vec<f64>, Ve
             let z = r_ws.inverse() * (feature - scene.sensor_position());
             (scene, z.as_slice().to_vec(), vec![feature.as_slice().to_vec()])
         }
+        SensorType::AckermannKinematic => {
+            // the rear-axle centre drives at v turning with the front wheels at δ: ω = v tan δ / l;
+            // forwards on even seeds, in reverse on odd ones
+            let (kv, ks, delta0, wheelbase) = (1.08, 0.93, 0.02, 2.7);
+            let (v, delta): (f64, f64) = if seed % 2 == 0 { (3.0, 0.3) } else { (-1.5, -0.25) };
+            let turn = v * delta.tan() / wheelbase;
+            let scene = Scene::with_sensor_twist(seed, Vector3::new(v, 0.0, 0.0), Vector3::new(0.0, 0.0, turn));
+            // the readings the gains and offset turn into v and δ: speed = v/kv, steer = (δ − δ0)/ks
+            let z = vec![v / kv, (delta - delta0) / ks];
+            (scene, z, vec![vec![kv], vec![ks], vec![delta0], vec![wheelbase]])
+        }
+        SensorType::SkidSteerKinematic => {
+            let (speed, turn, radius, baseline, slip) = (0.9, -0.7, 0.12, 0.75, 0.85);
+            let scene = Scene::with_sensor_twist(seed, Vector3::new(speed, 0.0, 0.0), Vector3::new(0.0, 0.0, turn));
+            // the wheels roll faster than the robot goes (speed/slip), and B stands in for L
+            let rolling = speed / slip;
+            let z = vec![(rolling - turn * baseline / 2.0) / radius, (rolling + turn * baseline / 2.0) / radius];
+            (scene, z, vec![vec![radius], vec![baseline], vec![slip]])
+        }
+        SensorType::OmnidirectionalKinematic => {
+            let (vx, vy, turn, radius) = (0.6, -0.4, 0.8, 0.05);
+            let scene = Scene::with_sensor_twist(seed, Vector3::new(vx, vy, 0.0), Vector3::new(0.0, 0.0, turn));
+            if seed % 2 == 0 {
+                // mecanum, half wheelbase 0.25, half track 0.2: rollers at 45° transmit v_x ± v_y
+                let k = 0.25 + 0.2;
+                let z = vec![(vx - vy - k * turn) / radius, (vx + vy + k * turn) / radius, (vx + vy - k * turn) / radius, (vx - vy + k * turn) / radius];
+                (scene, z, vec![vec![radius], vec![k]])
+            } else {
+                // three omni wheels at 90°, 210°, 330°, 0.3 m out: each reads the rim speed of
+                // the base point under it along its tangential drive direction, v + ω × p_i
+                let base_radius = 0.3;
+                let w = Vector3::new(0.0, 0.0, turn);
+                let z = [90.0f64, 210.0, 330.0]
+                    .iter()
+                    .map(|deg| {
+                        let (s, c) = deg.to_radians().sin_cos();
+                        let (at, drive) = (Vector3::new(c, s, 0.0) * base_radius, Vector3::new(-s, c, 0.0));
+                        drive.dot(&(Vector3::new(vx, vy, 0.0) + w.cross(&at))) / radius
+                    })
+                    .collect();
+                (scene, z, vec![vec![radius], vec![base_radius]])
+            }
+        }
     }
 }
 
@@ -229,7 +281,7 @@ fn every_sensor_type_gives_zero_error_for_a_hand_simulated_reading() {
         for seed in 0..5 {
             let (scene, z, params) = simulated_reading(sensor_type, seed);
             let e = scene.error(sensor_type, &z, &params);
-            assert_eq!(e.len(), sensor_type.error_dim());
+            assert_eq!(e.len(), sensor_type.error_dim_for(z.len()));
             let worst = e.iter().fold(0.0f64, |m, v| m.max(v.abs()));
             assert!(worst < 1e-10, "{} (seed {seed}): error {e:?} for a consistent reading", sensor_type.name());
             // e = ẑ − z: raising z[k] by 0.01 lowers e[k] by 0.01 and leaves the rest
@@ -275,6 +327,79 @@ fn diff_drive_twist_is_equation_3_and_its_constraints_see_slip() {
         assert!((cov[(k + 2, k + 2)] - s * s).abs() < 1e-17);
     }
     assert_eq!(cov.iter().filter(|v| **v != 0.0).count(), 8);
+}
+
+// --- the new kinematic masters: their twist inverts the hand-written inverse kinematics ---
+
+#[test]
+fn ackermann_twist_is_the_bicycle_model() {
+    let (kv, ks, delta0, wheelbase) = (1.05, 0.9, -0.03, 2.5);
+    let params: [&[f64]; 4] = [&[kv], &[ks], &[delta0], &[wheelbase]];
+    let (speed, steer) = (4.0, 0.25);
+    // v = 1.05·4 = 4.2; δ = 0.9·0.25 − 0.03 = 0.195; ω = 4.2 tan(0.195)/2.5
+    let (v, w) = SensorType::AckermannKinematic.sensor_twist(&params, &[speed, steer]).unwrap();
+    assert_close(&v, &Vector3::new(4.2, 0.0, 0.0), EXACT, "v");
+    assert_close(&w, &Vector3::new(0.0, 0.0, 4.2 * 0.195f64.tan() / 2.5), EXACT, "ω");
+}
+
+#[test]
+fn ackermann_at_rest_keeps_the_yaw_rate_at_zero_and_ignores_the_steering() {
+    // below the minimum speed the steering component is (l ω − v tan δ) cos²δ / (ks v_min):
+    // zero for a car at rest whatever the steering, proportional to a yaw rate otherwise
+    let (ks, wheelbase) = (0.9, 2.5);
+    let params = [vec![1.0], vec![ks], vec![0.0], vec![wheelbase]];
+    let at_rest = Scene::with_sensor_twist(3, Vector3::zeros(), Vector3::zeros());
+    for steer in [-0.5, 0.0, 0.4] {
+        let e = at_rest.error(SensorType::AckermannKinematic, &[0.0, steer], &params);
+        assert!(e.iter().all(|v| v.abs() < 1e-10), "at rest, steer {steer}: {e:?}");
+    }
+    let spinning = Scene::with_sensor_twist(3, Vector3::zeros(), Vector3::new(0.0, 0.0, 0.02));
+    let e = spinning.error(SensorType::AckermannKinematic, &[0.0, 0.3], &params);
+    let delta: f64 = ks * 0.3;
+    let want = wheelbase * 0.02 * delta.cos().powi(2) / (ks * roamfree_core::sensors::ackermann::STEER_MIN_SPEED);
+    assert!((e[1] - want).abs() < 1e-10, "e = {e:?}, want e[1] = {want}");
+}
+
+#[test]
+fn skid_steer_twist_scales_the_speed_by_the_slip_and_the_turn_by_the_baseline() {
+    let (r, baseline, slip) = (0.1, 0.8, 0.9);
+    let params: [&[f64]; 3] = [&[r], &[baseline], &[slip]];
+    // v = 0.9 · 0.1/2 · (5 + 3) = 0.36, ω = 0.1/0.8 · (5 − 3) = 0.25
+    let (v, w) = SensorType::SkidSteerKinematic.sensor_twist(&params, &[3.0, 5.0]).unwrap();
+    assert_close(&v, &Vector3::new(0.36, 0.0, 0.0), EXACT, "v");
+    assert_close(&w, &Vector3::new(0.0, 0.0, 0.25), EXACT, "ω");
+}
+
+#[test]
+fn omnidirectional_twist_inverts_both_wheel_layouts() {
+    let mut rng = SampleRng::new(11);
+    for _ in 0..10 {
+        let (vx, vy, turn) = (rng.range(-1.0, 1.0), rng.range(-1.0, 1.0), rng.range(-2.0, 2.0));
+        let (r, k) = (0.05, 0.4);
+        let params: [&[f64]; 2] = [&[r], &[k]];
+        let mecanum = [(vx - vy - k * turn) / r, (vx + vy + k * turn) / r, (vx + vy - k * turn) / r, (vx - vy + k * turn) / r];
+        // three wheels: the rim speed along each tangential drive direction, by the cross product
+        let three: Vec<f64> = [90.0f64, 210.0, 330.0]
+            .iter()
+            .map(|deg| {
+                let (s, c) = deg.to_radians().sin_cos();
+                let rim = Vector3::new(vx, vy, 0.0) + Vector3::new(0.0, 0.0, turn).cross(&Vector3::new(c * k, s * k, 0.0));
+                Vector3::new(-s, c, 0.0).dot(&rim) / r
+            })
+            .collect();
+        for z in [mecanum.to_vec(), three] {
+            let (v, w) = SensorType::OmnidirectionalKinematic.sensor_twist(&params, &z).unwrap();
+            assert_close(&v, &Vector3::new(vx, vy, 0.0), 1e-12, "v");
+            assert_close(&w, &Vector3::new(0.0, 0.0, turn), 1e-12, "ω");
+        }
+    }
+    // an inconsistent mecanum reading (one wheel off by 1 rad/s) gets the least-squares twist:
+    // the error over the four wheels is ±1/4 each, not 1 on one wheel
+    let params: [&[f64]; 2] = [&[0.05], &[0.4]];
+    let (v, w) = SensorType::OmnidirectionalKinematic.sensor_twist(&params, &[1.0, 0.0, 0.0, 0.0]).unwrap();
+    // v_x = r/4 Σ, v_y = r/4 (−fl + fr + rl − rr), ω = r/(4k) (−fl + fr − rl + rr)
+    assert_close(&v, &Vector3::new(0.0125, -0.0125, 0.0), 1e-12, "v");
+    assert_close(&w, &Vector3::new(0.0, 0.0, -0.05 / 1.6), 1e-12, "ω");
 }
 
 // --- order 2 on a constant-acceleration trajectory ---------------------------------------

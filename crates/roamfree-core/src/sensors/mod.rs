@@ -13,10 +13,14 @@
 //! the placement (written once, in [`frame`]) and hands it to the logical sensor's error function.
 
 pub mod absolute_position;
+pub mod ackermann;
+pub mod constraints;
 pub mod diff_drive;
 pub mod fixed_feature_position;
 pub mod frame;
 pub mod generic_odometer;
+pub mod omnidirectional;
+pub mod skid_steer;
 
 use nalgebra::{DMatrix, DVector, Vector3};
 
@@ -62,14 +66,20 @@ pub enum SensorType {
     DiffDriveKinematic,
     GenericOdometer,
     FixedFeaturePosition,
+    AckermannKinematic,
+    SkidSteerKinematic,
+    OmnidirectionalKinematic,
 }
 
 impl SensorType {
-    pub const ALL: [SensorType; 4] = [
+    pub const ALL: [SensorType; 7] = [
         SensorType::AbsolutePosition,
         SensorType::DiffDriveKinematic,
         SensorType::GenericOdometer,
         SensorType::FixedFeaturePosition,
+        SensorType::AckermannKinematic,
+        SensorType::SkidSteerKinematic,
+        SensorType::OmnidirectionalKinematic,
     ];
 
     /// The name used in the Python API and configuration files.
@@ -79,6 +89,9 @@ impl SensorType {
             SensorType::DiffDriveKinematic => "DIFF_DRIVE_KINEMATIC",
             SensorType::GenericOdometer => "GENERIC_ODOMETER",
             SensorType::FixedFeaturePosition => "FIXED_FEATURE_POSITION",
+            SensorType::AckermannKinematic => "ACKERMANN_KINEMATIC",
+            SensorType::SkidSteerKinematic => "SKID_STEER_KINEMATIC",
+            SensorType::OmnidirectionalKinematic => "OMNIDIRECTIONAL_KINEMATIC",
         }
     }
 
@@ -88,13 +101,19 @@ impl SensorType {
 
     /// The lengths a reading `z` may have (e.g. range-bearing with or without elevation).
     pub fn measurement_dims(&self) -> Vec<usize> {
-        vec![self.measurement_dim()]
+        match self {
+            SensorType::OmnidirectionalKinematic => omnidirectional::MEASUREMENT_DIMS.to_vec(),
+            _ => vec![self.measurement_dim()],
+        }
     }
 
     /// Length of the error vector for a reading of length `z_len`.
     pub fn error_dim_for(&self, z_len: usize) -> usize {
         match self {
             SensorType::DiffDriveKinematic => diff_drive::ERROR_DIM,
+            SensorType::AckermannKinematic => ackermann::ERROR_DIM,
+            SensorType::SkidSteerKinematic => skid_steer::ERROR_DIM,
+            SensorType::OmnidirectionalKinematic => omnidirectional::error_dim_for(z_len),
             _ => z_len,
         }
     }
@@ -106,6 +125,8 @@ impl SensorType {
             SensorType::DiffDriveKinematic => 2,
             SensorType::GenericOdometer => 6,
             SensorType::FixedFeaturePosition => 3,
+            SensorType::AckermannKinematic | SensorType::SkidSteerKinematic => 2,
+            SensorType::OmnidirectionalKinematic => omnidirectional::MEASUREMENT_DIMS[0],
         }
     }
 
@@ -118,7 +139,11 @@ impl SensorType {
     pub fn order(&self) -> usize {
         match self {
             SensorType::AbsolutePosition | SensorType::FixedFeaturePosition => 0,
-            SensorType::DiffDriveKinematic | SensorType::GenericOdometer => 1,
+            SensorType::DiffDriveKinematic
+            | SensorType::GenericOdometer
+            | SensorType::AckermannKinematic
+            | SensorType::SkidSteerKinematic
+            | SensorType::OmnidirectionalKinematic => 1,
         }
     }
 
@@ -128,12 +153,22 @@ impl SensorType {
             SensorType::DiffDriveKinematic => diff_drive::PARAMETERS,
             SensorType::GenericOdometer => &[],
             SensorType::FixedFeaturePosition => fixed_feature_position::PARAMETERS,
+            SensorType::AckermannKinematic => ackermann::PARAMETERS,
+            SensorType::SkidSteerKinematic => skid_steer::PARAMETERS,
+            SensorType::OmnidirectionalKinematic => omnidirectional::PARAMETERS,
         }
     }
 
     /// Whether its readings can predict the next pose (and so the sensor can be the master).
     pub fn is_kinematic(&self) -> bool {
-        matches!(self, SensorType::DiffDriveKinematic | SensorType::GenericOdometer)
+        matches!(
+            self,
+            SensorType::DiffDriveKinematic
+                | SensorType::GenericOdometer
+                | SensorType::AckermannKinematic
+                | SensorType::SkidSteerKinematic
+                | SensorType::OmnidirectionalKinematic
+        )
     }
 
     /// `e(x_S, params, z)`.
@@ -143,6 +178,9 @@ impl SensorType {
             SensorType::DiffDriveKinematic => diff_drive::error(state, params, z),
             SensorType::GenericOdometer => generic_odometer::error(state, z),
             SensorType::FixedFeaturePosition => fixed_feature_position::error(state, params, z),
+            SensorType::AckermannKinematic => ackermann::error(state, params, z),
+            SensorType::SkidSteerKinematic => skid_steer::error(state, params, z),
+            SensorType::OmnidirectionalKinematic => omnidirectional::error(state, params, z),
         }
     }
 
@@ -151,6 +189,9 @@ impl SensorType {
         match self {
             SensorType::DiffDriveKinematic => Some(diff_drive::sensor_twist(params, z)),
             SensorType::GenericOdometer => Some(generic_odometer::sensor_twist(z)),
+            SensorType::AckermannKinematic => Some(ackermann::sensor_twist(params, z)),
+            SensorType::SkidSteerKinematic => Some(skid_steer::sensor_twist(params, z)),
+            SensorType::OmnidirectionalKinematic => Some(omnidirectional::sensor_twist(params, z)),
             _ => None,
         }
     }
@@ -161,6 +202,9 @@ impl SensorType {
     pub fn error_covariance(&self, reading_cov: &DMatrix<f64>, constraint_std: &[f64]) -> DMatrix<f64> {
         match self {
             SensorType::DiffDriveKinematic => diff_drive::error_covariance(reading_cov, constraint_std),
+            SensorType::AckermannKinematic => ackermann::error_covariance(reading_cov, constraint_std),
+            SensorType::SkidSteerKinematic => skid_steer::error_covariance(reading_cov, constraint_std),
+            SensorType::OmnidirectionalKinematic => omnidirectional::error_covariance(reading_cov, constraint_std),
             _ => reading_cov.clone(),
         }
     }
@@ -169,6 +213,9 @@ impl SensorType {
     pub fn default_constraint_std(&self) -> &'static [f64] {
         match self {
             SensorType::DiffDriveKinematic => diff_drive::DEFAULT_CONSTRAINT_STD,
+            SensorType::AckermannKinematic => ackermann::DEFAULT_CONSTRAINT_STD,
+            SensorType::SkidSteerKinematic => skid_steer::DEFAULT_CONSTRAINT_STD,
+            SensorType::OmnidirectionalKinematic => omnidirectional::DEFAULT_CONSTRAINT_STD,
             _ => &[],
         }
     }
