@@ -53,6 +53,20 @@ pub enum Error {
     Unsupported(String),
     #[error("sensor '{sensor}' already has readings: share geometric parameters before adding its readings")]
     ShareAfterReadings { sensor: String },
+    #[error("sensor '{sensor}' of type {sensor_type} takes no set-points: only kinematic sensors predict motion")]
+    ControlNotKinematic { sensor: String, sensor_type: &'static str },
+    #[error("sensor '{sensor}' at t={t}: set-point u must have {} values ({sensor_type}), got {got}", one_of(.expected))]
+    WrongControlSize { sensor: String, sensor_type: &'static str, t: f64, expected: Vec<usize>, got: usize },
+    #[error("sensor '{sensor}' at t={t}: set-point u[{index}] is not finite ({value})")]
+    NonFiniteControl { sensor: String, t: f64, index: usize, value: f64 },
+    #[error("predict: t={0} is not finite")]
+    NonFinitePredictTime(f64),
+    #[error("predict: no master sensor (add a kinematic sensor with master=true)")]
+    NoMaster,
+    #[error("predict: t={t} is before the newest pose at {newest} (use the trajectory for the past)")]
+    PredictBeforeNewest { t: f64, newest: f64 },
+    #[error("predict: master '{sensor}' has neither a set-point in force at t={from} nor a reading to move with")]
+    NothingToPredictWith { sensor: String, from: f64 },
 }
 
 pub type Result<T> = std::result::Result<T, Error>;
@@ -318,6 +332,68 @@ impl FusionProblem {
         let whitener = Whitener::from_covariance(&error_cov, sensor_type.error_dim_for(z.len()))
             .map_err(|source| Error::Covariance { sensor: sensor.into(), t, source })?;
         Ok(self.graph.add_reading(Reading { sensor: id, t, z: z.to_vec(), whitener }))
+    }
+
+    // --- actuator set-points and prediction ------------------------------------------------
+
+    /// Add an actuator set-point `u` of the kinematic `sensor` at time `t` (the paper's section
+    /// 3.3): what the controller commands the quantity the sensor reads to be, from `t` until the
+    /// next set-point. It has the shape of the sensor's reading (e.g. wheel speeds, rad/s).
+    /// [`Self::predict_pose`] uses the master's set-points. Returns whether it is kept (`false`:
+    /// a later set-point was already in force at the newest pose, so this one can never apply).
+    /// Validated like a reading; an `Err` leaves the problem unchanged.
+    pub fn add_control(&mut self, sensor: &str, t: f64, u: &[f64]) -> Result<bool> {
+        let id = self.sensor(sensor)?;
+        let sensor_type = self.graph.sensors[id].sensor_type;
+        if !sensor_type.is_kinematic() {
+            return Err(Error::ControlNotKinematic { sensor: sensor.into(), sensor_type: sensor_type.name() });
+        }
+        if !t.is_finite() {
+            return Err(Error::NonFiniteTime { sensor: sensor.into(), t });
+        }
+        let t0 = self.graph.first_time();
+        if t < t0 {
+            return Err(Error::TimeBeforeStart { sensor: sensor.into(), t, t0 });
+        }
+        let allowed = sensor_type.measurement_dims();
+        if !allowed.contains(&u.len()) {
+            return Err(Error::WrongControlSize {
+                sensor: sensor.into(),
+                sensor_type: sensor_type.name(),
+                t,
+                expected: allowed,
+                got: u.len(),
+            });
+        }
+        if let Some((index, &value)) = u.iter().enumerate().find(|(_, v)| !v.is_finite()) {
+            return Err(Error::NonFiniteControl { sensor: sensor.into(), t, index, value });
+        }
+        Ok(self.graph.add_set_point(id, t, u.to_vec()))
+    }
+
+    /// Number of set-points of `sensor` kept (bounded: see [`crate::graph::controls`]).
+    pub fn control_count(&self, sensor: &str) -> Result<usize> {
+        Ok(self.graph.set_points(self.sensor(sensor)?).len())
+    }
+
+    /// The robot pose at `t` ≥ the newest pose node, predicted by the master's kinematics from
+    /// the newest pose estimate: piecewise, with the master's set-point in force at the start of
+    /// each stretch (see [`Self::add_control`]) or, lacking one, the master's last reading; the
+    /// motion over each stretch is the exact constant-twist motion. Nothing is added to the graph.
+    pub fn predict_pose(&self, t: f64) -> Result<Vec<f64>> {
+        if !t.is_finite() {
+            return Err(Error::NonFinitePredictTime(t));
+        }
+        let master = self.graph.master().ok_or(Error::NoMaster)?;
+        let newest = self.graph.newest().0;
+        if t < newest {
+            return Err(Error::PredictBeforeNewest { t, newest });
+        }
+        let name = &self.graph.sensors[master].name;
+        if let Some(parameter) = self.graph.missing_parameters(master).into_iter().next() {
+            return Err(Error::MissingParameter { sensor: name.clone(), parameter });
+        }
+        self.graph.predict_beyond_newest(t).ok_or_else(|| Error::NothingToPredictWith { sensor: name.clone(), from: newest })
     }
 
     pub fn counts(&self, sensor: &str) -> Result<&SensorCounts> {

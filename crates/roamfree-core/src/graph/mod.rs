@@ -16,7 +16,12 @@
 //!
 //! Every reading is accounted for: [`Outcome`] says what happened to it and [`SensorCounts`]
 //! keeps per-sensor totals (attached, waiting, rejected by reason).
+//!
+//! Beyond the newest pose, [`PoseGraph::predict_beyond_newest`] integrates the master's
+//! kinematics forward from its actuator set-points ([`controls`]) or, lacking one, its last
+//! reading.
 
+pub mod controls;
 pub mod time;
 
 use std::collections::{BTreeMap, BTreeSet, HashMap};
@@ -28,6 +33,7 @@ use crate::manifold::{se3, Domain};
 use crate::sensors::{frame, SensorEdge, SensorType, DISPLACEMENT_DOMAIN, MISALIGNMENT_DOMAIN};
 use crate::solve::{AutoDiffFactor, Factor, FactorGraph, FactorId, VarId, Variable, Whitener};
 
+pub use controls::SetPoints;
 pub use time::Time;
 
 /// A configured sensor.
@@ -113,6 +119,10 @@ pub struct PoseGraph {
     factor_sensor: HashMap<FactorId, usize>,
     /// Parameters standing at their sensor's nominal value, not added by the user.
     placeholders: BTreeSet<String>,
+    /// Actuator set-points of each sensor (empty unless it is kinematic and given some).
+    set_points: Vec<SetPoints>,
+    /// The master's reading that created the newest pose.
+    last_master_reading: Option<Vec<f64>>,
 }
 
 impl PoseGraph {
@@ -132,6 +142,8 @@ impl PoseGraph {
             counts: Vec::new(),
             factor_sensor: HashMap::new(),
             placeholders: BTreeSet::new(),
+            set_points: Vec::new(),
+            last_master_reading: None,
         }
     }
 
@@ -171,6 +183,7 @@ impl PoseGraph {
             constraint_std: sensor_type.default_constraint_std().to_vec(),
         });
         self.counts.push(SensorCounts::default());
+        self.set_points.push(SetPoints::default());
         let id = self.sensors.len() - 1;
         self.sensor_index.insert(name.to_string(), id);
         id
@@ -261,14 +274,18 @@ impl PoseGraph {
         if reading.t <= t_newest {
             return Outcome::Rejected(RejectReason::MasterNotNewer);
         }
-        let guess = self.predict_pose(&reading, newest, reading.t - t_newest);
+        let guess = self.predict_with(reading.sensor, &reading.z, &self.factors.variable(newest).value, reading.t - t_newest);
         if guess.iter().any(|v| !v.is_finite()) {
             return Outcome::Rejected(RejectReason::NonFiniteResidual);
         }
         let pose = self.factors.add_variable(Variable::new(Domain::SE3, guess, false));
         self.poses.insert(Time(reading.t), pose);
+        let z = reading.z.clone();
         let outcome = self.attach(reading, vec![(t_newest, newest), (self.newest().0, pose)]);
         if outcome != Outcome::Rejected(RejectReason::NonFiniteResidual) {
+            self.last_master_reading = Some(z);
+            let t = self.newest().0;
+            self.set_points.iter_mut().for_each(|s| s.forget_before(t));
             self.attach_pending();
         } else {
             // the pose exists only for this reading: take it back
@@ -278,19 +295,60 @@ impl PoseGraph {
         outcome
     }
 
-    /// Initial guess of the pose `dt` after `from`: integrate the reading's twist.
-    fn predict_pose(&self, reading: &Reading, from: VarId, dt: f64) -> Vec<f64> {
-        let s = &self.sensors[reading.sensor];
-        let params = self.parameter_values(reading.sensor);
+    /// The pose `dt` after the pose value `from`, moving with the twist the kinematic `sensor`'s
+    /// reading (or set-point) `z` implies, at the current parameter values.
+    fn predict_with(&self, sensor: usize, z: &[f64], from: &[f64], dt: f64) -> Vec<f64> {
+        let s = &self.sensors[sensor];
+        let params = self.parameter_values(sensor);
         let param_refs: Vec<&[f64]> = params.iter().map(|p| p.as_slice()).collect();
-        let (v_s, w_s) = s.sensor_type.sensor_twist(&param_refs, &reading.z).expect("the master is kinematic");
+        let (v_s, w_s) = s.sensor_type.sensor_twist(&param_refs, z).expect("only kinematic sensors predict");
         let (v_o, w_o) = frame::robot_twist_from_sensor(
             &v_s,
             &w_s,
             &self.factors.variable(s.displacement).value,
             &self.factors.variable(s.misalignment).value,
         );
-        frame::integrate_twist(&self.factors.variable(from).value, &v_o, &w_o, dt)
+        frame::integrate_twist(from, &v_o, &w_o, dt)
+    }
+
+    /// Store an actuator set-point of a kinematic `sensor` (validated by the caller). Returns
+    /// whether it is kept: `false` if a later one was already in force at the newest pose, so
+    /// that it can never be used.
+    pub fn add_set_point(&mut self, sensor: usize, t: f64, u: Vec<f64>) -> bool {
+        let newest = self.newest().0;
+        let set_points = &mut self.set_points[sensor];
+        set_points.insert(t, u);
+        set_points.forget_before(newest);
+        set_points.in_force_at(t).is_some_and(|(since, _)| since == t)
+    }
+
+    pub fn set_points(&self, sensor: usize) -> &SetPoints {
+        &self.set_points[sensor]
+    }
+
+    /// The master's pose at `t` ≥ the newest pose, integrated from the newest pose: over each
+    /// stretch between set-point changes, with the master's set-point in force at its start or,
+    /// lacking one, the master's last reading (constant twist). `None` if some stretch has
+    /// neither; panics without a master (the caller checks).
+    pub fn predict_beyond_newest(&self, t: f64) -> Option<Vec<f64>> {
+        let master = self.master().expect("predict needs a master");
+        let (t_newest, newest) = self.newest();
+        if t == t_newest {
+            return Some(self.factors.variable(newest).value.clone());
+        }
+        let set_points = &self.set_points[master];
+        let mut stops = set_points.changes_between(t_newest, t);
+        stops.push(t);
+        let (mut from, mut x) = (t_newest, self.factors.variable(newest).value.clone());
+        for to in stops {
+            let z = match set_points.in_force_at(from) {
+                Some((_, u)) => u,
+                None => self.last_master_reading.as_deref()?,
+            };
+            x = self.predict_with(master, z, &x, to - from);
+            from = to;
+        }
+        Some(x)
     }
 
     fn parameter_values(&self, sensor: usize) -> Vec<Vec<f64>> {
