@@ -38,6 +38,17 @@ class SensorType(str, enum.Enum):
     GENERIC_ODOMETER = "GENERIC_ODOMETER"
     #: z = position of a world-fixed feature in the sensor frame (m); parameter <name>_Fposition; order 0.
     FIXED_FEATURE_POSITION = "FIXED_FEATURE_POSITION"
+    #: z = [speed (m/s), steering angle (rad)], bicycle model about the rear-axle centre:
+    #: v = kv speed, omega = v tan(ks steer + delta0) / wheelbase. Parameters <name>_kv, <name>_ks
+    #: (nominal 1), <name>_delta0 (rad, nominal 0), <name>_wheelbase (m, required); order 1, kinematic.
+    ACKERMANN_KINEMATIC = "ACKERMANN_KINEMATIC"
+    #: z = [omega_left, omega_right] (rad/s): v = slip r/2 (w_r + w_l), omega = r/B (w_r - w_l).
+    #: Parameters <name>_r, <name>_B effective baseline (m, required), <name>_slip (nominal 1); order 1, kinematic.
+    SKID_STEER_KINEMATIC = "SKID_STEER_KINEMATIC"
+    #: z = 4 mecanum wheel speeds [fl, fr, rl, rr] or 3 omni wheel speeds (wheels at 90, 210, 330 deg),
+    #: rad/s. Parameters <name>_r wheel radius, <name>_geometry (lx + ly for mecanum, base radius R
+    #: for three wheels), both m, required; order 1, kinematic.
+    OMNIDIRECTIONAL_KINEMATIC = "OMNIDIRECTIONAL_KINEMATIC"
 
 
 class ParameterType(str, enum.Enum):
@@ -236,7 +247,9 @@ class FusionProblem:
     def set_constraint_std(self, sensor: str, std: Sequence[float]) -> None:
         """Standard deviations of the kinematic constraints a sensor adds.
 
-        ``DIFF_DRIVE_KINEMATIC``: [v_y, v_z (m/s), omega_x, omega_y (rad/s)], default 0.01 each.
+        ``DIFF_DRIVE_KINEMATIC``, ``ACKERMANN_KINEMATIC``: [v_y, v_z (m/s), omega_x, omega_y (rad/s)],
+        default 0.01 each; ``SKID_STEER_KINEMATIC``: the same, default [0.02, 0.01, 0.01, 0.01];
+        ``OMNIDIRECTIONAL_KINEMATIC``: [v_z (m/s), omega_x, omega_y (rad/s)], default 0.01 each.
         """
         self._core.set_constraint_std(sensor, _vector(std, f"{sensor} constraint std").tolist())
 
@@ -300,6 +313,58 @@ class FusionProblem:
             raise ValueError(f"sensor '{sensor}': timestamp {t!r} is not a number") from None
         status, reason, times = self._core.add_measurement(sensor, t, z, cov)
         return MeasurementResult(MeasurementStatus(status), reason, tuple(times))
+
+    # --- actuator set-points and prediction ---------------------------------------------
+
+    def add_control(self, sensor: str, t: float, u: Sequence[float]) -> bool:
+        """Add an actuator set-point ``u`` of the kinematic ``sensor`` at time ``t`` (s).
+
+        A set-point is what the controller commands the quantity the sensor reads to be (the
+        paper's section 3.3): it has the shape and units of the sensor's reading (e.g. wheel
+        speeds in rad/s for ``DIFF_DRIVE_KINEMATIC``, [speed, steering angle] for
+        ``ACKERMANN_KINEMATIC``) and holds from ``t`` until the next set-point. :meth:`predict`
+        uses the master's set-points to run ahead of the readings.
+
+        Only set-points that can still apply are kept: those after the newest pose and the one
+        in force at it. Returns ``False`` if this one was superseded already (a later set-point
+        was in force at the newest pose), ``True`` otherwise. Bad input (unknown or
+        non-kinematic sensor, wrong length, NaN/inf, ``t`` before ``t0``) raises and changes nothing.
+        """
+        if sensor not in self._sensor_types:
+            raise KeyError(f"unknown sensor '{sensor}'")
+        t = self._timestamp(sensor, t)
+        u = _vector(u, f"sensor '{sensor}' at t={t}: set-point u")
+        return self._core.add_control(sensor, t, u.tolist())
+
+    def predict(self, t: float) -> np.ndarray:
+        """The robot pose [x y z qw qx qy qz] at ``t`` >= the newest pose, predicted by the master.
+
+        Integrates the master's kinematics from the newest pose estimate, piecewise: over each
+        stretch between set-points with the set-point in force (:meth:`add_control`) or, before
+        the first one, with the master's last reading (constant twist), at the current parameter
+        values. Nothing is added to the problem. Raises ``ValueError`` for ``t`` before the newest
+        pose, without a master, or with neither a set-point nor a reading to move with.
+        """
+        if isinstance(t, bool):
+            raise ValueError(f"predict: timestamp {t!r} is not a number")
+        try:
+            t = float(t)
+        except (TypeError, ValueError):
+            raise ValueError(f"predict: timestamp {t!r} is not a number") from None
+        return self._core.predict_pose(t)
+
+    def get_control_count(self, sensor: str) -> int:
+        """Number of set-points of ``sensor`` kept (bounded, see :meth:`add_control`)."""
+        return self._core.control_count(sensor)
+
+    @staticmethod
+    def _timestamp(sensor: str, t) -> float:
+        if isinstance(t, bool):
+            raise ValueError(f"sensor '{sensor}': timestamp {t!r} is not a number")
+        try:
+            return float(t)
+        except (TypeError, ValueError):
+            raise ValueError(f"sensor '{sensor}': timestamp {t!r} is not a number") from None
 
     def get_counts(self, sensor: str) -> Dict[str, object]:
         """Per-sensor totals: ``attached``, ``waiting``, ``rejected`` and ``rejected_reasons``

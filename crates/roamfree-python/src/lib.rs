@@ -190,6 +190,20 @@ impl Problem {
         })
     }
 
+    /// Returns whether the set-point is kept (false: superseded before it could apply).
+    fn add_control(&self, sensor: &str, t: f64, u: Vec<f64>) -> PyResult<bool> {
+        self.with(|p| p.add_control(sensor, t, &u))
+    }
+
+    fn control_count(&self, sensor: &str) -> PyResult<usize> {
+        self.with(|p| p.control_count(sensor))
+    }
+
+    fn predict_pose<'py>(&self, py: Python<'py>, t: f64) -> PyResult<Bound<'py, PyArray1<f64>>> {
+        let x = self.with(|p| p.predict_pose(t))?;
+        Ok(PyArray1::from_vec(py, x))
+    }
+
     fn counts<'py>(&self, py: Python<'py>, sensor: &str) -> PyResult<Bound<'py, PyDict>> {
         let c = self.with(|p| p.counts(sensor).cloned())?;
         let d = PyDict::new(py);
