@@ -654,3 +654,10 @@ def _planar_to_pose(state) -> np.ndarray:
     state = np.asarray(state, dtype=float)
     q = yaw_to_quat(state[..., 2])
     return np.concatenate([state[..., :2], np.zeros(state.shape[:-1] + (1,)), q], axis=-1)
+
+
+# Kinematic vehicles (Ackermann, skid-steer, mecanum / omni) and the generic planar-twist
+# scenario live in their own module; they are part of roamfree.sim.
+from .sim_vehicles import AckermannScenario, OmniScenario, PlanarTwistScenario, SkidSteerScenario  # noqa: E402
+
+__all__ += ["PlanarTwistScenario", "AckermannScenario", "SkidSteerScenario", "OmniScenario"]
