@@ -164,3 +164,29 @@ def test_omnidirectional_recovers_wheel_radius_and_geometry(layout, geometry):
     assert abs(value(problem, "r") - base.r) < 5e-4
     assert abs(value(problem, "geometry") - geometry) < 5e-3
     assert position_rmse(problem, base) < GPS_STD
+
+
+def test_the_new_types_are_kinematic_in_the_core_and_named_alike_in_python():
+    from roamfree import _core
+
+    core = {name: (dim, order, suffixes, kinematic) for name, dim, order, suffixes, kinematic in _core.sensor_types()}
+    assert {t.value for t in rf.SensorType} == set(core), "api.SensorType and the core's SensorType::ALL differ"
+    assert core["ACKERMANN_KINEMATIC"] == (2, 1, ["kv", "ks", "delta0", "wheelbase"], True)
+    assert core["SKID_STEER_KINEMATIC"] == (2, 1, ["r", "B", "slip"], True)
+    assert core["OMNIDIRECTIONAL_KINEMATIC"] == (4, 1, ["r", "geometry"], True)
+    # nominal parameters exist as soon as the sensor does, fixed at their nominal value
+    problem = rf.FusionProblem()
+    problem.add_sensor("Car", type=rf.SensorType.ACKERMANN_KINEMATIC, master=True)
+    assert {n: float(v[0]) for n, v in problem.parameters.items() if n.startswith("Car_") and v.size == 1} == {
+        "Car_kv": 1.0, "Car_ks": 1.0, "Car_delta0": 0.0}
+    with pytest.raises(ValueError, match="Car_wheelbase"):
+        problem.add_measurement("Car", 0.1, [1.0, 0.0], [1e-4, 1e-4])
+    # both omni reading lengths are accepted, others refused
+    base = rf.FusionProblem()
+    base.add_sensor("Base", type=rf.SensorType.OMNIDIRECTIONAL_KINEMATIC, master=True)
+    base.add_parameter(rf.ParameterType.EUCLIDEAN_1D, "Base_r", [0.05])
+    base.add_parameter(rf.ParameterType.EUCLIDEAN_1D, "Base_geometry", [0.4])
+    assert base.add_measurement("Base", 0.1, [1.0, 1.0, 1.0, 1.0], [1e-4] * 4) == "ATTACHED"
+    assert base.add_measurement("Base", 0.2, [1.0, 1.0, 1.0], [1e-4] * 3) == "ATTACHED"
+    with pytest.raises(ValueError, match="z must have 4 or 3 values"):
+        base.add_measurement("Base", 0.3, [1.0, 1.0], [1e-4] * 2)
