@@ -47,8 +47,12 @@ fn problem_with_master(sensor_type: SensorType, params: &[(&str, f64)]) -> Fusio
     p
 }
 
-/// Each new kinematic type: a reading and the planar body twist it means, by hand.
-fn masters() -> Vec<(SensorType, Vec<(&'static str, f64)>, Vec<f64>, (f64, f64, f64))> {
+/// A kinematic master, its parameters `(suffix, value)`, a reading and the planar body twist
+/// `(v_x, v_y, ω)` that reading means, by hand.
+type Master = (SensorType, Vec<(&'static str, f64)>, Vec<f64>, (f64, f64, f64));
+
+/// Each new kinematic type as a [`Master`].
+fn masters() -> Vec<Master> {
     let (speed, steer, kv, ks, delta0, l) = (2.0, 0.2, 1.1, 0.9, 0.01, 2.5);
     let delta: f64 = ks * steer + delta0;
     let mecanum_r = 0.05;

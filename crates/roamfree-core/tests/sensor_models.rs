@@ -233,7 +233,7 @@ fn simulated_reading(sensor_type: SensorType, seed: u64) -> (Scene, Vec<f64>, Ve
             // the rear-axle centre drives at v turning with the front wheels at δ: ω = v tan δ / l;
             // forwards on even seeds, in reverse on odd ones
             let (kv, ks, delta0, wheelbase) = (1.08, 0.93, 0.02, 2.7);
-            let (v, delta): (f64, f64) = if seed % 2 == 0 { (3.0, 0.3) } else { (-1.5, -0.25) };
+            let (v, delta): (f64, f64) = if seed.is_multiple_of(2) { (3.0, 0.3) } else { (-1.5, -0.25) };
             let turn = v * delta.tan() / wheelbase;
             let scene = Scene::with_sensor_twist(seed, Vector3::new(v, 0.0, 0.0), Vector3::new(0.0, 0.0, turn));
             // the readings the gains and offset turn into v and δ: speed = v/kv, steer = (δ − δ0)/ks
@@ -251,7 +251,7 @@ fn simulated_reading(sensor_type: SensorType, seed: u64) -> (Scene, Vec<f64>, Ve
         SensorType::OmnidirectionalKinematic => {
             let (vx, vy, turn, radius) = (0.6, -0.4, 0.8, 0.05);
             let scene = Scene::with_sensor_twist(seed, Vector3::new(vx, vy, 0.0), Vector3::new(0.0, 0.0, turn));
-            if seed % 2 == 0 {
+            if seed.is_multiple_of(2) {
                 // mecanum, half wheelbase 0.25, half track 0.2: rollers at 45° transmit v_x ± v_y
                 let k = 0.25 + 0.2;
                 let z = vec![(vx - vy - k * turn) / radius, (vx + vy + k * turn) / radius, (vx + vy - k * turn) / radius, (vx - vy + k * turn) / radius];
