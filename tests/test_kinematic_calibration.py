@@ -100,6 +100,29 @@ def test_ackermann_recovers_speed_gain_steering_gain_and_offset(seed):
     assert position_rmse(problem, car) < GPS_STD
 
 
+def test_ackermann_calibration_is_not_misled_by_the_steering_of_a_car_at_rest():
+    """A 6 s stop with the steering still moving: at rest the steering says nothing about the
+    motion (the low-speed form of the error only keeps the car from turning on the spot), so the
+    estimates stay within the same tolerances."""
+    car = sim.AckermannScenario(duration=DURATION + 6.0, seed=2, stop=(12.0, 6.0))
+    guesses = {"kv": (1.0, False), "ks": (1.0, False), "delta0": (0.0, False), "wheelbase": (car.wheelbase, True)}
+    problem = calibrate(car, rf.SensorType.ACKERMANN_KINEMATIC, car.readings(), guesses)
+    assert abs(value(problem, "kv") - car.kv) < 3e-3
+    assert abs(value(problem, "ks") - car.ks) < 1.5e-2
+    assert abs(value(problem, "delta0") - car.delta0) < 2e-3
+    assert position_rmse(problem, car) < GPS_STD
+    # and the car at rest does not turn with its steering (which sweeps 0.2 rad meanwhile). The
+    # sim's speed noise at rest (0.05 m/s, real encoders would read 0) makes the estimate creep
+    # ~2.5 mm per step, and a creeping car with steered wheels turns: sqrt(100 steps) x 0.05 m/s
+    # x 0.05 s x tan(0.3)/2.6 m ~ 0.2 degrees over the stop. Allow 0.5 degrees.
+    t, poses = problem.get_trajectory()
+    standing = (t > 12.5) & (t < 17.5)
+    psi = 2 * np.arctan2(poses[standing, 6], poses[standing, 3])
+    truth = car.pose_at(t[standing])
+    true_psi = 2 * np.arctan2(truth[:, 6], truth[:, 3])
+    assert np.abs(np.angle(np.exp(1j * (psi - true_psi)))).max() < np.radians(0.5)
+
+
 def test_ackermann_calibration_matters():
     """The guesses held fixed (4 % speed, 9 % steering gain, 0.9 degree offset) drift off by far
     more than the calibrated fit: the bound above is not met trivially."""

@@ -116,6 +116,16 @@ def test_vehicles_start_from_rest_and_the_car_crosses_its_low_speed_steering_reg
     assert np.abs(car.true_readings()[:, 1]).max() < 0.6  # rad: a car's steering range
 
 
+def test_a_stopping_car_stands_still_while_its_steering_keeps_moving():
+    car = sim.AckermannScenario(duration=20.0, stop=(8.0, 4.0))
+    still = car.pose_at(np.linspace(8.0, 12.0, 9))
+    np.testing.assert_allclose(still - still[0], 0.0, atol=1e-12)
+    at_rest = (car.tick_times[1:] > 8.0) & (car.tick_times[1:] <= 12.0)
+    speed, steer = car.true_readings()[at_rest].T
+    assert np.all(speed == 0) and np.ptp(steer) > 0.2
+    assert car.true_readings()[car.tick_times[1:] > 15.0, 0].min() > 1.0, "it drives off again"
+
+
 def test_omni_base_moves_sideways_too():
     base = sim.OmniScenario(duration=20.0)
     assert np.abs(base.interval_twist[:, 1]).max() > 0.3

@@ -49,7 +49,7 @@ import functools
 import math
 import numbers
 import zlib
-from typing import Callable, Optional
+from typing import Callable, Optional, Tuple
 
 import numpy as np
 
@@ -223,6 +223,9 @@ class AckermannScenario(PlanarTwistScenario):
     """A car starting from rest (cosine ramp over ``ramp`` s) to a varying cruise speed around
     ``speed`` m/s, steering in a two-tone slalom of up to about ``steer_amplitude`` rad.
 
+    ``stop = (t_stop, hold)``: brake to rest over ``ramp`` s ending at ``t_stop`` (after t0), stand
+    still for ``hold`` s while the steering keeps moving, then drive off again over ``ramp`` s.
+
     True parameters: speed gain ``kv``, steering gain ``ks``, offset ``delta0`` (rad),
     ``wheelbase`` (m), as in ``ACKERMANN_KINEMATIC``.
     """
@@ -235,22 +238,35 @@ class AckermannScenario(PlanarTwistScenario):
     speed: float = 3.0
     steer_amplitude: float = 0.4
     ramp: float = 3.0
+    stop: Optional[Tuple[float, float]] = None
+
+    def _speed_factor(self, t):
+        """0..1 multiplier of the cruise speed: the start from rest and the optional stop."""
+        factor = _cosine_ramp(t, self.ramp)
+        if self.stop is not None:
+            t_stop, hold = self.stop
+            braking = 1.0 - _cosine_ramp(t - (t_stop - self.ramp), self.ramp)
+            driving_off = _cosine_ramp(t - (t_stop + hold), self.ramp)
+            factor = factor * np.where(t < t_stop + hold, braking, driving_off)
+        return factor
 
     def wheel_angle(self, t):
-        """True front-wheel angle delta(t) (rad)."""
+        """True front-wheel angle delta (rad) at time(s) t after t0."""
         a = self.steer_amplitude
         return _sum_of_sines(t, [(0.7 * a, 11.0, 0.0), (0.3 * a, 4.3, 1.0)])
 
     def body_twist(self, t):
         t = np.asarray(t, dtype=float) - self.t0
-        v = _cosine_ramp(t, self.ramp) * (self.speed + _sum_of_sines(t, [(0.4 * self.speed, 17.0, 0.5)]))
+        v = self._speed_factor(t) * (self.speed + _sum_of_sines(t, [(0.4 * self.speed, 17.0, 0.5)]))
         return v, np.zeros_like(v), v * np.tan(self.wheel_angle(t)) / self.wheelbase
 
     def true_readings(self) -> np.ndarray:
-        """(K, 2) noise-free [speed, steer] of intervals 1..K, by inverse kinematics of the held twist."""
-        v, _, w = self.interval_twist.T
-        # the wheel angle the held twist needs (v > 0 at every midpoint, even in the ramp)
-        delta = np.arctan(self.wheelbase * w / v)
+        """(K, 2) noise-free [speed, steer] of intervals 1..K: the held speed read through kv and
+        the wheel angle at the interval midpoint (the one the held twist was made with) through
+        ks and delta0. At rest the steering still reads the wheels' angle."""
+        v = self.interval_twist[:, 0]
+        mid = (np.arange(1, self.n_intervals + 1) - 0.5) / self.rate
+        delta = self.wheel_angle(mid)
         return np.stack([v / self.kv, (delta - self.delta0) / self.ks], axis=-1)
 
     def readings(self, std_speed=0.05, std_steer=0.003, name: str = "ackermann") -> Readings:
