@@ -180,8 +180,8 @@ def test_bad_set_points_raise_naming_the_culprit_and_change_nothing(car_problem,
 
 
 def test_bad_predictions_raise_naming_the_culprit(car_problem):
-    with pytest.raises(ValueError, match="t=0.05 is before the newest pose at 0.1"):
-        car_problem.predict(0.05)
+    with pytest.raises(ValueError, match="t=-0.5 is before the oldest pose in the window, at 0"):
+        car_problem.predict(-0.5)
     with pytest.raises(ValueError, match="predict: t=NaN is not finite"):
         car_problem.predict(float("nan"))
     with pytest.raises(ValueError, match="not a number"):
@@ -198,3 +198,14 @@ def test_bad_predictions_raise_naming_the_culprit(car_problem):
     unready.add_control("Car", 0.0, [1.0, 0.0])
     with pytest.raises(ValueError, match="Car_wheelbase"):
         unready.predict(1.0)
+
+
+def test_predict_inside_the_window_interpolates_between_the_bracketing_poses(car_problem):
+    times, poses = car_problem.get_trajectory()
+    assert list(times) == [0.0, 0.1]
+    middle = car_problem.predict(0.05)
+    # position: the average of the two poses; rotation: half-way about the same axis (yaw here)
+    assert middle[:3] == pytest.approx((poses[0, :3] + poses[1, :3]) / 2, abs=1e-12)
+    yaw = lambda q: np.arctan2(2 * (q[0] * q[3] + q[1] * q[2]), 1 - 2 * (q[2] ** 2 + q[3] ** 2))  # noqa: E731
+    assert yaw(middle[3:]) == pytest.approx((yaw(poses[0, 3:]) + yaw(poses[1, 3:])) / 2, abs=1e-12)
+    assert car_problem.predict(0.1) == pytest.approx(poses[1])

@@ -155,3 +155,27 @@ def test_four_threads_add_readings_while_a_loop_estimates_and_every_reading_is_a
     assert gps_total == len(gps)
     # a GPS fix is only lost to the window if its thread fell more than 5 s behind
     assert all("window" in reason for reason in counts["GPS"]["rejected_reasons"])
+
+
+def test_a_disabled_sensor_leaves_the_cost_and_comes_back_when_re_enabled(scenario):
+    stream = _stream(scenario)[:1000]
+    RF = _problem(None)
+    for item in stream:
+        RF.add_measurement(*item)
+    # a GPS fix 3 m off: with the GPS disabled it has no effect at all
+    RF.add_measurement("GPS", 10.0, [3.0, 3.0, 0.0], [1e-4] * 3)
+    RF.set_sensor_enabled("GPS", False)
+    RF.estimate(iterations=5)
+    without_gps = RF.get_trajectory()[1].copy()
+    edges_without = RF.stats.edges
+    RF.set_sensor_enabled("GPS", True)
+    RF.estimate(iterations=5)
+    assert RF.stats.edges == edges_without + RF.get_counts("GPS")["attached"]
+    with_gps = RF.get_trajectory()[1]
+    # dead reckoning with the true r, L stays near the truth; the bad fix drags it when enabled
+    truth = scenario.ground_truth().poses[: len(without_gps)]
+    err_without = np.linalg.norm(without_gps[:, :3] - truth[:, :3], axis=1).max()
+    err_with = np.linalg.norm(with_gps[:, :3] - truth[:, :3], axis=1).max()
+    assert err_without < 0.2 < err_with, (err_without, err_with)
+    with pytest.raises(KeyError, match="nope"):
+        RF.set_sensor_enabled("nope", False)

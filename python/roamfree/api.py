@@ -439,13 +439,14 @@ class FusionProblem:
         return self._core.add_control(sensor, t, u.tolist())
 
     def predict(self, t: float) -> np.ndarray:
-        """The robot pose [x y z qw qx qy qz] at ``t`` >= the newest pose, predicted by the master.
+        """The robot pose [x y z qw qx qy qz] at time ``t`` (latency compensation).
 
-        Integrates the master's kinematics from the newest pose estimate, piecewise: over each
+        Inside the window, the pose interpolated between the bracketing pose estimates (linear
+        in position, constant rate in rotation). Beyond the newest pose, it integrates the master's kinematics from the newest pose estimate, piecewise: over each
         stretch between set-points with the set-point in force (:meth:`add_control`) or, before
         the first one, with the master's last reading (constant twist), at the current parameter
-        values. Nothing is added to the problem. Raises ``ValueError`` for ``t`` before the newest
-        pose, without a master, or with neither a set-point nor a reading to move with.
+        values. Nothing is added to the problem. Raises ``ValueError`` for ``t`` before the oldest
+        pose in the window, without a master, or with neither a set-point nor a reading to move with.
         """
         if isinstance(t, bool):
             raise ValueError(f"predict: timestamp {t!r} is not a number")
@@ -454,6 +455,11 @@ class FusionProblem:
         except (TypeError, ValueError):
             raise ValueError(f"predict: timestamp {t!r} is not a number") from None
         return self._core.predict_pose(t)
+
+    def set_sensor_enabled(self, sensor: str, enabled: bool) -> None:
+        """Disable (or re-enable) a sensor at run time: its edges, existing and new, leave (or
+        re-enter) the cost; its readings are still attached and counted."""
+        self._core.set_sensor_enabled(sensor, bool(enabled))
 
     def get_control_count(self, sensor: str) -> int:
         """Number of set-points of ``sensor`` kept (bounded, see :meth:`add_control`)."""

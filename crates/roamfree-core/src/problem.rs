@@ -74,7 +74,7 @@ pub enum Error {
     NonFinitePredictTime(f64),
     #[error("predict: no master sensor (add a kinematic sensor with master=true)")]
     NoMaster,
-    #[error("predict: t={t} is before the newest pose at {newest} (use the trajectory for the past)")]
+    #[error("predict: t={t} is before the oldest pose in the window, at {newest} (use the trajectory for the past)")]
     PredictBeforeNewest { t: f64, newest: f64 },
     #[error("predict: master '{sensor}' has neither a set-point in force at t={from} nor a reading to move with")]
     NothingToPredictWith { sensor: String, from: f64 },
@@ -605,13 +605,21 @@ impl FusionProblem {
         let master = self.graph.master().ok_or(Error::NoMaster)?;
         let newest = self.graph.newest().0;
         if t < newest {
-            return Err(Error::PredictBeforeNewest { t, newest });
+            // inside the window: interpolate between the bracketing pose estimates
+            return self.graph.interpolate_pose(t).ok_or(Error::PredictBeforeNewest { t, newest: self.graph.first_time() });
         }
         let name = &self.graph.sensors[master].name;
         if let Some(parameter) = self.graph.missing_parameters(master).into_iter().next() {
             return Err(Error::MissingParameter { sensor: name.clone(), parameter });
         }
         self.graph.predict_beyond_newest(t).ok_or_else(|| Error::NothingToPredictWith { sensor: name.clone(), from: newest })
+    }
+
+    /// Enable or disable a sensor at run time (its edges leave or re-enter the cost).
+    pub fn set_sensor_enabled(&mut self, sensor: &str, enabled: bool) -> Result<()> {
+        let id = self.sensor(sensor)?;
+        self.graph.set_sensor_enabled(id, enabled);
+        Ok(())
     }
 
     pub fn counts(&self, sensor: &str) -> Result<&SensorCounts> {

@@ -183,7 +183,15 @@ fn bad_set_points_and_predictions_are_refused_naming_the_culprit() {
     // a non-master kinematic sensor takes set-points (they are its own; prediction uses the master's)
     assert!(p.add_control("spare", 0.1, &[1.0, 1.0]).unwrap());
     p.add_measurement("kin", 0.5, &[1.0, 0.1], &cov(2)).unwrap();
-    assert!(matches!(p.predict_pose(0.4), Err(Error::PredictBeforeNewest { .. })));
+    // inside the window: interpolated between the bracketing poses, x(0) ⊞ 0.8 (x(0.5) ⊟ x(0))
+    let (times, poses) = p.trajectory();
+    assert_eq!(times, vec![0.0, 0.5]);
+    let delta: Vec<f64> = Domain::SE3.minus(&poses[1], &poses[0]).iter().map(|d| d * 0.8).collect();
+    let want = Domain::SE3.plus(&poses[0], &delta);
+    let got = p.predict_pose(0.4).unwrap();
+    assert!(got.iter().zip(&want).all(|(a, b)| (a - b).abs() < 1e-12), "{got:?} vs {want:?}");
+    assert_eq!(p.predict_pose(0.5).unwrap(), poses[1]);
+    assert!(matches!(p.predict_pose(-0.1), Err(Error::PredictBeforeNewest { .. })));
     assert!(p.predict_pose(f64::NAN).unwrap_err().to_string().contains("predict: t=NaN"));
     // a master whose required parameter is missing cannot predict
     let mut q = FusionProblem::new(ProblemConfig::default()).unwrap();

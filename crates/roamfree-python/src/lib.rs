@@ -285,6 +285,10 @@ impl Problem {
         self.with(|p| p.control_count(sensor))
     }
 
+    fn set_sensor_enabled(&self, sensor: &str, enabled: bool) -> PyResult<()> {
+        self.with(|p| p.set_sensor_enabled(sensor, enabled))
+    }
+
     fn predict_pose<'py>(&self, py: Python<'py>, t: f64) -> PyResult<Bound<'py, PyArray1<f64>>> {
         let x = self.with(|p| p.predict_pose(t))?;
         Ok(PyArray1::from_vec(py, x))

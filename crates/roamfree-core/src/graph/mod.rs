@@ -48,6 +48,8 @@ pub struct Sensor {
     pub misalignment: String,
     /// Standard deviations of the kinematic constraints the error adds (see the sensor's docs).
     pub constraint_std: Vec<f64>,
+    /// A disabled sensor's edges (existing and new) stay in the graph but not in the cost.
+    pub enabled: bool,
 }
 
 /// Why a reading was not used.
@@ -307,6 +309,7 @@ impl PoseGraph {
             displacement,
             misalignment,
             constraint_std: sensor_type.default_constraint_std().to_vec(),
+            enabled: true,
         });
         self.counts.push(SensorCounts::default());
         self.set_points.push(SetPoints::default());
@@ -727,8 +730,36 @@ impl PoseGraph {
             return Outcome::Rejected(RejectReason::NonFiniteResidual);
         }
         let factor = self.factors.add_factor(factor);
+        self.factors.factors.get_mut(&factor).expect("just added").enabled = self.sensors[reading.sensor].enabled;
         self.factor_sensor.insert(factor, reading.sensor);
         Outcome::Attached { factor, pose_times }
+    }
+
+    /// Enable or disable a sensor: its edges, existing and future, enter the cost or not.
+    pub fn set_sensor_enabled(&mut self, sensor: usize, enabled: bool) {
+        self.sensors[sensor].enabled = enabled;
+        for (factor, s) in &self.factor_sensor {
+            if *s == sensor {
+                if let Some(entry) = self.factors.factors.get_mut(factor) {
+                    entry.enabled = enabled;
+                }
+            }
+        }
+    }
+
+    /// The pose at `t` inside the window, interpolated between the bracketing pose nodes:
+    /// `x(t) = x_a ⊞ u (x_b ⊟ x_a)`, u = (t − t_a)/(t_b − t_a) (linear in position, constant
+    /// rate in rotation). `None` outside [first pose, newest pose].
+    pub fn interpolate_pose(&self, t: f64) -> Option<Vec<f64>> {
+        let (tb, b) = self.poses.range(Time(t)..).next().map(|(k, v)| (k.0, *v))?;
+        if tb == t {
+            return Some(self.factors.variable(b).value.clone());
+        }
+        let (ta, a) = self.poses.range(..Time(t)).next_back().map(|(k, v)| (k.0, *v))?;
+        let (xa, xb) = (&self.factors.variable(a).value, &self.factors.variable(b).value);
+        let u = (t - ta) / (tb - ta);
+        let delta: Vec<f64> = Domain::SE3.minus(xb, xa).iter().map(|d| d * u).collect();
+        Some(Domain::SE3.plus(xa, &delta))
     }
 
     /// Attach the waiting readings whose poses now exist.
