@@ -37,6 +37,8 @@ pub enum Error {
     WrongMeasurementSize { sensor: String, sensor_type: &'static str, t: f64, expected: Vec<usize>, got: usize },
     #[error("sensor '{sensor}' at t={t}: z[{index}] is not finite ({value})")]
     NonFiniteMeasurement { sensor: String, t: f64, index: usize, value: f64 },
+    #[error("sensor '{sensor}' at t={t}: the quaternion z[{at}..{}] (w, x, y, z): {source}", .at + 4)]
+    InvalidQuaternionReading { sensor: String, t: f64, at: usize, source: DomainError },
     #[error("sensor '{sensor}': timestamp {t} is not finite")]
     NonFiniteTime { sensor: String, t: f64 },
     #[error("sensor '{sensor}': timestamp {t} is before t0 = {t0}")]
@@ -284,8 +286,9 @@ impl FusionProblem {
 
     // --- readings -------------------------------------------------------------------------
 
-    /// Add a reading `z` of `sensor` at time `t` with covariance `cov` (of `z`). Returns what
-    /// became of it; an `Err` means bad input and leaves the problem unchanged.
+    /// Add a reading `z` of `sensor` at time `t` with covariance `cov` (of `z`; a quaternion in
+    /// `z` counts for its 3 rotation-vector axes, [`SensorType::covariance_dim_for`]). Returns
+    /// what became of it; an `Err` means bad input and leaves the problem unchanged.
     pub fn add_measurement(&mut self, sensor: &str, t: f64, z: &[f64], cov: &DMatrix<f64>) -> Result<Outcome> {
         let id = self.sensor(sensor)?;
         let sensor_type = self.graph.sensors[id].sensor_type;
@@ -306,10 +309,20 @@ impl FusionProblem {
                 got: z.len(),
             });
         }
-        let expected = z.len();
         if let Some((index, &value)) = z.iter().enumerate().find(|(_, v)| !v.is_finite()) {
             return Err(Error::NonFiniteMeasurement { sensor: sensor.into(), t, index, value });
         }
+        let mut z = z.to_vec();
+        if let Some(at) = sensor_type.quaternion_at() {
+            // the same rule as for quaternion parameters: refuse zero or far-from-unit norms,
+            // normalize the rounding of typed-in or logged values
+            let q = Domain::SO3
+                .validate(&z[at..at + 4])
+                .map_err(|source| Error::InvalidQuaternionReading { sensor: sensor.into(), t, at, source })?;
+            z[at..at + 4].copy_from_slice(&q);
+        }
+        // a quaternion's covariance is that of its 3 rotation-vector axes
+        let expected = sensor_type.covariance_dim_for(z.len());
         Whitener::from_covariance(cov, expected).map_err(|source| Error::Covariance { sensor: sensor.into(), t, source })?;
         if let Some(parameter) = self.graph.missing_parameters(id).into_iter().next() {
             return Err(Error::MissingParameter { sensor: sensor.into(), parameter });
@@ -317,7 +330,7 @@ impl FusionProblem {
         let error_cov = self.graph.error_covariance(id, cov);
         let whitener = Whitener::from_covariance(&error_cov, sensor_type.error_dim_for(z.len()))
             .map_err(|source| Error::Covariance { sensor: sensor.into(), t, source })?;
-        Ok(self.graph.add_reading(Reading { sensor: id, t, z: z.to_vec(), whitener }))
+        Ok(self.graph.add_reading(Reading { sensor: id, t, z, whitener }))
     }
 
     pub fn counts(&self, sensor: &str) -> Result<&SensorCounts> {

@@ -12,11 +12,21 @@
 //! [`SensorEdge`] is that factor's [`Residual`]: it predicts the sensor state from the poses and
 //! the placement (written once, in [`frame`]) and hands it to the logical sensor's error function.
 
+pub mod absolute_orientation;
+pub mod absolute_pose;
 pub mod absolute_position;
+pub mod absolute_velocity;
+pub mod angular_velocity;
 pub mod diff_drive;
+pub mod fixed_feature_pose;
 pub mod fixed_feature_position;
+pub mod fixed_feature_range_bearing;
 pub mod frame;
 pub mod generic_odometer;
+pub mod linear_acceleration;
+pub mod linear_velocity;
+pub mod residual_parts;
+pub mod vector_field;
 
 use nalgebra::{DMatrix, DVector, Vector3};
 
@@ -62,14 +72,32 @@ pub enum SensorType {
     DiffDriveKinematic,
     GenericOdometer,
     FixedFeaturePosition,
+    AbsolutePose,
+    AbsoluteOrientation,
+    AbsoluteVelocity,
+    LinearVelocity,
+    AngularVelocity,
+    LinearAcceleration,
+    VectorField,
+    FixedFeaturePose,
+    FixedFeatureRangeBearing,
 }
 
 impl SensorType {
-    pub const ALL: [SensorType; 4] = [
+    pub const ALL: [SensorType; 13] = [
         SensorType::AbsolutePosition,
         SensorType::DiffDriveKinematic,
         SensorType::GenericOdometer,
         SensorType::FixedFeaturePosition,
+        SensorType::AbsolutePose,
+        SensorType::AbsoluteOrientation,
+        SensorType::AbsoluteVelocity,
+        SensorType::LinearVelocity,
+        SensorType::AngularVelocity,
+        SensorType::LinearAcceleration,
+        SensorType::VectorField,
+        SensorType::FixedFeaturePose,
+        SensorType::FixedFeatureRangeBearing,
     ];
 
     /// The name used in the Python API and configuration files.
@@ -79,6 +107,15 @@ impl SensorType {
             SensorType::DiffDriveKinematic => "DIFF_DRIVE_KINEMATIC",
             SensorType::GenericOdometer => "GENERIC_ODOMETER",
             SensorType::FixedFeaturePosition => "FIXED_FEATURE_POSITION",
+            SensorType::AbsolutePose => "ABSOLUTE_POSE",
+            SensorType::AbsoluteOrientation => "ABSOLUTE_ORIENTATION",
+            SensorType::AbsoluteVelocity => "ABSOLUTE_VELOCITY",
+            SensorType::LinearVelocity => "LINEAR_VELOCITY",
+            SensorType::AngularVelocity => "ANGULAR_VELOCITY",
+            SensorType::LinearAcceleration => "LINEAR_ACCELERATION",
+            SensorType::VectorField => "VECTOR_FIELD",
+            SensorType::FixedFeaturePose => "FIXED_FEATURE_POSE",
+            SensorType::FixedFeatureRangeBearing => "FIXED_FEATURE_RANGE_BEARING",
         }
     }
 
@@ -88,14 +125,42 @@ impl SensorType {
 
     /// The lengths a reading `z` may have (e.g. range-bearing with or without elevation).
     pub fn measurement_dims(&self) -> Vec<usize> {
-        vec![self.measurement_dim()]
+        match self {
+            SensorType::FixedFeatureRangeBearing => {
+                vec![fixed_feature_range_bearing::PLANAR_DIM, fixed_feature_range_bearing::SPATIAL_DIM]
+            }
+            _ => vec![self.measurement_dim()],
+        }
     }
 
     /// Length of the error vector for a reading of length `z_len`.
     pub fn error_dim_for(&self, z_len: usize) -> usize {
         match self {
             SensorType::DiffDriveKinematic => diff_drive::ERROR_DIM,
+            SensorType::AbsolutePose => absolute_pose::ERROR_DIM,
+            SensorType::AbsoluteOrientation => absolute_orientation::ERROR_DIM,
+            SensorType::FixedFeaturePose => fixed_feature_pose::ERROR_DIM,
             _ => z_len,
+        }
+    }
+
+    /// Where a unit quaternion (w, x, y, z) starts in a reading, for the types whose reading
+    /// holds one (it is validated and normalized like any quaternion the user gives).
+    pub fn quaternion_at(&self) -> Option<usize> {
+        match self {
+            SensorType::AbsolutePose => Some(absolute_pose::QUATERNION_AT),
+            SensorType::AbsoluteOrientation => Some(0),
+            SensorType::FixedFeaturePose => Some(fixed_feature_pose::QUATERNION_AT),
+            _ => None,
+        }
+    }
+
+    /// Size of the covariance the user gives with a reading of length `z_len`: the reading's
+    /// own length, except that a quaternion counts for its 3 tangent (rotation-vector) axes.
+    pub fn covariance_dim_for(&self, z_len: usize) -> usize {
+        match self.quaternion_at() {
+            Some(_) => z_len - 1,
+            None => z_len,
         }
     }
 
@@ -106,6 +171,15 @@ impl SensorType {
             SensorType::DiffDriveKinematic => 2,
             SensorType::GenericOdometer => 6,
             SensorType::FixedFeaturePosition => 3,
+            SensorType::AbsolutePose => 7,
+            SensorType::AbsoluteOrientation => 4,
+            SensorType::AbsoluteVelocity => 3,
+            SensorType::LinearVelocity => 3,
+            SensorType::AngularVelocity => 3,
+            SensorType::LinearAcceleration => 3,
+            SensorType::VectorField => 3,
+            SensorType::FixedFeaturePose => 7,
+            SensorType::FixedFeatureRangeBearing => fixed_feature_range_bearing::PLANAR_DIM,
         }
     }
 
@@ -117,8 +191,19 @@ impl SensorType {
     /// 0: constrains a pose; 1: velocities (two poses); 2: accelerations (three poses).
     pub fn order(&self) -> usize {
         match self {
-            SensorType::AbsolutePosition | SensorType::FixedFeaturePosition => 0,
-            SensorType::DiffDriveKinematic | SensorType::GenericOdometer => 1,
+            SensorType::AbsolutePosition
+            | SensorType::FixedFeaturePosition
+            | SensorType::AbsolutePose
+            | SensorType::AbsoluteOrientation
+            | SensorType::VectorField
+            | SensorType::FixedFeaturePose
+            | SensorType::FixedFeatureRangeBearing => 0,
+            SensorType::DiffDriveKinematic
+            | SensorType::GenericOdometer
+            | SensorType::AbsoluteVelocity
+            | SensorType::LinearVelocity
+            | SensorType::AngularVelocity => 1,
+            SensorType::LinearAcceleration => 2,
         }
     }
 
@@ -128,6 +213,13 @@ impl SensorType {
             SensorType::DiffDriveKinematic => diff_drive::PARAMETERS,
             SensorType::GenericOdometer => &[],
             SensorType::FixedFeaturePosition => fixed_feature_position::PARAMETERS,
+            SensorType::AbsolutePose | SensorType::AbsoluteOrientation | SensorType::AbsoluteVelocity => &[],
+            SensorType::LinearVelocity => linear_velocity::PARAMETERS,
+            SensorType::AngularVelocity => angular_velocity::PARAMETERS,
+            SensorType::LinearAcceleration => linear_acceleration::PARAMETERS,
+            SensorType::VectorField => vector_field::PARAMETERS,
+            SensorType::FixedFeaturePose => fixed_feature_pose::PARAMETERS,
+            SensorType::FixedFeatureRangeBearing => fixed_feature_range_bearing::PARAMETERS,
         }
     }
 
@@ -143,6 +235,15 @@ impl SensorType {
             SensorType::DiffDriveKinematic => diff_drive::error(state, params, z),
             SensorType::GenericOdometer => generic_odometer::error(state, z),
             SensorType::FixedFeaturePosition => fixed_feature_position::error(state, params, z),
+            SensorType::AbsolutePose => absolute_pose::error(state, z),
+            SensorType::AbsoluteOrientation => absolute_orientation::error(state, z),
+            SensorType::AbsoluteVelocity => absolute_velocity::error(state, z),
+            SensorType::LinearVelocity => linear_velocity::error(state, params, z),
+            SensorType::AngularVelocity => angular_velocity::error(state, params, z),
+            SensorType::LinearAcceleration => linear_acceleration::error(state, params, z),
+            SensorType::VectorField => vector_field::error(state, params, z),
+            SensorType::FixedFeaturePose => fixed_feature_pose::error(state, params, z),
+            SensorType::FixedFeatureRangeBearing => fixed_feature_range_bearing::error(state, params, z),
         }
     }
 

@@ -1,0 +1,22 @@
+//! `ABSOLUTE_VELOCITY`: velocity of the sensor's origin in world axes (GNSS Doppler velocity,
+//! a motion-capture system's velocity), order 1.
+//!
+//! ```text
+//!   z = v_W (3, m/s, world frame)          e = R_WS v_S − z
+//! ```
+//!
+//! with `v_S` the sensor-frame velocity of the constant body twist between the two poses of
+//! the interval and `R_WS` at its later pose, i.e. the velocity at the end of the interval
+//! (a reading on a pose's timestamp is compared with the velocity at that pose). Since the
+//! lever arm enters through `v_S = R_OSᵀ (v + ω × S)`, an antenna away from the centre sees
+//! the turn; the misalignment cancels (`R_WS v_S = R (v + ω × S)`). No parameters.
+
+use nalgebra::DVector;
+
+use super::SensorState;
+use crate::manifold::{so3, Scalar};
+
+pub fn error<T: Scalar>(state: &SensorState<T>, z: &[f64]) -> DVector<T> {
+    let world = so3::rotate(&state.orientation, &state.velocity);
+    DVector::from_fn(3, |i, _| world[i] - T::cst(z[i]))
+}

@@ -1,0 +1,44 @@
+//! Small pieces the logical sensors' error functions share, generic over the scalar.
+//!
+//! * [`orientation_error`]: `log(z_q⁻¹ ⊗ q)` — the rotation vector (radians, in the frame of the
+//!   reading) that takes the measured orientation to the predicted one, so that a reading
+//!   perturbed on the right, `z_q ⊗ exp(δ)`, gives the error `−δ` (the same sign convention,
+//!   `e = ẑ − z`, as every Euclidean component). Its covariance is the 3×3 covariance of `δ`.
+//! * [`wrap_angle`]: an angle difference brought to (−π, π], so that a bearing of 3.1 rad read
+//!   as −3.1 rad is an error of −0.083 rad, not 6.2 rad. The multiple of 2π is chosen on the
+//!   real part, so derivatives pass through unchanged.
+//! * [`vector3`], [`quaternion`]: parameter slices as nalgebra values.
+
+use nalgebra::{Quaternion, Vector3};
+
+use crate::manifold::{so3, Scalar};
+
+pub fn vector3<T: Scalar>(v: &[T]) -> Vector3<T> {
+    Vector3::new(v[0], v[1], v[2])
+}
+
+pub fn quaternion<T: Scalar>(q: &[T]) -> Quaternion<T> {
+    so3::from_slice(q)
+}
+
+/// A reading slice `z[from..from + 3]` as constants.
+pub fn reading3<T: Scalar>(z: &[f64], from: usize) -> Vector3<T> {
+    Vector3::new(T::cst(z[from]), T::cst(z[from + 1]), T::cst(z[from + 2]))
+}
+
+/// A reading quaternion `z[from..from + 4]` (w, x, y, z) as a constant.
+pub fn reading_quaternion<T: Scalar>(z: &[f64], from: usize) -> Quaternion<T> {
+    Quaternion::new(T::cst(z[from]), T::cst(z[from + 1]), T::cst(z[from + 2]), T::cst(z[from + 3]))
+}
+
+/// `log(z_q⁻¹ ⊗ predicted)`.
+pub fn orientation_error<T: Scalar>(predicted: &Quaternion<T>, measured: &Quaternion<T>) -> Vector3<T> {
+    so3::minus(predicted, measured)
+}
+
+/// `a` wrapped to (−π, π].
+pub fn wrap_angle<T: Scalar>(a: T) -> T {
+    let two_pi = 2.0 * std::f64::consts::PI;
+    let turns = ((std::f64::consts::PI - a.re()) / two_pi).floor();
+    a + T::cst(two_pi * turns)
+}
