@@ -4,7 +4,9 @@
 //!
 //! The cases are random but realistic: rotated poses 0.02–0.1 s apart with nonzero motion,
 //! a non-identity misalignment and a nonzero lever arm, positive wheel radius and baseline,
-//! random readings and correlated covariances; fixed variables must get no Jacobian block.
+//! gains near 1, a distortion matrix near the identity, unit quaternions in readings and
+//! parameters, range-bearing readings of both lengths, random readings and correlated
+//! covariances; fixed variables must get no Jacobian block.
 //! [`random_case`] matches on the sensor type without a wildcard arm, so adding a sensor type
 //! does not compile until it has a case here. The kinematic predictor of orders 0–2 and two
 //! SE(3) residuals written in the tests (prior, between) go through the same checker.
@@ -17,6 +19,7 @@ use roamfree_core::manifold::{Domain, Scalar};
 use roamfree_core::sensors::{predict_sensor_state, SensorEdge, SensorType, DISPLACEMENT_DOMAIN, MISALIGNMENT_DOMAIN};
 use roamfree_core::solve::{AutoDiffFactor, Factor, Residual, Variable, Whitener};
 use roamfree_core::testing::{check_factor_jacobians, random_point, SampleRng};
+use std::f64::consts::PI;
 
 const TOLERANCE: f64 = 1e-6;
 
@@ -70,6 +73,45 @@ fn random_reading(sensor_type: SensorType, rng: &mut SampleRng) -> (Vec<f64>, Ve
             let feature = euclidean(rng.normal_vector(3, 5.0));
             (rng.normal_vector(3, 3.0), vec![feature])
         }
+        SensorType::AbsolutePose => {
+            let mut z = rng.normal_vector(3, 5.0);
+            z.extend(rng.unit_quaternion());
+            (z, vec![])
+        }
+        SensorType::AbsoluteOrientation => (rng.unit_quaternion().to_vec(), vec![]),
+        SensorType::AbsoluteVelocity => (rng.normal_vector(3, 1.0), vec![]),
+        SensorType::LinearVelocity | SensorType::AngularVelocity | SensorType::LinearAcceleration => {
+            let gain = euclidean((0..3).map(|_| rng.range(0.8, 1.2)).collect());
+            let bias = euclidean(rng.normal_vector(3, 0.1));
+            let mut parameters = vec![gain, bias];
+            if sensor_type == SensorType::LinearAcceleration {
+                parameters.push(euclidean(vec![rng.range(9.7, 9.9)]));
+            }
+            (rng.normal_vector(3, 2.0), parameters)
+        }
+        SensorType::VectorField => {
+            // a distortion matrix near the identity, a bias and an Earth-like field (µT)
+            let distortion: Vec<f64> =
+                (0..9).map(|k| if k % 4 == 0 { 1.0 } else { 0.0 } + rng.normal() * 0.1).collect();
+            let field = euclidean(vec![rng.range(15.0, 25.0), rng.normal() * 3.0, rng.range(-45.0, -35.0)]);
+            (rng.normal_vector(3, 40.0), vec![euclidean(distortion), euclidean(rng.normal_vector(3, 5.0)), field])
+        }
+        SensorType::FixedFeaturePose => {
+            let feature = euclidean(rng.normal_vector(3, 5.0));
+            let orientation = Variable::new(Domain::SO3, rng.unit_quaternion().to_vec(), false);
+            let mut z = rng.normal_vector(3, 3.0);
+            z.extend(rng.unit_quaternion());
+            (z, vec![feature, orientation])
+        }
+        SensorType::FixedFeatureRangeBearing => {
+            // both accepted lengths: planar on even draws, with elevation on odd ones
+            let feature = euclidean(rng.normal_vector(3, 5.0));
+            let mut z = vec![rng.range(0.5, 8.0), rng.range(-PI, PI)];
+            if rng.uniform() < 0.5 {
+                z.push(rng.range(-1.4, 1.4));
+            }
+            (z, vec![feature])
+        }
     }
 }
 
@@ -84,7 +126,7 @@ fn random_case(sensor_type: SensorType, seed: u64, motion: Motion, fixed: impl F
     let mut rng = SampleRng::new(seed);
     let (pose_times, poses) = random_poses(&mut rng, sensor_type.order() + 1, motion);
     let (z, parameters) = random_reading(sensor_type, &mut rng);
-    assert_eq!(z.len(), sensor_type.measurement_dim(), "{}: reading size", sensor_type.name());
+    assert!(sensor_type.measurement_dims().contains(&z.len()), "{}: reading size", sensor_type.name());
     let specs = sensor_type.parameters();
     assert_eq!(parameters.len(), specs.len(), "{}: parameter list", sensor_type.name());
     for (p, spec) in parameters.iter().zip(specs) {
@@ -100,7 +142,7 @@ fn random_case(sensor_type: SensorType, seed: u64, motion: Motion, fixed: impl F
     for (i, v) in variables.iter_mut().enumerate() {
         v.fixed = fixed(i);
     }
-    let n = sensor_type.error_dim();
+    let n = sensor_type.error_dim_for(z.len());
     let covariance = rng.spd_matrix(n, 0.1);
     let whitener = Whitener::from_covariance(&covariance, n).expect("a random SPD covariance");
     let edge = SensorEdge { sensor_type, z, pose_times };
@@ -152,7 +194,7 @@ fn whitened_residual_is_the_inverse_cholesky_factor_times_the_error() {
     for sensor_type in SensorType::ALL {
         let case = random_case(sensor_type, 7, Motion::Random, |_| false);
         let refs: Vec<&Variable> = case.variables.iter().collect();
-        let n = sensor_type.error_dim();
+        let n = case.factor.residual.dim();
         let covariance = SampleRng::new(70).spd_matrix(n, 0.1);
         let factor = AutoDiffFactor::new(
             case.factor.residual.clone(),

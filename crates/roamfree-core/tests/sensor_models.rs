@@ -141,12 +141,12 @@ fn robot_twist_from_sensor_inverts_the_rigid_body_transport() {
 
 // --- every sensor type: a hand-simulated reading gives zero error -------------------------
 
-/// A known robot motion and sensor placement.
+/// A known robot motion and sensor placement: one, two or three poses (oldest first), the
+/// last of which is "the" pose of order-0 and order-1 readings and the middle one of order 2.
 struct Scene {
-    t: [f64; 2],
-    x0: Vec<f64>,
-    x1: Vec<f64>,
-    /// Robot-frame body twist, constant over the interval.
+    times: Vec<f64>,
+    poses: Vec<Vec<f64>>,
+    /// Robot-frame body twist at the reference pose (constant over the interval for order 1).
     v: Vector3<f64>,
     w: Vector3<f64>,
     lever_arm: Vector3<f64>,
@@ -154,6 +154,7 @@ struct Scene {
 }
 
 impl Scene {
+    /// Two poses joined by the constant body twist (v, ω).
     fn new(seed: u64, v: Vector3<f64>, w: Vector3<f64>) -> Self {
         let mut rng = SampleRng::new(seed);
         let x0 = random_point(Domain::SE3, &mut rng);
@@ -162,14 +163,32 @@ impl Scene {
         let x1 = constant_twist_step(&x0, &v, &w, dt);
         let lever_arm = vector(&rng.normal_vector(3, 0.4));
         let q_os = unit(&rng.unit_quaternion());
-        Scene { t: [t0, t0 + dt], x0, x1, v, w, lever_arm, q_os }
+        Scene { times: vec![t0, t0 + dt], poses: vec![x0, x1], v, w, lever_arm, q_os }
+    }
+
+    /// Three evenly spaced poses of [`ConstantAcceleration::example`] around t = 0.8 s, where
+    /// central differences are exact; `v`, `w` are the body twist at the middle pose.
+    fn accelerating(seed: u64) -> Self {
+        let mut rng = SampleRng::new(seed);
+        let m = ConstantAcceleration::example();
+        let (t1, dt) = (0.8, rng.range(0.02, 0.1));
+        let times = vec![t1 - dt, t1, t1 + dt];
+        let poses = times.iter().map(|&t| m.pose(t)).collect();
+        let r1 = m.rotation(t1);
+        let v = r1.inverse() * (m.v0 + m.a * t1);
+        let w = m.axis * (m.w0 + m.alpha * t1);
+        let lever_arm = vector(&rng.normal_vector(3, 0.4));
+        let q_os = unit(&rng.unit_quaternion());
+        Scene { times, poses, v, w, lever_arm, q_os }
     }
 
     /// The error of `sensor_type` for reading `z` and parameters `params` in this scene.
     fn error(&self, sensor_type: SensorType, z: &[f64], params: &[Vec<f64>]) -> Vec<f64> {
+        let n = self.poses.len();
         let (poses, pose_times) = match sensor_type.order() {
-            0 => (vec![self.x1.clone()], vec![self.t[1]]),
-            _ => (vec![self.x0.clone(), self.x1.clone()], self.t.to_vec()),
+            0 => (self.poses[n - 1..].to_vec(), self.times[n - 1..].to_vec()),
+            1 => (self.poses[n - 2..].to_vec(), self.times[n - 2..].to_vec()),
+            _ => (self.poses.clone(), self.times.clone()),
         };
         let mut x = poses;
         x.push(self.lever_arm.as_slice().to_vec());
@@ -179,24 +198,60 @@ impl Scene {
         edge.evaluate::<f64>(&x).as_slice().to_vec()
     }
 
+    /// The reference pose: the last one, or the middle of three.
+    fn reference(&self) -> &[f64] {
+        &self.poses[if self.poses.len() == 3 { 1 } else { self.poses.len() - 1 }]
+    }
+
+    fn robot_orientation(&self) -> UnitQuaternion<f64> {
+        unit(&self.reference()[3..])
+    }
+
+    fn sensor_orientation(&self) -> UnitQuaternion<f64> {
+        self.robot_orientation() * self.q_os
+    }
+
     fn sensor_position(&self) -> Vector3<f64> {
-        position(&self.x1) + unit(&self.x1[3..]) * self.lever_arm
+        position(self.reference()) + self.robot_orientation() * self.lever_arm
+    }
+
+    /// Where a world point F is, seen from the sensor.
+    fn in_sensor_frame(&self, feature: &Vector3<f64>) -> Vector3<f64> {
+        self.sensor_orientation().inverse() * (feature - self.sensor_position())
+    }
+
+    /// Velocity of the sensor's point, robot axes: a rigid body's point moves at v + ω × S.
+    fn point_velocity(&self) -> Vector3<f64> {
+        self.v + self.w.cross(&self.lever_arm)
     }
 }
 
-/// Reading and parameters of `sensor_type` simulated by hand from a scene, and how many of the
-/// error's leading components are the reading's own (the rest are model constraints).
+fn moving(seed: u64) -> Scene {
+    Scene::new(seed, Vector3::new(1.0, 0.2, -0.1), Vector3::new(0.3, -0.2, 0.9))
+}
+
+fn quaternion_values(q: &UnitQuaternion<f64>) -> Vec<f64> {
+    common::wxyz(q).to_vec()
+}
+
+/// Gain and bias values that are far from nominal, so a mix-up of the two would show.
+fn gain_and_bias() -> (Vector3<f64>, Vector3<f64>) {
+    (Vector3::new(1.05, 0.97, 1.1), Vector3::new(0.02, -0.03, 0.05))
+}
+
+/// Reading and parameters of `sensor_type` simulated by hand from a scene.
 fn simulated_reading(sensor_type: SensorType, seed: u64) -> (Scene, Vec<f64>, Vec<Vec<f64>>) {
+    let values = |v: &Vector3<f64>| v.as_slice().to_vec();
     match sensor_type {
         SensorType::AbsolutePosition => {
-            let scene = Scene::new(seed, Vector3::new(1.0, 0.2, -0.1), Vector3::new(0.3, -0.2, 0.9));
+            let scene = moving(seed);
             let z = scene.sensor_position();
-            (scene, z.as_slice().to_vec(), vec![])
+            (scene, values(&z), vec![])
         }
         SensorType::GenericOdometer => {
-            let scene = Scene::new(seed, Vector3::new(1.0, 0.2, -0.1), Vector3::new(0.3, -0.2, 0.9));
+            let scene = moving(seed);
             let r_so = scene.q_os.inverse();
-            let v_s = r_so * (scene.v + scene.w.cross(&scene.lever_arm));
+            let v_s = r_so * scene.point_velocity();
             let w_s = r_so * scene.w;
             (scene, vec![v_s.x, v_s.y, v_s.z, w_s.x, w_s.y, w_s.z], vec![])
         }
@@ -214,36 +269,162 @@ fn simulated_reading(sensor_type: SensorType, seed: u64) -> (Scene, Vec<f64>, Ve
             (scene, vec![left, right], vec![vec![radius], vec![baseline]])
         }
         SensorType::FixedFeaturePosition => {
-            let scene = Scene::new(seed, Vector3::new(1.0, 0.2, -0.1), Vector3::new(0.3, -0.2, 0.9));
+            let scene = moving(seed);
             let feature = Vector3::new(3.0, -1.0, 2.0);
-            let r_ws = unit(&scene.x1[3..]) * scene.q_os;
-            let z = r_ws.inverse() * (feature - scene.sensor_position());
-            (scene, z.as_slice().to_vec(), vec![feature.as_slice().to_vec()])
+            let z = scene.in_sensor_frame(&feature);
+            (scene, values(&z), vec![values(&feature)])
+        }
+        SensorType::AbsolutePose => {
+            let scene = moving(seed);
+            let mut z = values(&scene.sensor_position());
+            z.extend(quaternion_values(&scene.sensor_orientation()));
+            (scene, z, vec![])
+        }
+        SensorType::AbsoluteOrientation => {
+            let scene = moving(seed);
+            let z = quaternion_values(&scene.sensor_orientation());
+            (scene, z, vec![])
+        }
+        SensorType::AbsoluteVelocity => {
+            // world velocity of the antenna at the later pose of the interval
+            let scene = moving(seed);
+            let z = scene.robot_orientation() * scene.point_velocity();
+            (scene, values(&z), vec![])
+        }
+        SensorType::LinearVelocity => {
+            let scene = moving(seed);
+            let (gain, bias) = gain_and_bias();
+            let z = gain.component_mul(&(scene.q_os.inverse() * scene.point_velocity())) + bias;
+            (scene, values(&z), vec![values(&gain), values(&bias)])
+        }
+        SensorType::AngularVelocity => {
+            let scene = moving(seed);
+            let (gain, bias) = gain_and_bias();
+            let z = gain.component_mul(&(scene.q_os.inverse() * scene.w)) + bias;
+            (scene, values(&z), vec![values(&gain), values(&bias)])
+        }
+        SensorType::LinearAcceleration => {
+            // the point S of a body turning at ω (body axes) with angular acceleration α moves
+            // with a + α × S + ω × (ω × S); an accelerometer reads that minus gravity (so +g
+            // upwards at rest), in its own axes
+            let scene = Scene::accelerating(seed);
+            let m = ConstantAcceleration::example();
+            let (gain, bias) = gain_and_bias();
+            let gravity = 9.79;
+            let s = scene.lever_arm;
+            let r = scene.robot_orientation();
+            let alpha = m.axis * m.alpha;
+            let point = r.inverse() * m.a + alpha.cross(&s) + scene.w.cross(&scene.w.cross(&s));
+            let specific_force = point - r.inverse() * Vector3::new(0.0, 0.0, -gravity);
+            let z = gain.component_mul(&(scene.q_os.inverse() * specific_force)) + bias;
+            (scene, values(&z), vec![values(&gain), values(&bias), vec![gravity]])
+        }
+        SensorType::VectorField => {
+            let scene = moving(seed);
+            let a = nalgebra::Matrix3::new(1.1, 0.05, -0.02, 0.03, 0.95, 0.04, -0.01, 0.02, 1.02);
+            let (b, h) = (Vector3::new(3.0, -2.0, 1.0), Vector3::new(21.0, 1.5, -42.0));
+            let z = a * (scene.sensor_orientation().inverse() * h) + b;
+            let row_major: Vec<f64> = (0..9).map(|k| a[(k / 3, k % 3)]).collect();
+            (scene, values(&z), vec![row_major, values(&b), values(&h)])
+        }
+        SensorType::FixedFeaturePose => {
+            let scene = moving(seed);
+            let feature = Vector3::new(3.0, -1.0, 2.0);
+            let feature_orientation = UnitQuaternion::from_euler_angles(0.4, -1.1, 2.5);
+            let mut z = values(&scene.in_sensor_frame(&feature));
+            z.extend(quaternion_values(&(scene.sensor_orientation().inverse() * feature_orientation)));
+            (scene, z, vec![values(&feature), quaternion_values(&feature_orientation)])
+        }
+        SensorType::FixedFeatureRangeBearing => {
+            // even seeds: planar [ρ_xy, β]; odd seeds: spherical [ρ, β, ε]
+            let scene = moving(seed);
+            let feature = Vector3::new(3.0, -1.0, 2.0);
+            let f = scene.in_sensor_frame(&feature);
+            let planar = f.x.hypot(f.y);
+            let z = if seed.is_multiple_of(2) {
+                vec![planar, f.y.atan2(f.x)]
+            } else {
+                vec![f.norm(), f.y.atan2(f.x), f.z.atan2(planar)]
+            };
+            (scene, z, vec![values(&feature)])
         }
     }
+}
+
+/// `z` moved by `step` along axis `k` of its tangent space: Euclidean components are added to,
+/// a quaternion z_q becomes z_q ⊗ exp(step e_j) (nalgebra's exponential).
+fn perturbed(sensor_type: SensorType, z: &[f64], k: usize, step: f64) -> Vec<f64> {
+    let mut out = z.to_vec();
+    match sensor_type.quaternion_at() {
+        Some(at) if k >= at => {
+            let mut axis = Vector3::zeros();
+            axis[k - at] = step;
+            let q = unit(&z[at..at + 4]) * UnitQuaternion::from_scaled_axis(axis);
+            out[at..at + 4].copy_from_slice(&common::wxyz(&q));
+        }
+        _ => out[k] += step,
+    }
+    out
 }
 
 #[test]
 fn every_sensor_type_gives_zero_error_for_a_hand_simulated_reading() {
     for sensor_type in SensorType::ALL {
-        for seed in 0..5 {
+        for seed in 0..6 {
             let (scene, z, params) = simulated_reading(sensor_type, seed);
             let e = scene.error(sensor_type, &z, &params);
-            assert_eq!(e.len(), sensor_type.error_dim());
+            assert_eq!(e.len(), sensor_type.error_dim_for(z.len()));
             let worst = e.iter().fold(0.0f64, |m, v| m.max(v.abs()));
             assert!(worst < 1e-10, "{} (seed {seed}): error {e:?} for a consistent reading", sensor_type.name());
-            // e = ẑ − z: raising z[k] by 0.01 lowers e[k] by 0.01 and leaves the rest
-            for k in 0..z.len() {
-                let mut bumped = z.clone();
-                bumped[k] += 0.01;
-                let eb = scene.error(sensor_type, &bumped, &params);
+            // e = ẑ − z: moving z by +0.01 along its tangent axis k moves e[k] by −0.01 and leaves
+            // the rest
+            for k in 0..sensor_type.covariance_dim_for(z.len()) {
+                let eb = scene.error(sensor_type, &perturbed(sensor_type, &z, k, 0.01), &params);
                 for (i, value) in eb.iter().enumerate() {
                     let want = if i == k { -0.01 } else { 0.0 };
-                    assert!((value - want).abs() < 1e-10, "{}: e[{i}] = {value} after z[{k}] += 0.01", sensor_type.name());
+                    assert!(
+                        (value - want).abs() < 1e-10,
+                        "{}: e[{i}] = {value} after z moves by 0.01 along axis {k}",
+                        sensor_type.name()
+                    );
                 }
             }
         }
     }
+}
+
+#[test]
+fn bearings_are_compared_on_the_circle() {
+    let (scene, z, params) = simulated_reading(SensorType::FixedFeatureRangeBearing, 1);
+    for turns in [-2.0, -1.0, 1.0, 3.0] {
+        // the same direction written with another multiple of 2π is the same reading
+        let mut shifted = z.clone();
+        shifted[1] += turns * 2.0 * PI;
+        shifted[2] += turns * 2.0 * PI;
+        let e = scene.error(SensorType::FixedFeatureRangeBearing, &shifted, &params);
+        assert!(e.iter().all(|v| v.abs() < 1e-9), "{turns} turns: {e:?}");
+    }
+    // across the ±π cut: a reading 0.01 rad past π is an error of −0.01, not 2π − 0.01
+    let feature = Vector3::new(-2.0, 1e-3, 0.0);
+    let sensor_frame = Scene::new(9, Vector3::zeros(), Vector3::zeros());
+    let world = position(sensor_frame.reference()) + sensor_frame.robot_orientation() * sensor_frame.lever_arm
+        + sensor_frame.sensor_orientation() * feature;
+    let true_bearing = feature.y.atan2(feature.x); // just below π
+    let z = [feature.norm(), true_bearing + 0.01 - 2.0 * PI];
+    let e = sensor_frame.error(SensorType::FixedFeatureRangeBearing, &z, &[world.as_slice().to_vec()]);
+    assert!((e[0]).abs() < 1e-9 && (e[1] + 0.01).abs() < 1e-9, "{e:?}");
+}
+
+#[test]
+fn accelerometer_at_rest_reads_gravity_upwards() {
+    // standing still and level: f = −g_W = [0, 0, +g] in the robot axes, through a tilted mount
+    let x = Domain::SE3.identity();
+    let q_os = UnitQuaternion::from_euler_angles(0.3, -0.2, 0.1);
+    let state = predict_sensor_state(&[&x, &x, &x], &[0.0, 0.1, 0.2], &[0.2, 0.0, 0.1], &common::wxyz(&q_os));
+    let g = roamfree_core::sensors::linear_acceleration::STANDARD_GRAVITY;
+    let z = q_os.inverse() * Vector3::new(0.0, 0.0, g);
+    let e = roamfree_core::sensors::linear_acceleration::error(&state, &[&[1.0; 3], &[0.0; 3], &[g]], z.as_slice());
+    assert!(e.amax() < 1e-12, "{e}");
 }
 
 #[test]
