@@ -115,6 +115,17 @@ fn random_reading(sensor_type: SensorType, rng: &mut SampleRng) -> (Vec<f64>, Ve
     }
 }
 
+/// A misalignment q_OS that makes the sensor frame tilt at most `max_tilt` from level at pose
+/// `x` (any heading): q_OS = q⁻¹ ⊗ yaw ⊗ tilt.
+fn level_within(x: &[f64], max_tilt: f64, rng: &mut SampleRng) -> Vec<f64> {
+    use roamfree_core::manifold::so3;
+    let yaw = so3::exp(&[0.0, 0.0, rng.range(-PI, PI)]);
+    let axis = rng.range(-PI, PI);
+    let angle = rng.range(0.0, max_tilt);
+    let tilt = so3::exp(&[angle * axis.cos(), angle * axis.sin(), 0.0]);
+    so3::to_slice(&(so3::from_slice(&x[3..7]).conjugate() * yaw * tilt))
+}
+
 struct Case {
     factor: AutoDiffFactor<SensorEdge>,
     variables: Vec<Variable>,
@@ -133,7 +144,12 @@ fn random_case(sensor_type: SensorType, seed: u64, motion: Motion, fixed: impl F
         assert_eq!(p.domain, spec.domain, "{}: domain of parameter {}", sensor_type.name(), spec.suffix);
     }
     let lever_arm = rng.normal_vector(3, 0.5);
-    let misalignment = rng.unit_quaternion().to_vec();
+    let mut misalignment = rng.unit_quaternion().to_vec();
+    if sensor_type == SensorType::FixedFeatureRangeBearing && z.len() == 2 {
+        // a planar scanner's plane must not be near vertical (its model divides by the normal's
+        // world z): mount it so that it is within 0.5 rad of level at the last pose
+        misalignment = level_within(&poses[poses.len() - 1], 0.5, &mut rng);
+    }
 
     let mut variables: Vec<Variable> = poses.into_iter().map(|x| Variable::new(Domain::SE3, x, false)).collect();
     variables.push(Variable::new(DISPLACEMENT_DOMAIN, lever_arm, false));
@@ -359,3 +375,4 @@ fn checker_rejects_a_wrong_jacobian_and_a_block_for_a_fixed_variable() {
     let free = Variable::new(Domain::Euclidean(1), vec![2.0], false);
     check_factor_jacobians(&BlockForFixed, &[&free], TOLERANCE).unwrap();
 }
+

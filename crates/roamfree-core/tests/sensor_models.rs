@@ -220,6 +220,17 @@ impl Scene {
         self.sensor_orientation().inverse() * (feature - self.sensor_position())
     }
 
+    /// Where the sensor's x-y plane cuts the vertical line through F, in sensor axes: the line
+    /// A + s d (A = its foot at world height 0, d = world up, both seen from the sensor) meets
+    /// the plane z_S = 0 at s = −A_z / d_z.
+    fn scan_plane_hit(&self, feature: &Vector3<f64>) -> Vector3<f64> {
+        let foot = self.in_sensor_frame(&Vector3::new(feature.x, feature.y, 0.0));
+        let up = self.sensor_orientation().inverse() * Vector3::z();
+        let hit = foot - up * (foot.z / up.z);
+        assert!(hit.z.abs() < 1e-12);
+        hit
+    }
+
     /// Velocity of the sensor's point, robot axes: a rigid body's point moves at v + ω × S.
     fn point_velocity(&self) -> Vector3<f64> {
         self.v + self.w.cross(&self.lever_arm)
@@ -336,15 +347,16 @@ fn simulated_reading(sensor_type: SensorType, seed: u64) -> (Scene, Vec<f64>, Ve
             (scene, z, vec![values(&feature), quaternion_values(&feature_orientation)])
         }
         SensorType::FixedFeatureRangeBearing => {
-            // even seeds: planar [ρ_xy, β]; odd seeds: spherical [ρ, β, ε]
+            // even seeds: planar [ρ, β] of where the scan plane cuts the landmark's vertical
+            // axis; odd seeds: spherical [ρ, β, ε] of the feature itself
             let scene = moving(seed);
             let feature = Vector3::new(3.0, -1.0, 2.0);
-            let f = scene.in_sensor_frame(&feature);
-            let planar = f.x.hypot(f.y);
             let z = if seed.is_multiple_of(2) {
-                vec![planar, f.y.atan2(f.x)]
+                let hit = scene.scan_plane_hit(&feature);
+                vec![hit.x.hypot(hit.y), hit.y.atan2(hit.x)]
             } else {
-                vec![f.norm(), f.y.atan2(f.x), f.z.atan2(planar)]
+                let f = scene.in_sensor_frame(&feature);
+                vec![f.norm(), f.y.atan2(f.x), f.z.atan2(f.x.hypot(f.y))]
             };
             (scene, z, vec![values(&feature)])
         }
@@ -413,6 +425,25 @@ fn bearings_are_compared_on_the_circle() {
     let z = [feature.norm(), true_bearing + 0.01 - 2.0 * PI];
     let e = sensor_frame.error(SensorType::FixedFeatureRangeBearing, &z, &[world.as_slice().to_vec()]);
     assert!((e[0]).abs() < 1e-9 && (e[1] + 0.01).abs() < 1e-9, "{e:?}");
+}
+
+#[test]
+fn a_planar_range_bearing_reading_does_not_see_the_landmark_height() {
+    for seed in [0, 2, 4] {
+        let (scene, z, params) = simulated_reading(SensorType::FixedFeatureRangeBearing, seed);
+        assert_eq!(z.len(), 2);
+        let mut taller = params[0].clone();
+        taller[2] += 1.5;
+        let e = scene.error(SensorType::FixedFeatureRangeBearing, &z, &[taller]);
+        assert!(e.iter().all(|v| v.abs() < 1e-10), "{e:?}");
+        // while a spatial reading does
+        let f = scene.in_sensor_frame(&vector(&params[0]));
+        let spatial = [f.norm(), f.y.atan2(f.x), f.z.atan2(f.x.hypot(f.y))];
+        let mut taller = params[0].clone();
+        taller[2] += 0.1;
+        let e = scene.error(SensorType::FixedFeatureRangeBearing, &spatial, &[taller]);
+        assert!(e.iter().any(|v| v.abs() > 1e-3), "{e:?}");
+    }
 }
 
 #[test]

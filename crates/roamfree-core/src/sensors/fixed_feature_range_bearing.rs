@@ -1,20 +1,38 @@
 //! `FIXED_FEATURE_RANGE_BEARING`: range and direction of a world-fixed feature from the sensor
 //! (a laser scanner's pole or reflector detections, a radar, a UWB/visual bearing), order 0.
-//! With `F_S = [x, y, z] = R_WSᵀ (F − p_S)` the feature in the sensor frame:
+//!
+//! Spatial form (3 values), with `F_S = [x, y, z] = R_WSᵀ (F − p_S)` the feature in the sensor
+//! frame — spherical coordinates:
 //!
 //! ```text
-//!   planar (2):   z = [ρ, β]     ρ = √(x² + y²)        β = atan2(y, x)
-//!   spatial (3):  z = [ρ, β, ε]  ρ = √(x² + y² + z²)   β = atan2(y, x)   ε = atan2(z, √(x² + y²))
+//!   z = [ρ, β, ε]     ρ = |F_S|     β = atan2(y, x)     ε = atan2(z, √(x² + y²))
+//! ```
+//!
+//! Planar form (2 values) — a scanner that sweeps its own x-y plane and sees a *vertical*
+//! landmark (a pole, a tree trunk, a reflector post) where its plane cuts it. The point seen is
+//! `X = [F_x, F_y, h]` on the landmark's vertical axis, with the height `h` that puts it in the
+//! scan plane, `n · (X − p_S) = 0`, `n = R_WS e_z` the plane's normal; then `X_S = R_WSᵀ (X − p_S)`
+//! has no z and
+//!
+//! ```text
+//!   z = [ρ, β]        ρ = |X_S|       β = atan2(X_S,y, X_S,x)
+//! ```
+//!
+//! For a level scanner this is the range in its plane and the azimuth of F itself; when the
+//! robot tilts, the hit point slides along the pole, as it does on a real one. The feature's
+//! height F_z does not enter (a planar scanner cannot see it: it stays at its initial value
+//! under Levenberg-Marquardt); the scan plane must not be vertical (`n_z ≠ 0`). (Taking F
+//! itself instead would make F_z weakly observable through the robot's tilt, and a solver
+//! then trades a few mrad of tilt against kilometres of height.)
+//!
+//! ```text
 //!   e = [ρ̂ − ρ, wrap(β̂ − β) (, wrap(ε̂ − ε))]            (metres, radians; wrap to (−π, π])
 //! ```
 //!
-//! The planar form is a scanner's: the range in its x-y plane, to a vertical landmark (a pole,
-//! a tree trunk) whose height it does not see — with a level sensor the feature's z is then not
-//! observed (hold it by a fixed parameter or use the spatial form). Both lengths of `z` are
-//! accepted; the covariance is 2×2 or 3×3 accordingly. Parameter `<sensor>_Fposition` (3, the
-//! feature's position F in the world frame, m; no nominal).
+//! Both lengths of `z` are accepted; the covariance is 2×2 or 3×3 accordingly. Parameter
+//! `<sensor>_Fposition` (3, the feature's position F in the world frame, m; no nominal).
 
-use nalgebra::DVector;
+use nalgebra::{DVector, Vector3};
 
 use super::residual_parts::{vector3, wrap_angle};
 use super::{ParameterScope, ParameterSpec, SensorState};
@@ -32,12 +50,18 @@ pub const PARAMETERS: &[ParameterSpec] = &[ParameterSpec {
 }];
 
 pub fn error<T: Scalar>(state: &SensorState<T>, params: &[&[T]], z: &[f64]) -> DVector<T> {
-    let f = so3::rotate_inverse(&state.orientation, &(vector3(params[0]) - state.position));
-    let planar_range = (f.x * f.x + f.y * f.y).sqrt();
-    let bearing = wrap_angle(f.y.atan2(f.x) - T::cst(z[1]));
+    let to_feature = vector3(params[0]) - state.position;
     if z.len() == PLANAR_DIM {
-        return DVector::from_vec(vec![planar_range - T::cst(z[0]), bearing]);
+        let normal = so3::rotate(&state.orientation, &Vector3::z());
+        let height = -(normal.x * to_feature.x + normal.y * to_feature.y) / normal.z;
+        let hit = so3::rotate_inverse(&state.orientation, &Vector3::new(to_feature.x, to_feature.y, height));
+        let range = (hit.x * hit.x + hit.y * hit.y).sqrt();
+        let bearing = wrap_angle(hit.y.atan2(hit.x) - T::cst(z[1]));
+        return DVector::from_vec(vec![range - T::cst(z[0]), bearing]);
     }
-    let elevation = wrap_angle(f.z.atan2(planar_range) - T::cst(z[2]));
+    let f = so3::rotate_inverse(&state.orientation, &to_feature);
+    let across = (f.x * f.x + f.y * f.y).sqrt();
+    let bearing = wrap_angle(f.y.atan2(f.x) - T::cst(z[1]));
+    let elevation = wrap_angle(f.z.atan2(across) - T::cst(z[2]));
     DVector::from_vec(vec![f.norm() - T::cst(z[0]), bearing, elevation])
 }
