@@ -38,6 +38,29 @@ class SensorType(str, enum.Enum):
     GENERIC_ODOMETER = "GENERIC_ODOMETER"
     #: z = position of a world-fixed feature in the sensor frame (m); parameter <name>_Fposition; order 0.
     FIXED_FEATURE_POSITION = "FIXED_FEATURE_POSITION"
+    #: z = [x, y, z, qw, qx, qy, qz] sensor pose in the world frame (m, unit quaternion); cov 6x6 over
+    #: [position, rotation vector of z_q^-1 q_WS] (m^2, rad^2); order 0.
+    ABSOLUTE_POSE = "ABSOLUTE_POSE"
+    #: z = [qw, qx, qy, qz] sensor orientation in the world frame (e.g. an AHRS); cov 3x3 (rad^2); order 0.
+    ABSOLUTE_ORIENTATION = "ABSOLUTE_ORIENTATION"
+    #: z = velocity of the sensor in world axes [vx, vy, vz] (m/s, e.g. GNSS Doppler); order 1.
+    ABSOLUTE_VELOCITY = "ABSOLUTE_VELOCITY"
+    #: z = gain * v_S + bias, sensor-frame velocity (m/s); parameters <name>_gain, <name>_bias; order 1.
+    LINEAR_VELOCITY = "LINEAR_VELOCITY"
+    #: gyroscope: z = gain * w_S + bias (rad/s); parameters <name>_gain, <name>_bias; order 1.
+    ANGULAR_VELOCITY = "ANGULAR_VELOCITY"
+    #: accelerometer: z = gain * (a_S - R_WS^T g_W) + bias, specific force (m/s^2, +g up at rest);
+    #: parameters <name>_gain, <name>_bias and the world's ``gravity`` (9.80665); order 2.
+    LINEAR_ACCELERATION = "LINEAR_ACCELERATION"
+    #: magnetometer / gravity direction: z = A R_WS^T h + b (paper eq. 2); parameters <name>_A (MATRIX_3D),
+    #: <name>_b, <name>_h (world field, must be added); order 0.
+    VECTOR_FIELD = "VECTOR_FIELD"
+    #: z = [x, y, z, qw, qx, qy, qz] pose of a world-fixed feature in the sensor frame; cov 6x6 as for
+    #: ABSOLUTE_POSE; parameters <name>_Fposition, <name>_Forientation; order 0.
+    FIXED_FEATURE_POSE = "FIXED_FEATURE_POSE"
+    #: z = [range, bearing] (planar: m, rad) or [range, bearing, elevation] (m, rad, rad) of a
+    #: world-fixed feature; parameter <name>_Fposition; order 0.
+    FIXED_FEATURE_RANGE_BEARING = "FIXED_FEATURE_RANGE_BEARING"
 
 
 class ParameterType(str, enum.Enum):
@@ -283,7 +306,9 @@ class FusionProblem:
     def add_measurement(self, sensor: str, t: float, z: Sequence[float], cov) -> MeasurementResult:
         """Add reading ``z`` of ``sensor`` at time ``t`` (s).
 
-        ``cov`` is the covariance of ``z``: an n×n matrix or n variances. Returns a
+        ``cov`` is the covariance of ``z``: an n×n matrix or n variances, where a quaternion in
+        ``z`` (ABSOLUTE_POSE, ABSOLUTE_ORIENTATION, FIXED_FEATURE_POSE) counts for its 3 rotation
+        axes (so n = 6 for a pose, 3 for an orientation). Returns a
         :class:`MeasurementResult`; bad input raises (``ValueError``, or ``KeyError`` for an
         unknown sensor) and leaves the problem unchanged.
         """
@@ -291,7 +316,7 @@ class FusionProblem:
         if stype is None:
             raise KeyError(f"unknown sensor '{sensor}'")
         z = _vector(z, f"sensor '{sensor}' at t={t}: z")
-        cov = _covariance(cov, z.shape[0], f"sensor '{sensor}' at t={t}: cov")
+        cov = _covariance(cov, _core.covariance_dim(stype.value, z.shape[0]), f"sensor '{sensor}' at t={t}: cov")
         if isinstance(t, bool):
             raise ValueError(f"sensor '{sensor}': timestamp {t!r} is not a number")
         try:

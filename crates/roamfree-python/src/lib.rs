@@ -248,10 +248,21 @@ fn sensor_types() -> Vec<(&'static str, usize, usize, Vec<&'static str>, bool)> 
         .collect()
 }
 
+/// Size of the covariance of a reading of `z_len` values of `sensor_type` (a quaternion in
+/// the reading counts for its 3 rotation axes).
+#[pyfunction]
+fn covariance_dim(sensor_type: &str, z_len: usize) -> PyResult<usize> {
+    let t = SensorType::from_name(sensor_type)
+        .ok_or_else(|| PyValueError::new_err(format!("unknown sensor type '{sensor_type}'")))?;
+    // a reading too short to hold its quaternion is refused by the core with its size error
+    Ok(if t.quaternion_at().is_some() && z_len == 0 { 0 } else { t.covariance_dim_for(z_len) })
+}
+
 #[pymodule]
 fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_class::<Problem>()?;
     m.add_function(wrap_pyfunction!(sensor_types, m)?)?;
+    m.add_function(wrap_pyfunction!(covariance_dim, m)?)?;
     m.add("SolverError", m.py().get_type::<SolverError>())?;
     Ok(())
 }
