@@ -5,7 +5,7 @@ trajectory and calibration parameters from a factor graph (after the ROAMFREE de
 Cucci & Matteucci, JOSER 2014). See :mod:`roamfree.api` for frames, units and conventions.
 """
 
-from . import sim
+from . import sim, sim_tumbling
 from .api import (
     ROAMFREE,
     FusionProblem,
@@ -31,5 +31,6 @@ __all__ = [
     "SolveStats",
     "rpy_degrees_to_quaternion",
     "sim",
+    "sim_tumbling",
 ]
 __version__ = "0.1.0"

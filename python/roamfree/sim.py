@@ -86,6 +86,12 @@ depend on the std, so ``noisy - noise_free`` is exactly ``std * N(0, 1)``.
 Reading times of the rate-based sensors are ``t0 + j / rate``, j >= 1, up to the
 last encoder tick; when the rate divides the encoder rate they are bitwise
 equal to encoder tick times.
+
+The other logical sensors (absolute pose, orientation and velocity, linear
+velocity, gyroscope, accelerometer, magnetometer, feature pose, range-bearing)
+come from :class:`roamfree.sim_sensors.SensorReadings`, whose docstrings give
+their models, noise and timing; :mod:`roamfree.sim_tumbling` has a body turning
+in 3-D for the sensors a planar robot cannot calibrate.
 """
 
 from __future__ import annotations
@@ -95,7 +101,7 @@ import functools
 import math
 import numbers
 import zlib
-from typing import NamedTuple, Optional
+from typing import NamedTuple
 
 import numpy as np
 
@@ -110,191 +116,25 @@ __all__ = [
     "yaw_to_quat",
 ]
 
-# Relative tolerance (in encoder ticks) for deciding that a time is a tick.
-_TICK_TOL = 1e-9
-# Allowed deviation of a quaternion norm from 1 before it is rejected.
-_QUAT_NORM_TOL = 1e-3
-
-
-# --------------------------------------------------------------------------
-# Quaternion helpers, all (w, x, y, z), Hamilton, broadcasting over leading axes
-# --------------------------------------------------------------------------
-
-def quat_mul(a, b):
-    """Hamilton product a (x) b of quaternions (w, x, y, z); broadcasts."""
-    a = np.asarray(a, dtype=float)
-    b = np.asarray(b, dtype=float)
-    aw, ax, ay, az = np.moveaxis(a, -1, 0)
-    bw, bx, by, bz = np.moveaxis(b, -1, 0)
-    return np.stack(
-        [
-            aw * bw - ax * bx - ay * by - az * bz,
-            aw * bx + ax * bw + ay * bz - az * by,
-            aw * by - ax * bz + ay * bw + az * bx,
-            aw * bz + ax * by - ay * bx + az * bw,
-        ],
-        axis=-1,
-    )
-
-
-def quat_conj(q):
-    """Conjugate (inverse of a unit quaternion)."""
-    q = np.asarray(q, dtype=float)
-    return q * np.array([1.0, -1.0, -1.0, -1.0])
-
-
-def quat_to_rot(q):
-    """Rotation matrix R(q) with R v = q v q*; q of shape (..., 4) -> (..., 3, 3).
-
-    The quaternion is normalised first, so slightly non-unit input is fine.
-    """
-    q = np.asarray(q, dtype=float)
-    q = q / np.linalg.norm(q, axis=-1, keepdims=True)
-    w, x, y, z = np.moveaxis(q, -1, 0)
-    rows = [
-        [1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)],
-        [2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)],
-        [2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)],
-    ]
-    return np.stack([np.stack(row, axis=-1) for row in rows], axis=-2)
-
-
-def rot_to_quat(R):
-    """Unit quaternion (w, x, y, z), w >= 0, of a rotation matrix (3, 3).
-
-    Shepperd's method: pick the largest of the four squared components as the
-    pivot so the division is always well conditioned.
-    """
-    R = np.asarray(R, dtype=float)
-    if R.shape != (3, 3):
-        raise ValueError(f"R must have shape (3, 3), got {R.shape}")
-    tr = np.trace(R)
-    diag = np.diag(R)
-    # 4 * component^2 for w, x, y, z
-    squares = np.array(
-        [1 + tr, 1 + 2 * diag[0] - tr, 1 + 2 * diag[1] - tr, 1 + 2 * diag[2] - tr]
-    )
-    i = int(np.argmax(squares))
-    s = 2.0 * math.sqrt(max(squares[i], 0.0))  # = 4 * |component i|
-    if i == 0:
-        q = [s / 4, (R[2, 1] - R[1, 2]) / s, (R[0, 2] - R[2, 0]) / s, (R[1, 0] - R[0, 1]) / s]
-    elif i == 1:
-        q = [(R[2, 1] - R[1, 2]) / s, s / 4, (R[0, 1] + R[1, 0]) / s, (R[0, 2] + R[2, 0]) / s]
-    elif i == 2:
-        q = [(R[0, 2] - R[2, 0]) / s, (R[0, 1] + R[1, 0]) / s, s / 4, (R[1, 2] + R[2, 1]) / s]
-    else:
-        q = [(R[1, 0] - R[0, 1]) / s, (R[0, 2] + R[2, 0]) / s, (R[1, 2] + R[2, 1]) / s, s / 4]
-    q = np.array(q)
-    q /= np.linalg.norm(q)
-    return -q if q[0] < 0 else q
-
-
-def yaw_to_quat(yaw):
-    """Quaternion of a rotation by ``yaw`` about +z; the yaw is wrapped to
-    (-pi, pi] first so that w >= 0. Shape (...,) -> (..., 4)."""
-    yaw = np.asarray(yaw, dtype=float)
-    half = 0.5 * _wrap_angle(yaw)
-    zeros = np.zeros_like(half)
-    return np.stack([np.cos(half), zeros, zeros, np.sin(half)], axis=-1)
-
-
-def _wrap_angle(a):
-    """Wrap angles to (-pi, pi]."""
-    return np.pi - np.mod(np.pi - a, 2.0 * np.pi)
-
-
-# --------------------------------------------------------------------------
-# Argument validation: every error names the offending argument
-# --------------------------------------------------------------------------
-
-def _is_real(value) -> bool:
-    return isinstance(value, numbers.Real) and not isinstance(value, bool)
-
-
-def _finite(name: str, value) -> float:
-    if not _is_real(value) or not math.isfinite(value):
-        raise ValueError(f"{name} must be a finite number, got {value!r}")
-    return float(value)
-
-
-def _positive(name: str, value) -> float:
-    value = _finite(name, value)
-    if value <= 0:
-        raise ValueError(f"{name} must be positive, got {value!r}")
-    return value
-
-
-def _non_negative(name: str, value) -> float:
-    value = _finite(name, value)
-    if value < 0:
-        raise ValueError(f"{name} must be non-negative, got {value!r}")
-    return value
-
-
-def _vector(name: str, value, n: int) -> np.ndarray:
-    try:
-        arr = np.array(value, dtype=float)
-    except (TypeError, ValueError):
-        raise ValueError(f"{name} must be a {n}-vector of numbers, got {value!r}") from None
-    if arr.shape != (n,):
-        raise ValueError(f"{name} must be a {n}-vector, got shape {arr.shape}")
-    if not np.all(np.isfinite(arr)):
-        raise ValueError(f"{name} must be finite, got {value!r}")
-    return arr
-
-
-def _unit_quat(name: str, value) -> np.ndarray:
-    q = _vector(name, value, 4)
-    norm = float(np.linalg.norm(q))
-    if abs(norm - 1.0) > _QUAT_NORM_TOL:
-        raise ValueError(
-            f"{name} must be a unit quaternion (w, x, y, z), got norm {norm:.6g}"
-        )
-    return q / norm
-
-
-def _points(name: str, value) -> np.ndarray:
-    try:
-        arr = np.array(value, dtype=float)
-    except (TypeError, ValueError):
-        raise ValueError(f"{name} must be an (M, 3) array of numbers") from None
-    if arr.ndim != 2 or arr.shape[1] != 3:
-        raise ValueError(f"{name} must have shape (M, 3), got {arr.shape}")
-    if not np.all(np.isfinite(arr)):
-        raise ValueError(f"{name} must be finite")
-    return arr
-
-
-def _sensor_name(name) -> str:
-    if not isinstance(name, str) or not name:
-        raise ValueError(f"name must be a non-empty string, got {name!r}")
-    return name
-
-
-# --------------------------------------------------------------------------
-# Result containers
-# --------------------------------------------------------------------------
-
-# eq=False: element-wise array comparison has no single truth value.
-@dataclasses.dataclass(frozen=True, eq=False)
-class Readings:
-    """Time-stamped measurements of one sensor.
-
-    t    : (K,) reading times
-    z    : (K, d) measurements
-    cov  : (d, d) measurement covariance to pass to the estimator
-    ids  : (K,) int feature ids, only for feature readings, else None
-    name : sensor name (also selects the noise sub-stream)
-    """
-
-    t: np.ndarray
-    z: np.ndarray
-    cov: np.ndarray
-    ids: Optional[np.ndarray] = None
-    name: str = ""
-
-    def __len__(self) -> int:
-        return len(self.t)
+from ._sim_common import (  # noqa: F401  (re-exported: sim.quat_mul, sim.Readings, ...)
+    _QUAT_NORM_TOL,
+    _TICK_TOL,
+    Readings,
+    _finite,
+    _non_negative,
+    _points,
+    _positive,
+    _sensor_name,
+    _unit_quat,
+    _vector,
+    _wrap_angle,
+    quat_conj,
+    quat_mul,
+    quat_to_rot,
+    rot_to_quat,
+    yaw_to_quat,
+)
+from .sim_sensors import DEFAULT_MAGNETIC_FIELD, STANDARD_GRAVITY, SensorReadings, quat_exp  # noqa: F401
 
 
 class GroundTruth(NamedTuple):
@@ -309,7 +149,7 @@ class GroundTruth(NamedTuple):
 # --------------------------------------------------------------------------
 
 @dataclasses.dataclass(frozen=True)
-class DiffDriveScenario:
+class DiffDriveScenario(SensorReadings):
     """A differential-drive robot repeatedly driving a lemniscate of Gerono.
 
     duration     : simulated time after t0 [s]; truncated to whole encoder ticks
@@ -478,6 +318,14 @@ class DiffDriveScenario:
         k = self.interval_index(t)
         v, w = self._interval_twist
         return v[k - 1], w[k - 1]
+
+    def body_twist_at(self, t):
+        """True robot-frame twist of the interval containing t, as 3-vectors:
+        v_O = [v, 0, 0] (m/s), w_O = [0, 0, w_z] (rad/s), each of shape (..., 3)."""
+        v, w = self.twist_at(t)
+        v, w = np.asarray(v, dtype=float), np.asarray(w, dtype=float)
+        zeros = np.zeros_like(v)
+        return np.stack([v, zeros, zeros], axis=-1), np.stack([zeros, zeros, w], axis=-1)
 
     def ground_truth(self) -> GroundTruth:
         """True poses at all encoder ticks t_0..t_K (t0 included)."""
