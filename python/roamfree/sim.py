@@ -114,6 +114,10 @@ __all__ = [
     "quat_to_rot",
     "rot_to_quat",
     "yaw_to_quat",
+    "quat_exp",
+    "SensorReadings",
+    "STANDARD_GRAVITY",
+    "DEFAULT_MAGNETIC_FIELD",
 ]
 
 from ._sim_common import (  # noqa: F401  (re-exported: sim.quat_mul, sim.Readings, ...)

@@ -34,7 +34,7 @@ import numbers
 import numpy as np
 
 from ._sim_common import Readings, _finite, _non_negative, _positive, _sensor_name, _unit_quat, _vector, quat_mul, quat_to_rot
-from .sim import DiffDriveScenario
+from .sim import DiffDriveScenario, GroundTruth
 from .sim_sensors import SensorReadings, _canonical, quat_exp
 
 
@@ -168,9 +168,9 @@ class TumblingScenario(SensorReadings):
         k = self.interval_index(np.atleast_1d(np.asarray(t, dtype=float)))
         return self._interval_twists[0][k - 1], self._interval_twists[1][k - 1]
 
-    def ground_truth(self):
-        """True poses at all ticks t_0..t_K: (t (K+1,), poses (K+1, 7))."""
-        return self._tick_times.copy(), self.pose_at(self._tick_times)
+    def ground_truth(self) -> GroundTruth:
+        """True poses at all ticks t_0..t_K (t0 included). Unpacks as (t, poses)."""
+        return GroundTruth(self._tick_times.copy(), self.pose_at(self._tick_times))
 
     def default_feature_positions(self) -> np.ndarray:
         """(6, 3) points around the start, 1.5 m away along each axis."""

@@ -1,8 +1,10 @@
 //! The sensor models against ground truth computed independently in this file (closed-form
 //! arc geometry, rigid-body kinematics written out with nalgebra's `UnitQuaternion`, the
-//! paper's equation 3 inverted by hand): a reading simulated from a known pose, twist and
+//! paper's equation 3 inverted by hand, its equation 2, spherical coordinates, the scan
+//! plane's cut through a vertical landmark): a reading simulated from a known pose, twist and
 //! placement (lever arm S, misalignment q_OS) must give zero error, and a perturbed reading
-//! must give exactly the perturbation with the documented sign (e = ẑ − z).
+//! must give exactly the perturbation with the documented sign (e = ẑ − z) — for quaternions
+//! in a reading, perturbed on the right, z_q ⊗ exp(δ) gives −δ.
 //!
 //! The order-1 predictor is the exact constant-twist rule: on a circular arc it recovers the
 //! true speed, no lateral speed and the true turn rate (a chord-over-dt rule would read the
