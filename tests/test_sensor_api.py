@@ -1,6 +1,8 @@
 """The Python face of issue 3's sensors: every core type is an ``rf.SensorType``, nominal
 parameters appear on ``add_sensor``, quaternion readings are validated and take the
-covariance of their rotation axes, range-bearing readings may have 2 or 3 values."""
+covariance of their rotation axes, range-bearing readings may have 2 or 3 values; and the
+simulator and the estimator model every sensor alike (noise-free readings at the true
+trajectory cost nothing)."""
 
 import numpy as np
 import pytest
@@ -88,3 +90,84 @@ def test_range_bearing_takes_two_or_three_values():
     assert problem.add_measurement("Lidar", 0.0, [2.2, 0.46, 0.0], [1e-3] * 3) == rf.MeasurementStatus.ATTACHED
     with pytest.raises(ValueError, match="2 or 3 values"):
         problem.add_measurement("Lidar", 0.0, [2.2, 0.46, 0.0, 1.0], [1e-3] * 4)
+
+
+# ---------------------------------------------------------------------------
+# The simulator and the estimator agree on every model
+# ---------------------------------------------------------------------------
+
+LEVER_ARM = (0.2, -0.1, 0.3)
+MOUNT = rf.rpy_degrees_to_quaternion(10, -15, 25)
+GAIN = (1.05, 0.95, 1.02)
+BIAS = (0.01, -0.02, 0.03)
+A = np.array([[1.1, 0.05, 0.0], [0.02, 0.9, -0.03], [0.0, 0.04, 1.2]])
+
+
+def _generated(scenario):
+    """(type, readings, parameters to add, placement) of every sensor the simulator makes,
+    noise-free, with the parameters it was simulated with."""
+    F = scenario.default_feature_positions()
+    Q = scenario.default_feature_orientations()
+    place = dict(displacement=LEVER_ARM, misalignment=MOUNT)
+    gain_bias = {"gain": GAIN, "bias": BIAS}
+    first = lambda r: rf.sim.Readings(r.t[r.ids == 0], r.z[r.ids == 0], r.cov, None, r.name)
+    return [
+        ("ABSOLUTE_POSITION", scenario.gps(rate=10, displacement=LEVER_ARM, std=0), {}, {"displacement": LEVER_ARM}),
+        ("GENERIC_ODOMETER", scenario.odometer(std_v=0, std_w=0, **place), {}, place),
+        ("FIXED_FEATURE_POSITION", first(scenario.features(std=0, **place)), {"Fposition": F[0]}, place),
+        ("ABSOLUTE_POSE", scenario.absolute_pose(std_position=0, std_orientation=0, **place), {}, place),
+        ("ABSOLUTE_ORIENTATION", scenario.absolute_orientation(misalignment=MOUNT, std=0), {}, {"misalignment": MOUNT}),
+        ("ABSOLUTE_VELOCITY", scenario.absolute_velocity(displacement=LEVER_ARM, std=0), {}, {"displacement": LEVER_ARM}),
+        ("LINEAR_VELOCITY", scenario.linear_velocity(std=0, gain=GAIN, bias=BIAS, **place), gain_bias, place),
+        ("ANGULAR_VELOCITY", scenario.gyroscope(misalignment=MOUNT, std=0, gain=GAIN, bias=BIAS), gain_bias, {"misalignment": MOUNT}),
+        ("LINEAR_ACCELERATION", scenario.accelerometer(std=0, gain=GAIN, bias=BIAS, gravity=9.79, **place),
+         dict(gain_bias, gravity=[9.79]), place),
+        ("VECTOR_FIELD", scenario.magnetometer(misalignment=MOUNT, A=A, b=BIAS, h=(1.5, 21.0, -42.0), std=0),
+         {"A": A.ravel(), "b": BIAS, "h": (1.5, 21.0, -42.0)}, {"misalignment": MOUNT}),
+        ("FIXED_FEATURE_POSE", first(scenario.feature_pose(std_position=0, std_orientation=0, **place)),
+         {"Fposition": F[0], "Forientation": Q[0]}, place),
+        ("FIXED_FEATURE_RANGE_BEARING", first(scenario.range_bearing(std_range=0, std_bearing=0, **place)),
+         {"Fposition": F[0]}, place),
+        ("FIXED_FEATURE_RANGE_BEARING", first(scenario.range_bearing(with_elevation=True, std_range=0, std_bearing=0,
+                                                                     std_elevation=0, **place)), {"Fposition": F[0]}, place),
+    ]
+
+
+def test_noise_free_simulated_readings_cost_nothing_at_the_true_trajectory():
+    """With noise-free encoders the predicted poses are the true ones (the master's prediction
+    integrates the constant twist exactly), so the cost before the first step is that of every
+    other sensor's noise-free readings at the truth: zero if the simulator and the estimator
+    model the sensor alike. Weighted with sigma = 1e-3, a model mismatch of 1e-4 would cost
+    0.5 * 1e-2 per component."""
+    scenario = rf.sim.DiffDriveScenario(duration=4.0, seed=0)
+    encoders = scenario.true_wheel_speeds()
+    generated = _generated(scenario)
+    assert {g[0] for g in generated} == {t.value for t in rf.SensorType} - {"DIFF_DRIVE_KINEMATIC"}
+    for sensor_type, readings, params, placement in generated:
+        problem = rf.FusionProblem(solver=rf.SolverMethod.LEVENBERG_MARQUARDT)
+        problem.add_sensor("Odo", rf.SensorType.DIFF_DRIVE_KINEMATIC, master=True)
+        problem.add_parameter(rf.ParameterType.EUCLIDEAN_1D, "Odo_r", [scenario.r], fixed=True)
+        problem.add_parameter(rf.ParameterType.EUCLIDEAN_1D, "Odo_L", [scenario.L], fixed=True)
+        problem.add_sensor("S", rf.SensorType(sensor_type))
+        if "displacement" in placement:
+            problem.set_sensor_displacement("S", placement["displacement"])
+        if "misalignment" in placement:
+            problem.set_sensor_misalignment("S", placement["misalignment"])
+        for suffix, value in params.items():
+            name = suffix if suffix == "gravity" else f"S_{suffix}"
+            domain = {9: rf.ParameterType.MATRIX_3D, 4: rf.ParameterType.QUATERNION}.get(len(value), rf.ParameterType.EUCLIDEAN_ND)
+            problem.add_parameter(domain, name, value, fixed=True)
+        for t, z in zip(encoders.t, encoders.z):
+            problem.add_measurement("Odo", t, z, [1e-4, 1e-4])
+        n = rf.api._core.covariance_dim(sensor_type, readings.z.shape[1])
+        for t, z in zip(readings.t, readings.z):
+            problem.add_measurement("S", t, z, [1e-6] * n)
+        counts = problem.get_counts("S")
+        assert counts["attached"] == len(readings) > 3, (sensor_type, counts)
+        problem.estimate(iterations=1)
+        # the accelerometer's period average matches the central difference of the poses to
+        # second order in the per-tick change of the twist: ~1e-6 m/s^2 here, i.e. a cost of
+        # about 0.5 * 600 * (1e-6 / 1e-3)^2 = 3e-4 (a first-order slip, ~1e-3 m/s^2, would
+        # cost hundreds)
+        bound = 5e-3 if sensor_type == "LINEAR_ACCELERATION" else 1e-6
+        assert problem.stats.initial_cost < bound, (sensor_type, problem.stats.initial_cost)
