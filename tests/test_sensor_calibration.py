@@ -269,3 +269,25 @@ def test_orientation_sensor_misalignment(scenario):
     got = problem.get_parameter("AHRS_misalignment")
     assert rotation_angle(got, true_misalignment) < 0.01
     assert rotation_angle([1, 0, 0, 0], true_misalignment) > 0.15
+
+
+def test_gyroscope_misalignment_on_a_tumbling_body():
+    # a planar robot turns about one axis only, which leaves the mount's rotation about it
+    # free; a body turning about every axis shows all three
+    tumbling = TumblingScenario(duration=DURATION, seed=4)
+    true_misalignment = rf.rpy_degrees_to_quaternion(6, -4, 9)
+    gyro = tumbling.gyroscope(rate=50, misalignment=true_misalignment, std=0.005)
+    problem = rf.FusionProblem(solver=rf.SolverMethod.LEVENBERG_MARQUARDT)
+    problem.add_sensor("VO", rf.SensorType.GENERIC_ODOMETER, master=True)
+    problem.add_sensor("Gyro", rf.SensorType.ANGULAR_VELOCITY)
+    problem.set_sensor_misalignment("Gyro", [1, 0, 0, 0], fixed=False)
+    solve(problem, [("VO", tumbling.odometer(std_v=0.02, std_w=0.01)), ("Gyro", gyro)])
+
+    # linearized, w_S = R_OS^T w + noise gives w_S - w = [w]x delta: a regression on the
+    # cross-product matrices of the true rate, with the gyro's and the odometer's rate noise
+    _, w = tumbling.body_twist_at(gyro.t)
+    design = np.concatenate([[[0, -c, b], [c, 0, -a], [-b, a, 0]] for a, b, c in w])
+    std = regression_std(design, math.hypot(0.005, 0.01)).max()
+    got = problem.get_parameter("Gyro_misalignment")
+    assert rotation_angle(got, true_misalignment) < ALLOWED_SIGMAS * std * math.sqrt(3)
+    assert rotation_angle([1, 0, 0, 0], true_misalignment) > 20 * std
