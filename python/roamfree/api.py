@@ -10,7 +10,8 @@ Frames and units (REP 103 / REP 105):
 Poses are ``[x, y, z, qw, qx, qy, qz]``: position in metres and a unit quaternion in
 **(w, x, y, z)** order rotating ``O`` into ``W``. Times are seconds, angles radians (except the
 roll/pitch/yaw form of :meth:`FusionProblem.set_sensor_misalignment`, which takes degrees as
-the paper's listing 3 does). Covariances are of the reading ``z``, in its units squared.
+the paper's listing 3 does). Covariances are of the reading ``z``, in its units squared; a
+quaternion in ``z`` contributes the 3 axes of the rotation vector ``log(z_q^-1 q)`` (rad^2).
 """
 
 from __future__ import annotations

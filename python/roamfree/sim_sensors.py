@@ -331,7 +331,8 @@ class SensorReadings:
         z = [R_WS^T (F - p_S) + n_p, (q_WS^-1 (x) q_F) (x) exp(eta)] (7,).
 
         positions (M, 3) and orientations (M, 4) of the features in W, default
-        :meth:`default_feature_positions` and :meth:`default_feature_orientations`. On ticks;
+        :meth:`default_feature_positions` and :meth:`default_feature_orientations` (for
+        positions given without orientations: the identity). On ticks;
         ``ids`` are row indices. cov = diag(std_position^2 I_3, std_orientation^2 I_3), 6x6.
         """
         F = self.default_feature_positions() if positions is None else _points("positions", positions)
