@@ -2,6 +2,7 @@
 #   make demo   build and install roamfree, then run the built-in calibration demo
 #   make test   build and install roamfree with its test tools, then run the Rust and Python tests
 #   make bench  the batch-solve benchmark (numbers go to bench/RESULTS.md by hand)
+#   make bench-online  the online benchmarks: estimate latency in a 10 s window, 1-hour streaming memory
 
 PYTHON ?= python3
 PIP := $(PYTHON) -m pip
@@ -33,3 +34,9 @@ test: rust-test py-test
 bench: install
 	$(PIP) install --quiet gtsam
 	$(PYTHON) bench/batch_solve.py
+
+.PHONY: bench-online
+bench-online: install
+	$(PIP) install --quiet gtsam
+	$(PYTHON) bench/online_latency.py
+	$(PYTHON) bench/streaming_memory.py

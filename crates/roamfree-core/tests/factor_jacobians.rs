@@ -4,7 +4,9 @@
 //!
 //! The cases are random but realistic: rotated poses 0.02–0.1 s apart with nonzero motion,
 //! a non-identity misalignment and a nonzero lever arm, positive wheel radius and baseline,
-//! random readings and correlated covariances; fixed variables must get no Jacobian block.
+//! gains near 1, a distortion matrix near the identity, unit quaternions in readings and
+//! parameters, range-bearing readings of both lengths, random readings and correlated
+//! covariances; fixed variables must get no Jacobian block.
 //! [`random_case`] matches on the sensor type without a wildcard arm, so adding a sensor type
 //! does not compile until it has a case here. The kinematic predictor of orders 0–2 and two
 //! SE(3) residuals written in the tests (prior, between) go through the same checker.
@@ -17,6 +19,7 @@ use roamfree_core::manifold::{Domain, Scalar};
 use roamfree_core::sensors::{predict_sensor_state, SensorEdge, SensorType, DISPLACEMENT_DOMAIN, MISALIGNMENT_DOMAIN};
 use roamfree_core::solve::{AutoDiffFactor, Factor, Residual, Variable, Whitener};
 use roamfree_core::testing::{check_factor_jacobians, random_point, SampleRng};
+use std::f64::consts::PI;
 
 const TOLERANCE: f64 = 1e-6;
 
@@ -104,7 +107,57 @@ fn random_reading(sensor_type: SensorType, rng: &mut SampleRng) -> (Vec<f64>, Ve
             let geometry = euclidean(vec![rng.range(0.2, 0.6)]);
             (wheel_speeds, vec![radius, geometry])
         }
+        SensorType::AbsolutePose => {
+            let mut z = rng.normal_vector(3, 5.0);
+            z.extend(rng.unit_quaternion());
+            (z, vec![])
+        }
+        SensorType::AbsoluteOrientation => (rng.unit_quaternion().to_vec(), vec![]),
+        SensorType::AbsoluteVelocity => (rng.normal_vector(3, 1.0), vec![]),
+        SensorType::LinearVelocity | SensorType::AngularVelocity | SensorType::LinearAcceleration => {
+            let gain = euclidean((0..3).map(|_| rng.range(0.8, 1.2)).collect());
+            let bias = euclidean(rng.normal_vector(3, 0.1));
+            let mut parameters = vec![gain, bias];
+            if sensor_type == SensorType::LinearAcceleration {
+                parameters.push(euclidean(vec![rng.range(9.7, 9.9)]));
+            }
+            (rng.normal_vector(3, 2.0), parameters)
+        }
+        SensorType::VectorField => {
+            // a distortion matrix near the identity, a bias and an Earth-like field (µT)
+            let distortion: Vec<f64> =
+                (0..9).map(|k| if k % 4 == 0 { 1.0 } else { 0.0 } + rng.normal() * 0.1).collect();
+            let field = euclidean(vec![rng.range(15.0, 25.0), rng.normal() * 3.0, rng.range(-45.0, -35.0)]);
+            (rng.normal_vector(3, 40.0), vec![euclidean(distortion), euclidean(rng.normal_vector(3, 5.0)), field])
+        }
+        SensorType::FixedFeaturePose => {
+            let feature = euclidean(rng.normal_vector(3, 5.0));
+            let orientation = Variable::new(Domain::SO3, rng.unit_quaternion().to_vec(), false);
+            let mut z = rng.normal_vector(3, 3.0);
+            z.extend(rng.unit_quaternion());
+            (z, vec![feature, orientation])
+        }
+        SensorType::FixedFeatureRangeBearing => {
+            // both accepted lengths: planar on even draws, with elevation on odd ones
+            let feature = euclidean(rng.normal_vector(3, 5.0));
+            let mut z = vec![rng.range(0.5, 8.0), rng.range(-PI, PI)];
+            if rng.uniform() < 0.5 {
+                z.push(rng.range(-1.4, 1.4));
+            }
+            (z, vec![feature])
+        }
     }
+}
+
+/// A misalignment q_OS that makes the sensor frame tilt at most `max_tilt` from level at pose
+/// `x` (any heading): q_OS = q⁻¹ ⊗ yaw ⊗ tilt.
+fn level_within(x: &[f64], max_tilt: f64, rng: &mut SampleRng) -> Vec<f64> {
+    use roamfree_core::manifold::so3;
+    let yaw = so3::exp(&[0.0, 0.0, rng.range(-PI, PI)]);
+    let axis = rng.range(-PI, PI);
+    let angle = rng.range(0.0, max_tilt);
+    let tilt = so3::exp(&[angle * axis.cos(), angle * axis.sin(), 0.0]);
+    so3::to_slice(&(so3::from_slice(&x[3..7]).conjugate() * yaw * tilt))
 }
 
 struct Case {
@@ -137,7 +190,12 @@ fn case_with_reading(
         assert_eq!(p.domain, spec.domain, "{}: domain of parameter {}", sensor_type.name(), spec.suffix);
     }
     let lever_arm = rng.normal_vector(3, 0.5);
-    let misalignment = rng.unit_quaternion().to_vec();
+    let mut misalignment = rng.unit_quaternion().to_vec();
+    if sensor_type == SensorType::FixedFeatureRangeBearing && z.len() == 2 {
+        // a planar scanner's plane must not be near vertical (its model divides by the normal's
+        // world z): mount it so that it is within 0.5 rad of level at the last pose
+        misalignment = level_within(&poses[poses.len() - 1], 0.5, &mut rng);
+    }
 
     let mut variables: Vec<Variable> = poses.into_iter().map(|x| Variable::new(Domain::SE3, x, false)).collect();
     variables.push(Variable::new(DISPLACEMENT_DOMAIN, lever_arm, false));
@@ -385,3 +443,4 @@ fn checker_rejects_a_wrong_jacobian_and_a_block_for_a_fixed_variable() {
     let free = Variable::new(Domain::Euclidean(1), vec![2.0], false);
     check_factor_jacobians(&BlockForFixed, &[&free], TOLERANCE).unwrap();
 }
+

@@ -359,14 +359,6 @@ impl Problem {
     }
 }
 
-/// Size of the covariance of a reading of `z_len` values of a sensor type.
-#[pyfunction]
-fn covariance_dim(sensor_type: &str, z_len: usize) -> PyResult<usize> {
-    let t = SensorType::from_name(sensor_type)
-        .ok_or_else(|| PyValueError::new_err(format!("unknown sensor type '{sensor_type}'")))?;
-    Ok(t.covariance_dim(z_len))
-}
-
 /// Sensor type names with their reading size, order and parameter suffixes.
 #[pyfunction]
 fn sensor_types() -> Vec<(&'static str, usize, usize, Vec<&'static str>, bool)> {
@@ -374,6 +366,16 @@ fn sensor_types() -> Vec<(&'static str, usize, usize, Vec<&'static str>, bool)> 
         .iter()
         .map(|t| (t.name(), t.measurement_dim(), t.order(), t.parameters().iter().map(|p| p.suffix).collect(), t.is_kinematic()))
         .collect()
+}
+
+/// Size of the covariance of a reading of `z_len` values of `sensor_type` (a quaternion in
+/// the reading counts for its 3 rotation axes).
+#[pyfunction]
+fn covariance_dim(sensor_type: &str, z_len: usize) -> PyResult<usize> {
+    let t = SensorType::from_name(sensor_type)
+        .ok_or_else(|| PyValueError::new_err(format!("unknown sensor type '{sensor_type}'")))?;
+    // a reading too short to hold its quaternion is refused by the core with its size error
+    Ok(t.covariance_dim(z_len))
 }
 
 #[pymodule]

@@ -12,16 +12,26 @@
 //! [`SensorEdge`] is that factor's [`Residual`]: it predicts the sensor state from the poses and
 //! the placement (written once, in [`frame`]) and hands it to the logical sensor's error function.
 
+pub mod absolute_orientation;
+pub mod absolute_pose;
 pub mod absolute_position;
+pub mod absolute_velocity;
 pub mod ackermann;
+pub mod angular_velocity;
 pub mod constraints;
 pub mod diff_drive;
 pub mod displacement;
+pub mod fixed_feature_pose;
 pub mod fixed_feature_position;
+pub mod fixed_feature_range_bearing;
 pub mod frame;
 pub mod generic_odometer;
+pub mod linear_acceleration;
+pub mod linear_velocity;
 pub mod omnidirectional;
+pub mod residual_parts;
 pub mod skid_steer;
+pub mod vector_field;
 
 use nalgebra::{DMatrix, DVector, Vector3};
 
@@ -71,10 +81,19 @@ pub enum SensorType {
     AckermannKinematic,
     SkidSteerKinematic,
     OmnidirectionalKinematic,
+    AbsolutePose,
+    AbsoluteOrientation,
+    AbsoluteVelocity,
+    LinearVelocity,
+    AngularVelocity,
+    LinearAcceleration,
+    VectorField,
+    FixedFeaturePose,
+    FixedFeatureRangeBearing,
 }
 
 impl SensorType {
-    pub const ALL: [SensorType; 8] = [
+    pub const ALL: [SensorType; 17] = [
         SensorType::AbsolutePosition,
         SensorType::DiffDriveKinematic,
         SensorType::GenericOdometer,
@@ -83,6 +102,15 @@ impl SensorType {
         SensorType::AckermannKinematic,
         SensorType::SkidSteerKinematic,
         SensorType::OmnidirectionalKinematic,
+        SensorType::AbsolutePose,
+        SensorType::AbsoluteOrientation,
+        SensorType::AbsoluteVelocity,
+        SensorType::LinearVelocity,
+        SensorType::AngularVelocity,
+        SensorType::LinearAcceleration,
+        SensorType::VectorField,
+        SensorType::FixedFeaturePose,
+        SensorType::FixedFeatureRangeBearing,
     ];
 
     /// The name used in the Python API and configuration files.
@@ -96,6 +124,15 @@ impl SensorType {
             SensorType::AckermannKinematic => "ACKERMANN_KINEMATIC",
             SensorType::SkidSteerKinematic => "SKID_STEER_KINEMATIC",
             SensorType::OmnidirectionalKinematic => "OMNIDIRECTIONAL_KINEMATIC",
+            SensorType::AbsolutePose => "ABSOLUTE_POSE",
+            SensorType::AbsoluteOrientation => "ABSOLUTE_ORIENTATION",
+            SensorType::AbsoluteVelocity => "ABSOLUTE_VELOCITY",
+            SensorType::LinearVelocity => "LINEAR_VELOCITY",
+            SensorType::AngularVelocity => "ANGULAR_VELOCITY",
+            SensorType::LinearAcceleration => "LINEAR_ACCELERATION",
+            SensorType::VectorField => "VECTOR_FIELD",
+            SensorType::FixedFeaturePose => "FIXED_FEATURE_POSE",
+            SensorType::FixedFeatureRangeBearing => "FIXED_FEATURE_RANGE_BEARING",
         }
     }
 
@@ -107,6 +144,9 @@ impl SensorType {
     pub fn measurement_dims(&self) -> Vec<usize> {
         match self {
             SensorType::OmnidirectionalKinematic => omnidirectional::MEASUREMENT_DIMS.to_vec(),
+            SensorType::FixedFeatureRangeBearing => {
+                vec![fixed_feature_range_bearing::PLANAR_DIM, fixed_feature_range_bearing::SPATIAL_DIM]
+            }
             _ => vec![self.measurement_dim()],
         }
     }
@@ -119,6 +159,9 @@ impl SensorType {
             SensorType::AckermannKinematic => ackermann::ERROR_DIM,
             SensorType::SkidSteerKinematic => skid_steer::ERROR_DIM,
             SensorType::OmnidirectionalKinematic => omnidirectional::error_dim_for(z_len),
+            SensorType::AbsolutePose => absolute_pose::ERROR_DIM,
+            SensorType::AbsoluteOrientation => absolute_orientation::ERROR_DIM,
+            SensorType::FixedFeaturePose => fixed_feature_pose::ERROR_DIM,
             _ => z_len,
         }
     }
@@ -133,6 +176,15 @@ impl SensorType {
             SensorType::Displacement => 7,
             SensorType::AckermannKinematic | SensorType::SkidSteerKinematic => 2,
             SensorType::OmnidirectionalKinematic => omnidirectional::MEASUREMENT_DIMS[0],
+            SensorType::AbsolutePose => 7,
+            SensorType::AbsoluteOrientation => 4,
+            SensorType::AbsoluteVelocity => 3,
+            SensorType::LinearVelocity => 3,
+            SensorType::AngularVelocity => 3,
+            SensorType::LinearAcceleration => 3,
+            SensorType::VectorField => 3,
+            SensorType::FixedFeaturePose => 7,
+            SensorType::FixedFeatureRangeBearing => fixed_feature_range_bearing::PLANAR_DIM,
         }
     }
 
@@ -144,12 +196,23 @@ impl SensorType {
     /// 0: constrains a pose; 1: velocities (two poses); 2: accelerations (three poses).
     pub fn order(&self) -> usize {
         match self {
-            SensorType::AbsolutePosition | SensorType::FixedFeaturePosition | SensorType::Displacement => 0,
+            SensorType::AbsolutePosition
+            | SensorType::FixedFeaturePosition
+            | SensorType::Displacement
+            | SensorType::AbsolutePose
+            | SensorType::AbsoluteOrientation
+            | SensorType::VectorField
+            | SensorType::FixedFeaturePose
+            | SensorType::FixedFeatureRangeBearing => 0,
             SensorType::DiffDriveKinematic
             | SensorType::GenericOdometer
             | SensorType::AckermannKinematic
             | SensorType::SkidSteerKinematic
-            | SensorType::OmnidirectionalKinematic => 1,
+            | SensorType::OmnidirectionalKinematic
+            | SensorType::AbsoluteVelocity
+            | SensorType::LinearVelocity
+            | SensorType::AngularVelocity => 1,
+            SensorType::LinearAcceleration => 2,
         }
     }
 
@@ -171,13 +234,16 @@ impl SensorType {
     /// Size of a reading's covariance: the reading's length, less one for a quaternion in it
     /// (whose uncertainty is a 3-vector in its tangent space).
     pub fn covariance_dim(&self, z_len: usize) -> usize {
-        z_len - usize::from(self.quaternion_in_reading().is_some())
+        z_len.saturating_sub(usize::from(self.quaternion_in_reading().is_some()))
     }
 
     /// Where a unit quaternion (w x y z) starts in `z`, for the sensors whose reading has one.
     pub fn quaternion_in_reading(&self) -> Option<usize> {
         match self {
             SensorType::Displacement => Some(3),
+            SensorType::AbsolutePose => Some(absolute_pose::QUATERNION_AT),
+            SensorType::AbsoluteOrientation => Some(0),
+            SensorType::FixedFeaturePose => Some(fixed_feature_pose::QUATERNION_AT),
             _ => None,
         }
     }
@@ -191,6 +257,13 @@ impl SensorType {
             SensorType::AckermannKinematic => ackermann::PARAMETERS,
             SensorType::SkidSteerKinematic => skid_steer::PARAMETERS,
             SensorType::OmnidirectionalKinematic => omnidirectional::PARAMETERS,
+            SensorType::AbsolutePose | SensorType::AbsoluteOrientation | SensorType::AbsoluteVelocity => &[],
+            SensorType::LinearVelocity => linear_velocity::PARAMETERS,
+            SensorType::AngularVelocity => angular_velocity::PARAMETERS,
+            SensorType::LinearAcceleration => linear_acceleration::PARAMETERS,
+            SensorType::VectorField => vector_field::PARAMETERS,
+            SensorType::FixedFeaturePose => fixed_feature_pose::PARAMETERS,
+            SensorType::FixedFeatureRangeBearing => fixed_feature_range_bearing::PARAMETERS,
         }
     }
 
@@ -217,6 +290,15 @@ impl SensorType {
             SensorType::AckermannKinematic => ackermann::error(state, params, z),
             SensorType::SkidSteerKinematic => skid_steer::error(state, params, z),
             SensorType::OmnidirectionalKinematic => omnidirectional::error(state, params, z),
+            SensorType::AbsolutePose => absolute_pose::error(state, z),
+            SensorType::AbsoluteOrientation => absolute_orientation::error(state, z),
+            SensorType::AbsoluteVelocity => absolute_velocity::error(state, z),
+            SensorType::LinearVelocity => linear_velocity::error(state, params, z),
+            SensorType::AngularVelocity => angular_velocity::error(state, params, z),
+            SensorType::LinearAcceleration => linear_acceleration::error(state, params, z),
+            SensorType::VectorField => vector_field::error(state, params, z),
+            SensorType::FixedFeaturePose => fixed_feature_pose::error(state, params, z),
+            SensorType::FixedFeatureRangeBearing => fixed_feature_range_bearing::error(state, params, z),
         }
     }
 
