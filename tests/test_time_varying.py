@@ -183,3 +183,52 @@ def test_bad_time_dependency_arguments_raise_naming_the_parameter_and_change_not
         RF.add_parameter(rf.ParameterType.EUCLIDEAN_1D, "Bias", [0.0], **kwargs)
     assert "Bias" in str(info.value)
     assert sorted(RF.parameters) == before
+
+
+def _drift(t):
+    """The gyroscope's true z bias: a 0.02 Hz sine of 0.02 rad/s around 0.01 rad/s."""
+    return 0.01 + 0.02 * np.sin(2 * np.pi * 0.02 * t)
+
+
+def _gyro_problem(scenario, time_dependency):
+    RF = rf.FusionProblem(t0=scenario.t0, solver=rf.SolverMethod.LEVENBERG_MARQUARDT)
+    RF.add_sensor("Odo", type=rf.SensorType.DIFF_DRIVE_KINEMATIC, master=True)
+    RF.add_parameter(rf.ParameterType.EUCLIDEAN_1D, "Odo_r", [TRUE_R], fixed=True)
+    RF.add_parameter(rf.ParameterType.EUCLIDEAN_1D, "Odo_L", [TRUE_L], fixed=True)
+    RF.add_sensor("GPS", type=rf.SensorType.ABSOLUTE_POSITION)
+    RF.set_sensor_displacement("GPS", [0.3, 0.0, 0.0])
+    RF.add_sensor("Gyro", type=rf.SensorType.ANGULAR_VELOCITY)
+    if time_dependency == rf.TimeDependency.CONSTANT:
+        RF.add_parameter(rf.ParameterType.EUCLIDEAN_3D, "Gyro_bias", [0, 0, 0], fixed=False)
+    else:
+        RF.add_parameter(rf.ParameterType.EUCLIDEAN_3D, "Gyro_bias", [0, 0, 0], fixed=False,
+                         time=time_dependency, bandwidth=0.05, a=3)
+    enc, gps = scenario.encoders(), scenario.gps(displacement=(0.3, 0, 0), std=0.02)
+    gyro = scenario.gyroscope(rate=10.0, std=0.005)
+    for t, z in zip(enc.t, enc.z):
+        RF.add_measurement("Odo", t, z, enc.cov)
+    for t, z in zip(gps.t, gps.z):
+        RF.add_measurement("GPS", t, z, gps.cov)
+    for t, z in zip(gyro.t, gyro.z):
+        RF.add_measurement("Gyro", t, z + np.array([0.0, 0.0, _drift(t)]), gyro.cov)
+    RF.estimate(iterations=20)
+    return RF
+
+
+def test_limited_bandwidth_gyroscope_bias_tracks_a_slow_drift_and_a_constant_cannot(scenario):
+    """Issue 3: a gyroscope bias drifting as a 0.02 Hz sine is tracked by a limited-bandwidth
+    parameter to well within the gyroscope noise (σ = 0.005 rad/s); a constant bias cannot."""
+    lb = _gyro_problem(scenario, rf.TimeDependency.LIMITED_BANDWIDTH)
+    const = _gyro_problem(scenario, rf.TimeDependency.CONSTANT)
+    ts = np.arange(15.0, DURATION - 15.0, 0.5)
+    truth = _drift(ts)
+    lb_err = np.array([lb.get_parameter("Gyro_bias", t)[2] for t in ts]) - truth
+    const_err = const.get_parameter("Gyro_bias")[2] - truth
+    lb_rms, const_rms = np.sqrt(np.mean(lb_err**2)), np.sqrt(np.mean(const_err**2))
+    noise = 0.005
+    # the constant can only sit at the mean: its error is the sine itself (RMS ≈ 0.02/√2)
+    assert const_rms > 2 * noise, const_rms
+    # the bias is observed against the encoders' yaw rate, whose noise (0.05 rad/s per wheel at
+    # 50 Hz: ~0.02 rad/s of ω_z per reading) dominates: ~0.02/√500 per 10 s sample, plus the
+    # gyroscope's 0.005/√100, plus the Lanczos smoothing of the sine; seen: 0.0019 rad/s
+    assert lb_rms < noise / 2, lb_rms
