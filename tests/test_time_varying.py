@@ -232,3 +232,24 @@ def test_limited_bandwidth_gyroscope_bias_tracks_a_slow_drift_and_a_constant_can
     # 50 Hz: ~0.02 rad/s of ω_z per reading) dominates: ~0.02/√500 per 10 s sample, plus the
     # gyroscope's 0.005/√100, plus the Lanczos smoothing of the sine; seen: 0.0019 rad/s
     assert lb_rms < noise / 2, lb_rms
+
+
+def test_a_pose_prior_anchors_a_free_first_pose_and_a_parameter_prior_pulls_a_constant():
+    RF = rf.FusionProblem(t0=0.0, x0=[0, 0, 0, 1, 0, 0, 0], x0_fixed=False)
+    RF.add_sensor("Odo", type=rf.SensorType.GENERIC_ODOMETER, master=True)
+    for k in range(1, 11):
+        RF.add_measurement("Odo", 0.1 * k, [1.0, 0, 0, 0, 0, 0], [1e-4] * 6)
+    q = rf.rpy_degrees_to_quaternion(0, 0, 90)
+    assert RF.add_pose_prior(0.02, [2.0, 3.0, 0.0, *q], [1e-6] * 6) == 0.0  # the nearest node
+    RF.estimate(iterations=5)
+    t, X = RF.get_trajectory()
+    assert X[0, :3] == pytest.approx([2.0, 3.0, 0.0], abs=1e-4)
+    # heading +y: after 1 s at 1 m/s forward the robot is 1 m further along y
+    assert X[-1, :3] == pytest.approx([2.0, 4.0, 0.0], abs=1e-3)
+    # a prior on a parameter pulls it to its value where no reading says otherwise
+    RF.add_parameter(rf.ParameterType.EUCLIDEAN_1D, "spare", [0.0], fixed=False)
+    RF.add_prior("spare", [0.7], [1e-4])
+    RF.estimate(iterations=3)
+    assert RF.get_parameter("spare") == pytest.approx([0.7], abs=1e-9)
+    with pytest.raises(ValueError, match="pose prior"):
+        RF.add_pose_prior(0.0, [0, 0, 0, 0, 0, 0, 0], [1e-6] * 6)
