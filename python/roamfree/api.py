@@ -486,6 +486,29 @@ class FusionProblem:
         re-enter) the cost; its readings are still attached and counted."""
         self._core.set_sensor_enabled(sensor, bool(enabled))
 
+    def set_gate(self, sensor: str, chi2: Optional[float]) -> None:
+        """Mahalanobis gating of ``sensor``'s new readings: one whose squared whitened residual
+        at the current estimate exceeds ``chi2`` is REJECTED (reason says so). Take ``chi2``
+        from the chi-square distribution of the reading's dimension (3-D, 99 %: 11.34).
+        ``None`` turns gating off."""
+        self._core.set_gate(sensor, None if chi2 is None else float(chi2))
+
+    def set_consensus(self, sensor: str, threshold: Optional[float] = 25.0) -> None:
+        """Check ``sensor`` against the other sensors after every estimate (wheel slip: the
+        encoders report motion that laser odometry and the IMU do not see): its recent edges
+        (last second) are compared with the solution without them, and those whose squared
+        whitened residual per dimension exceeds ``threshold`` are disabled, until they agree
+        again. :meth:`get_consensus_report` says what was disabled and when. ``None`` stops it.
+        The default, 25 (5 σ per dimension), leaves room for the noise of the other sensors'
+        estimate the edges are compared with; estimate after all sensors' readings up to a time
+        are in, since an edge newer than the others' readings cannot be checked."""
+        self._core.set_consensus(sensor, None if threshold is None else float(threshold))
+
+    def get_consensus_report(self) -> list:
+        """Consensus decisions, oldest first: dicts with ``sensor``, ``t`` (the reading's time),
+        ``disabled`` (True: taken out, False: back in) and ``estimate_time`` (newest pose then)."""
+        return [dict(sensor=s, t=t, disabled=d, estimate_time=e) for s, t, d, e in self._core.consensus_events()]
+
     def get_control_count(self, sensor: str) -> int:
         """Number of set-points of ``sensor`` kept (bounded, see :meth:`add_control`)."""
         return self._core.control_count(sensor)

@@ -9,6 +9,7 @@
 pub mod manifold;
 pub mod solve;
 pub mod sensors;
+pub mod consensus;
 pub mod graph;
 pub mod problem;
 pub mod testing;

@@ -11,6 +11,9 @@
 use nalgebra::DMatrix;
 use thiserror::Error;
 
+use std::collections::BTreeSet;
+
+use crate::consensus::{self, ConsensusChange, ConsensusEdge};
 use crate::graph::{Outcome, PoseGraph, Reading, SensorCounts};
 use crate::manifold::{Domain, DomainError};
 use crate::params::{ProcessModel, TimeDependency, TimeVaryingParameter};
@@ -124,17 +127,53 @@ pub struct EstimateJob {
     graph: crate::solve::FactorGraph,
     solver: Solver,
     options: SolverOptions,
+    consensus: Vec<ConsensusEdge>,
+    newest: f64,
+    changes: Vec<ConsensusChange>,
 }
 
 impl EstimateJob {
+    /// The solve, then the consensus check of the sensors that have one.
     pub fn run(&mut self) -> Result<SolveStats> {
-        Ok(self.solver.solve(&mut self.graph, &self.options)?)
+        let stats = self.solver.solve(&mut self.graph, &self.options)?;
+        if self.consensus.is_empty() {
+            return Ok(stats);
+        }
+        let (changes, last) = consensus::check(&mut self.graph, &mut self.solver, &self.options, &self.consensus, self.newest)?;
+        self.changes = changes;
+        Ok(match last {
+            Some(last) => SolveStats {
+                iterations: stats.iterations + last.iterations,
+                seconds: stats.seconds + last.seconds,
+                initial_cost: stats.initial_cost,
+                ..last
+            },
+            None => stats,
+        })
     }
+}
+
+/// How many consensus decisions the report keeps (memory stays bounded while streaming).
+pub const MAX_CONSENSUS_EVENTS: usize = 100_000;
+
+/// A consensus decision, for the report: the edge of `sensor`'s reading at `t` was disabled
+/// (or enabled again) by the estimate at `estimate_time`.
+#[derive(Clone, Debug, PartialEq)]
+pub struct ConsensusEvent {
+    pub sensor: String,
+    pub t: f64,
+    pub disabled: bool,
+    pub estimate_time: f64,
 }
 
 pub struct FusionProblem {
     /// Timestamp of the first pose (the window may have marginalized it since).
     t0: f64,
+    /// Edges disabled by consensus, and the record of its decisions.
+    consensus_disabled: BTreeSet<usize>,
+    consensus_events: Vec<ConsensusEvent>,
+    /// How far back (s) a consensus check looks for suspects among the enabled edges.
+    consensus_window: f64,
     graph: PoseGraph,
     solver: Solver,
     options: SolverOptions,
@@ -157,6 +196,9 @@ impl FusionProblem {
         graph.set_keep_history(config.keep_history);
         Ok(Self {
             t0: config.t0,
+            consensus_disabled: BTreeSet::new(),
+            consensus_events: Vec::new(),
+            consensus_window: 1.0,
             graph,
             solver: Solver::new(),
             options: config.solver,
@@ -648,7 +690,76 @@ impl FusionProblem {
     pub fn begin_estimate(&mut self, iterations: usize) -> EstimateJob {
         let mut options = self.options.clone();
         options.max_iterations = iterations;
-        EstimateJob { graph: self.graph.factors.clone(), solver: self.solver.take(), options }
+        let consensus = self
+            .graph
+            .consensus_factors()
+            .into_iter()
+            .filter_map(|(factor, sensor, threshold)| {
+                Some(ConsensusEdge {
+                    factor,
+                    sensor,
+                    t: self.graph.time_of_factor(factor)?,
+                    threshold,
+                    window: self.consensus_window,
+                    disabled: self.consensus_disabled.contains(&factor),
+                })
+            })
+            .collect();
+        EstimateJob {
+            graph: self.graph.factors.clone(),
+            solver: self.solver.take(),
+            options,
+            consensus,
+            newest: self.graph.newest().0,
+            changes: Vec::new(),
+        }
+    }
+
+    /// Check `sensor`'s edges against the other sensors after each solve (see
+    /// [`crate::consensus`]); `None` stops checking and enables the edges it had disabled.
+    pub fn set_consensus(&mut self, sensor: &str, threshold: Option<f64>) -> Result<()> {
+        let id = self.sensor(sensor)?;
+        if let Some(t) = threshold {
+            if !(t.is_finite() && t > 0.0) {
+                return Err(Error::InvalidValue {
+                    what: format!("consensus threshold of sensor '{sensor}' (a positive squared residual per dimension)"),
+                    source: DomainError::NotFinite { index: 0, value: t },
+                });
+            }
+        } else {
+            let disabled: Vec<usize> = self.consensus_disabled.iter().copied().collect();
+            for f in disabled {
+                if self.graph.sensor_of_factor(f) == Some(id) {
+                    self.consensus_disabled.remove(&f);
+                    if let Some(e) = self.graph.factors.factors.get_mut(&f) {
+                        e.enabled = self.graph.sensors[id].enabled;
+                    }
+                }
+            }
+        }
+        self.graph.sensors[id].consensus = threshold;
+        Ok(())
+    }
+
+    /// Gate new readings of `sensor`: reject those whose squared Mahalanobis distance at the
+    /// current estimate exceeds `chi2` (e.g. 11.34, the 99 % quantile for 3 dimensions).
+    pub fn set_gate(&mut self, sensor: &str, chi2: Option<f64>) -> Result<()> {
+        let id = self.sensor(sensor)?;
+        if let Some(g) = chi2 {
+            if !(g.is_finite() && g > 0.0) {
+                return Err(Error::InvalidValue {
+                    what: format!("Mahalanobis gate of sensor '{sensor}' (a positive chi-square value)"),
+                    source: DomainError::NotFinite { index: 0, value: g },
+                });
+            }
+        }
+        self.graph.sensors[id].gate = chi2;
+        Ok(())
+    }
+
+    /// What consensus disabled and enabled, oldest first.
+    pub fn consensus_events(&self) -> &[ConsensusEvent] {
+        &self.consensus_events
     }
 
     /// Publish a solve begun by [`Self::begin_estimate`]: the estimates of the variables that
@@ -657,6 +768,28 @@ impl FusionProblem {
         self.solver = job.solver;
         let stats = result?;
         self.graph.factors.update_values_from(&job.graph);
+        for change in &job.changes {
+            if change.disabled {
+                self.consensus_disabled.insert(change.factor);
+            } else {
+                self.consensus_disabled.remove(&change.factor);
+            }
+            if let Some(e) = self.graph.factors.factors.get_mut(&change.factor) {
+                e.enabled = !change.disabled;
+            }
+            self.consensus_events.push(ConsensusEvent {
+                sensor: self.graph.sensors[change.sensor].name.clone(),
+                t: change.t,
+                disabled: change.disabled,
+                estimate_time: job.newest,
+            });
+        }
+        // the report is bounded too: the latest MAX_CONSENSUS_EVENTS decisions
+        let excess = self.consensus_events.len().saturating_sub(MAX_CONSENSUS_EVENTS);
+        self.consensus_events.drain(..excess);
+        // factors marginalized meanwhile are gone for good
+        let live = &self.graph.factors.factors;
+        self.consensus_disabled.retain(|f| live.contains_key(f));
         self.last_stats = Some(stats);
         Ok(self.graph.newest_pose())
     }

@@ -285,6 +285,21 @@ impl Problem {
         self.with(|p| p.control_count(sensor))
     }
 
+    #[pyo3(signature = (sensor, threshold=None))]
+    fn set_consensus(&self, sensor: &str, threshold: Option<f64>) -> PyResult<()> {
+        self.with(|p| p.set_consensus(sensor, threshold))
+    }
+
+    #[pyo3(signature = (sensor, chi2=None))]
+    fn set_gate(&self, sensor: &str, chi2: Option<f64>) -> PyResult<()> {
+        self.with(|p| p.set_gate(sensor, chi2))
+    }
+
+    /// [(sensor, t, disabled, estimate_time)]
+    fn consensus_events(&self) -> PyResult<Vec<(String, f64, bool, f64)>> {
+        self.with(|p| Ok(p.consensus_events().iter().map(|e| (e.sensor.clone(), e.t, e.disabled, e.estimate_time)).collect()))
+    }
+
     fn set_sensor_enabled(&self, sensor: &str, enabled: bool) -> PyResult<()> {
         self.with(|p| p.set_sensor_enabled(sensor, enabled))
     }

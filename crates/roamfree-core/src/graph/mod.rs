@@ -50,6 +50,13 @@ pub struct Sensor {
     pub constraint_std: Vec<f64>,
     /// A disabled sensor's edges (existing and new) stay in the graph but not in the cost.
     pub enabled: bool,
+    /// Mahalanobis gate: a new reading whose squared whitened residual at the current estimate
+    /// exceeds this (a chi-square quantile of its dimension) is rejected.
+    pub gate: Option<f64>,
+    /// Consensus threshold on an edge's squared whitened residual per dimension after a solve:
+    /// above it the edge is disabled (the sensor disagrees with the others), below it a disabled
+    /// one is enabled again.
+    pub consensus: Option<f64>,
 }
 
 /// Why a reading was not used.
@@ -64,6 +71,8 @@ pub enum RejectReason {
     RelativeReference,
     /// A relative reading whose previous and current ends fall on the same pose node.
     RelativeSamePose,
+    /// Its squared Mahalanobis distance at the current estimate exceeds its sensor's gate.
+    Gated,
     /// Older than the window of the fixed-lag smoother (or, for a relative reading, its
     /// previous reading is).
     OlderThanWindow,
@@ -81,6 +90,7 @@ impl std::fmt::Display for RejectReason {
                 write!(f, "first reading of a relative sensor: it sets the reference the next one is relative to")
             }
             RejectReason::OlderThanWindow => write!(f, "older than the fixed-lag window"),
+            RejectReason::Gated => write!(f, "outside the Mahalanobis gate of its sensor at the current estimate"),
             RejectReason::RelativeSamePose => {
                 write!(f, "relative reading whose previous and current readings fall on the same pose node")
             }
@@ -137,6 +147,8 @@ pub struct PoseGraph {
     counts: Vec<SensorCounts>,
     /// Which sensor each factor came from.
     factor_sensor: HashMap<FactorId, usize>,
+    /// Timestamp of the reading each factor came from.
+    factor_time: HashMap<FactorId, f64>,
     /// Time-varying parameters, and their names (several names when shared).
     time_varying: Vec<TimeVaryingParameter>,
     varying_names: BTreeMap<String, usize>,
@@ -172,6 +184,7 @@ impl PoseGraph {
             pending: Vec::new(),
             counts: Vec::new(),
             factor_sensor: HashMap::new(),
+            factor_time: HashMap::new(),
             placeholders: BTreeSet::new(),
             time_varying: Vec::new(),
             varying_names: BTreeMap::new(),
@@ -249,6 +262,7 @@ impl PoseGraph {
         let factors_before: BTreeSet<FactorId> = self.factors.factors.keys().copied().collect();
         let report = marginalize(&mut self.factors, &old);
         self.factor_sensor.retain(|f, _| self.factors.factors.contains_key(f) || !factors_before.contains(f));
+        self.factor_time.retain(|f, _| self.factor_sensor.contains_key(f));
         self.marginalizations += 1;
         Some(report)
     }
@@ -310,6 +324,8 @@ impl PoseGraph {
             misalignment,
             constraint_std: sensor_type.default_constraint_std().to_vec(),
             enabled: true,
+            gate: None,
+            consensus: None,
         });
         self.counts.push(SensorCounts::default());
         self.set_points.push(SetPoints::default());
@@ -508,6 +524,20 @@ impl PoseGraph {
 
     pub fn sensor_of_factor(&self, factor: FactorId) -> Option<usize> {
         self.factor_sensor.get(&factor).copied()
+    }
+
+    /// Timestamp of the reading a factor came from.
+    pub fn time_of_factor(&self, factor: FactorId) -> Option<f64> {
+        self.factor_time.get(&factor).copied()
+    }
+
+    /// The factors of sensors with a consensus threshold: (factor, sensor, threshold).
+    pub fn consensus_factors(&self) -> Vec<(FactorId, usize, f64)> {
+        self.factor_sensor
+            .iter()
+            .filter_map(|(f, s)| Some((*f, *s, self.sensors[*s].consensus?)))
+            .filter(|(_, s, _)| self.sensors[*s].enabled)
+            .collect()
     }
 
     pub fn first_time(&self) -> f64 {
@@ -725,13 +755,18 @@ impl PoseGraph {
             let direct = pose_times.len();
             Box::new(AutoDiffFactor::new(Interpolated { inner: edge, direct, slots }, variables, reading.whitener))
         };
-        if !factor.residual(&self.factors.variables_of(factor.as_ref())).norm_squared().is_finite() {
+        let distance2 = factor.residual(&self.factors.variables_of(factor.as_ref())).norm_squared();
+        if !distance2.is_finite() {
             // samples the slot created for it stay: they are harmless unconstrained variables
             return Outcome::Rejected(RejectReason::NonFiniteResidual);
+        }
+        if self.sensors[reading.sensor].gate.is_some_and(|gate| distance2 > gate) {
+            return Outcome::Rejected(RejectReason::Gated);
         }
         let factor = self.factors.add_factor(factor);
         self.factors.factors.get_mut(&factor).expect("just added").enabled = self.sensors[reading.sensor].enabled;
         self.factor_sensor.insert(factor, reading.sensor);
+        self.factor_time.insert(factor, reading.t);
         Outcome::Attached { factor, pose_times }
     }
 
