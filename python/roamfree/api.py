@@ -486,6 +486,16 @@ class FusionProblem:
         re-enter) the cost; its readings are still attached and counted."""
         self._core.set_sensor_enabled(sensor, bool(enabled))
 
+    def set_sensor_timing(self, sensor: str, timing: str) -> None:
+        """``'NEAREST'`` (default, the paper's): an order-0 reading is attached to the pose node
+        nearest its timestamp. ``'INTERPOLATE'``: it is evaluated at its own timestamp by
+        interpolating between the bracketing pose nodes. Adding a parameter ``<sensor>_delay``
+        (EUCLIDEAN_1D, seconds; the reading's timestamp is late by it) turns interpolation on and
+        estimates the latency like any calibration parameter (fixed or not)."""
+        if timing not in ("NEAREST", "INTERPOLATE"):
+            raise ValueError(f"sensor '{sensor}': timing must be 'NEAREST' or 'INTERPOLATE', got {timing!r}")
+        self._core.set_sensor_interpolation(sensor, timing == "INTERPOLATE")
+
     def set_gate(self, sensor: str, chi2: Optional[float]) -> None:
         """Mahalanobis gating of ``sensor``'s new readings: one whose squared whitened residual
         at the current estimate exceeds ``chi2`` is REJECTED (reason says so). Take ``chi2``

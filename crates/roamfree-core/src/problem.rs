@@ -757,6 +757,15 @@ impl FusionProblem {
         Ok(())
     }
 
+    /// Evaluate `sensor`'s order-0 readings at their own timestamps by interpolating between
+    /// the bracketing poses (see [`crate::sensors::timed`]); adding a parameter
+    /// `<sensor>_delay` (EUCLIDEAN_1D, s) turns it on too and estimates the latency.
+    pub fn set_sensor_interpolation(&mut self, sensor: &str, interpolate: bool) -> Result<()> {
+        let id = self.sensor(sensor)?;
+        self.graph.sensors[id].interpolate = interpolate;
+        Ok(())
+    }
+
     /// What consensus disabled and enabled, oldest first.
     pub fn consensus_events(&self) -> &[ConsensusEvent] {
         &self.consensus_events

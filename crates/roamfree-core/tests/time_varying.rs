@@ -135,3 +135,23 @@ fn a_sensor_edge_over_interpolated_placement_passes_the_generic_jacobian_check()
     let refs: Vec<&Variable> = all.iter().collect();
     check_factor_jacobians(&factor, &refs, 1e-6).unwrap();
 }
+
+#[test]
+fn a_timed_edge_with_latency_passes_the_generic_jacobian_check() {
+    use roamfree_core::sensors::timed::TimedEdge;
+    let mut rng = SampleRng::new(21);
+    let xa = random_point(Domain::SE3, &mut rng);
+    let xb = Domain::SE3.plus(&xa, &rng.normal_vector(6, 0.05));
+    let vars = vec![
+        Variable::new(Domain::SE3, xa, false),
+        Variable::new(Domain::SE3, xb, false),
+        Variable::new(Domain::Euclidean(3), rng.normal_vector(3, 0.3), false),
+        Variable::new(Domain::SO3, rng.unit_quaternion().to_vec(), false),
+        Variable::new(Domain::Euclidean(1), vec![0.013], false),
+    ];
+    let inner = SensorEdge { sensor_type: SensorType::AbsolutePosition, z: rng.normal_vector(3, 1.0), pose_times: vec![5.03] };
+    let edge = TimedEdge { inner, t: 5.03, t_a: 5.0, t_b: 5.02, with_delay: true };
+    let factor = AutoDiffFactor::new(edge, (0..5).collect(), Whitener::identity(3));
+    let refs: Vec<&Variable> = vars.iter().collect();
+    check_factor_jacobians(&factor, &refs, 1e-6).unwrap();
+}

@@ -300,6 +300,10 @@ impl Problem {
         self.with(|p| Ok(p.consensus_events().iter().map(|e| (e.sensor.clone(), e.t, e.disabled, e.estimate_time)).collect()))
     }
 
+    fn set_sensor_interpolation(&self, sensor: &str, interpolate: bool) -> PyResult<()> {
+        self.with(|p| p.set_sensor_interpolation(sensor, interpolate))
+    }
+
     fn set_sensor_enabled(&self, sensor: &str, enabled: bool) -> PyResult<()> {
         self.with(|p| p.set_sensor_enabled(sensor, enabled))
     }

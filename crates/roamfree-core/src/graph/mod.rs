@@ -31,6 +31,7 @@ use nalgebra::DMatrix;
 
 use crate::manifold::{se3, Domain};
 use crate::params::{self, Interpolated, PriorResidual, ProcessModel, ProcessResidual, TimeVaryingParameter};
+use crate::sensors::timed::TimedEdge;
 use crate::sensors::{frame, SensorEdge, SensorType, DISPLACEMENT_DOMAIN, MISALIGNMENT_DOMAIN};
 use crate::solve::{marginalize, AutoDiffFactor, Factor, FactorGraph, FactorId, Marginalization, VarId, Variable, Whitener};
 
@@ -57,6 +58,9 @@ pub struct Sensor {
     /// above it the edge is disabled (the sensor disagrees with the others), below it a disabled
     /// one is enabled again.
     pub consensus: Option<f64>,
+    /// Order-0 readings evaluated at their own timestamp (less `<sensor>_delay`) by
+    /// interpolation between the bracketing poses, instead of at the nearest pose.
+    pub interpolate: bool,
 }
 
 /// Why a reading was not used.
@@ -326,6 +330,7 @@ impl PoseGraph {
             enabled: true,
             gate: None,
             consensus: None,
+            interpolate: false,
         });
         self.counts.push(SensorCounts::default());
         self.set_points.push(SetPoints::default());
@@ -688,8 +693,22 @@ impl PoseGraph {
 
     /// The poses a reading needs, if they exist: by its order, or, for a relative sensor, the
     /// nearest to its previous reading and the nearest to it.
+    /// Name of the sensor's latency parameter, if it is evaluated with exact timing.
+    fn timing(&self, sensor: usize) -> Option<Option<String>> {
+        let s = &self.sensors[sensor];
+        let delay = format!("{}_delay", s.name);
+        let has_delay = self.has_parameter(&delay);
+        (s.sensor_type.order() == 0 && !s.sensor_type.is_relative() && (s.interpolate || has_delay))
+            .then_some(has_delay.then_some(delay))
+    }
+
     fn poses_for_reading(&self, reading: &Reading) -> Option<Vec<(f64, VarId)>> {
         let sensor_type = self.sensors[reading.sensor].sensor_type;
+        if let Some(delay) = self.timing(reading.sensor) {
+            // the interval bracketing the reading's own time
+            let d = delay.map_or(0.0, |name| self.value_at(&name, reading.t)[0]);
+            return self.poses_for(1, reading.t - d);
+        }
         match reading.previous_t {
             Some(previous) if sensor_type.is_relative() => {
                 let mut ends = self.poses_for(0, previous)?;
@@ -747,13 +766,33 @@ impl PoseGraph {
             variables.extend(ids);
             slots.push((domain, weights));
         }
+        let timing = self.timing(reading.sensor);
+        if let Some(Some(delay)) = &timing {
+            let (domain, ids, weights) = self.slot(delay, reading.t);
+            variables.extend(ids);
+            slots.push((domain, weights));
+        }
         let pose_times: Vec<f64> = poses.iter().map(|p| p.0).collect();
-        let edge = SensorEdge { sensor_type, z: reading.z, pose_times: pose_times.clone() };
-        let factor: Box<dyn Factor> = if slots.iter().all(|(_, w)| w.len() == 1) {
-            Box::new(AutoDiffFactor::new(edge, variables, reading.whitener))
-        } else {
-            let direct = pose_times.len();
-            Box::new(AutoDiffFactor::new(Interpolated { inner: edge, direct, slots }, variables, reading.whitener))
+        let direct = pose_times.len();
+        let single = slots.iter().all(|(_, w)| w.len() == 1);
+        let factor: Box<dyn Factor> = match timing {
+            Some(delay) => {
+                let inner = SensorEdge { sensor_type, z: reading.z, pose_times: vec![reading.t] };
+                let timed = TimedEdge { inner, t: reading.t, t_a: pose_times[0], t_b: pose_times[1], with_delay: delay.is_some() };
+                if single {
+                    Box::new(AutoDiffFactor::new(timed, variables, reading.whitener))
+                } else {
+                    Box::new(AutoDiffFactor::new(Interpolated { inner: timed, direct, slots }, variables, reading.whitener))
+                }
+            }
+            None => {
+                let edge = SensorEdge { sensor_type, z: reading.z, pose_times: pose_times.clone() };
+                if single {
+                    Box::new(AutoDiffFactor::new(edge, variables, reading.whitener))
+                } else {
+                    Box::new(AutoDiffFactor::new(Interpolated { inner: edge, direct, slots }, variables, reading.whitener))
+                }
+            }
         };
         let distance2 = factor.residual(&self.factors.variables_of(factor.as_ref())).norm_squared();
         if !distance2.is_finite() {

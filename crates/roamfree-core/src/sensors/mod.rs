@@ -31,6 +31,7 @@ pub mod linear_velocity;
 pub mod omnidirectional;
 pub mod residual_parts;
 pub mod skid_steer;
+pub mod timed;
 pub mod vector_field;
 
 use nalgebra::{DMatrix, DVector, Vector3};
