@@ -302,6 +302,7 @@ impl Problem {
         d.set_item("method", match s.method {
             SolverMethod::GaussNewton => "GAUSS_NEWTON",
             SolverMethod::LevenbergMarquardt => "LEVENBERG_MARQUARDT",
+            SolverMethod::Pcg => "PCG",
         })?;
         d.set_item("iterations", s.iterations)?;
         d.set_item("rejected_steps", s.rejected_steps)?;

@@ -2,12 +2,17 @@
 //!
 //! Ids are never reused, so that a factor's variable list stays meaningful while other
 //! variables come and go (the sliding window removes old ones).
+//!
+//! A factor entry may carry a [`RobustKernel`]: then its cost term is `½ ρ(‖r‖²)` and the
+//! solver sees its linearization reweighted by `√ρ'` ([`FactorEntry::linearize`]); the factor
+//! itself stays a plain least-squares factor (see [`super::robust`]).
 
 use std::collections::BTreeMap;
 
 use crate::manifold::Domain;
 
-use super::factor::Factor;
+use super::factor::{Factor, Linearization};
+use super::robust::{self, RobustKernel};
 
 pub type VarId = usize;
 pub type FactorId = usize;
@@ -31,6 +36,26 @@ pub struct FactorEntry {
     pub factor: Box<dyn Factor>,
     /// Disabled factors stay in the graph but do not enter the cost.
     pub enabled: bool,
+    /// Robust kernel of this factor's cost term; `None` is least squares.
+    pub robust: Option<RobustKernel>,
+}
+
+impl FactorEntry {
+    /// The linearization the solver uses — the factor's, reweighted by its kernel if any — and
+    /// the factor's cost term there (from the same residual evaluation).
+    pub fn linearize(&self, variables: &[&Variable]) -> (Linearization, f64) {
+        let mut linearization = self.factor.linearize(variables);
+        let cost = robust::cost_term(self.robust.as_ref(), &linearization.residual);
+        if let Some(kernel) = &self.robust {
+            kernel.reweight(&mut linearization);
+        }
+        (linearization, cost)
+    }
+
+    /// This factor's cost term, `½ ρ(‖r‖²)` (`½ ‖r‖²` without a kernel).
+    pub fn cost(&self, variables: &[&Variable]) -> f64 {
+        robust::cost_term(self.robust.as_ref(), &self.factor.residual(variables))
+    }
 }
 
 #[derive(Default)]
@@ -58,8 +83,13 @@ impl FactorGraph {
         debug_assert!(factor.variables().iter().all(|v| self.variables.contains_key(v)));
         let id = self.next_factor;
         self.next_factor += 1;
-        self.factors.insert(id, FactorEntry { factor, enabled: true });
+        self.factors.insert(id, FactorEntry { factor, enabled: true, robust: None });
         id
+    }
+
+    /// Give a factor a robust kernel (or take it away with `None`).
+    pub fn set_robust_kernel(&mut self, id: FactorId, kernel: Option<RobustKernel>) {
+        self.factors.get_mut(&id).expect("unknown factor id").robust = kernel;
     }
 
     pub fn variable(&self, id: VarId) -> &Variable {
@@ -75,12 +105,8 @@ impl FactorGraph {
         factor.variables().iter().map(|id| &self.variables[id]).collect()
     }
 
-    /// `F(x) = ½ Σ ‖r_k‖²` over the enabled factors.
+    /// `F(x) = ½ Σ ρ_k(‖r_k‖²)` over the enabled factors (ρ_k(s) = s without a kernel).
     pub fn cost(&self) -> f64 {
-        self.factors
-            .values()
-            .filter(|e| e.enabled)
-            .map(|e| 0.5 * e.factor.residual(&self.variables_of(e.factor.as_ref())).norm_squared())
-            .sum()
+        self.factors.values().filter(|e| e.enabled).map(|e| e.cost(&self.variables_of(e.factor.as_ref()))).sum()
     }
 }

@@ -12,15 +12,24 @@
 //! (residuals whitened by the Cholesky factor of their covariance) by Gauss-Newton or
 //! Levenberg-Marquardt on the block-sparse normal equations `(JᵀJ + λD) δ = −Jᵀr`, factorized by
 //! `faer`'s sparse Cholesky with the symbolic analysis reused while the structure is unchanged,
-//! and applies `x ← x ⊞ δ`.
+//! or by Gauss-Newton with block-Jacobi preconditioned conjugate gradients ([`pcg`]), and
+//! applies `x ← x ⊞ δ`. A factor may carry a robust kernel ([`robust`]): its term becomes
+//! `½ ρ(‖r_k‖²)`, minimised by iteratively reweighted least squares. On request, marginal
+//! covariances are recovered from the same normal equations ([`covariance`]).
 
+pub mod covariance;
 pub mod factor;
 pub mod graph;
 pub mod normal_equations;
 pub mod optimizer;
+pub mod pcg;
+pub mod robust;
 pub mod whitener;
 
+pub use covariance::{marginal_covariances, CovarianceRecoveryError};
 pub use factor::{AutoDiffFactor, Factor, Linearization, Residual};
 pub use graph::{FactorGraph, FactorId, VarId, Variable};
 pub use optimizer::{optimize, SolveError, SolveStats, SolverMethod, SolverOptions, Termination};
+pub use pcg::{PcgOptions, Preconditioner};
+pub use robust::{KernelShape, RobustKernel};
 pub use whitener::{CovarianceError, Whitener};

@@ -51,13 +51,24 @@ impl Layout {
         }
         Self { offsets, dim }
     }
+
+    /// `(offset, size)` of each free variable's block of δ, in column order.
+    pub fn blocks(&self) -> Vec<(usize, usize)> {
+        let mut starts: Vec<usize> = self.offsets.values().copied().collect();
+        starts.sort_unstable();
+        let ends = starts.iter().skip(1).copied().chain(std::iter::once(self.dim));
+        starts.iter().zip(ends).map(|(&start, end)| (start, end - start)).collect()
+    }
 }
 
 /// One factor's share of the normal equations, computed independently of the others.
 struct Contribution {
     /// (column offset, Jacobian block) of each free variable touched.
     blocks: Vec<(usize, DMatrix<f64>)>,
+    /// Whitened (and reweighted, under a robust kernel) residual.
     residual: DVector<f64>,
+    /// The factor's cost term at the linearization point.
+    cost: f64,
 }
 
 impl Contribution {
@@ -91,7 +102,7 @@ pub struct LinearSystem {
     pub gradient: DVector<f64>,
     /// `diag(JᵀJ)`, for Marquardt's scaling of the damping.
     pub diagonal: DVector<f64>,
-    /// `½‖r‖²` at the linearization point.
+    /// `F(x) = ½ Σ ρ(‖r‖²)` at the linearization point.
     pub cost: f64,
 }
 
@@ -125,7 +136,8 @@ impl NormalEquations {
             .par_iter()
             .map(|entry| {
                 let factor = entry.factor.as_ref();
-                let Linearization { residual, jacobians } = factor.linearize(&graph.variables_of(factor));
+                // the reweighted residual's ½‖r̃‖² = ½ρ'(s)s is not the cost term ½ρ(s): keep both
+                let (Linearization { residual, jacobians }, cost) = entry.linearize(&graph.variables_of(factor));
                 let mut blocks: Vec<(usize, DMatrix<f64>)> = Vec::new();
                 for (id, j) in factor.variables().iter().zip(jacobians) {
                     let (Some(&offset), Some(j)) = (layout.offsets.get(id), j) else { continue };
@@ -135,7 +147,7 @@ impl NormalEquations {
                         None => blocks.push((offset, j)),
                     }
                 }
-                Contribution { blocks, residual }
+                Contribution { blocks, residual, cost }
             })
             .collect();
 
@@ -160,7 +172,7 @@ impl NormalEquations {
         let mut diagonal = DVector::zeros(layout.dim);
         let mut cost = 0.0;
         for c in &contributions {
-            cost += 0.5 * c.residual.norm_squared();
+            cost += c.cost;
             for (off, j) in &c.blocks {
                 let g = j.transpose() * &c.residual;
                 let mut rows = gradient.rows_mut(*off, j.ncols());
@@ -173,8 +185,8 @@ impl NormalEquations {
         LinearSystem { values, gradient, diagonal, cost }
     }
 
-    /// Solve `(JᵀJ + diag(damping)) δ = −Jᵀr`.
-    pub fn solve(&self, system: &LinearSystem, damping: &DVector<f64>) -> Result<DVector<f64>, NotPositiveDefinite> {
+    /// The lower triangle of `JᵀJ + diag(damping)` in CSC form (duplicates summed).
+    pub fn lower_triangle(&self, system: &LinearSystem, damping: &DVector<f64>) -> SparseColMat<usize, f64> {
         let s = self.structure.as_ref().expect("assemble before solve");
         let n = damping.len();
         let mut values = system.values.clone();
@@ -182,8 +194,21 @@ impl NormalEquations {
         for k in 0..n {
             values[base + k] = damping[k];
         }
-        let h = SparseColMat::new_from_argsort(s.symbolic.clone(), &s.argsort, &values).map_err(|_| NotPositiveDefinite)?;
-        let llt = Llt::try_new_with_symbolic(s.cholesky.clone(), h.as_ref(), Side::Lower).map_err(|_| NotPositiveDefinite)?;
+        SparseColMat::new_from_argsort(s.symbolic.clone(), &s.argsort, &values)
+            .expect("the values are laid out for this structure")
+    }
+
+    /// Sparse Cholesky factor of `JᵀJ + diag(damping)`, with the reused symbolic analysis.
+    pub fn factorize(&self, system: &LinearSystem, damping: &DVector<f64>) -> Result<Llt<usize, f64>, NotPositiveDefinite> {
+        let s = self.structure.as_ref().expect("assemble before solve");
+        let h = self.lower_triangle(system, damping);
+        Llt::try_new_with_symbolic(s.cholesky.clone(), h.as_ref(), Side::Lower).map_err(|_| NotPositiveDefinite)
+    }
+
+    /// Solve `(JᵀJ + diag(damping)) δ = −Jᵀr`.
+    pub fn solve(&self, system: &LinearSystem, damping: &DVector<f64>) -> Result<DVector<f64>, NotPositiveDefinite> {
+        let n = damping.len();
+        let llt = self.factorize(system, damping)?;
         let mut rhs = Mat::<f64>::from_fn(n, 1, |i, _| -system.gradient[i]);
         llt.solve_in_place(rhs.as_mut());
         let delta = DVector::from_fn(n, |i, _| rhs[(i, 0)]);

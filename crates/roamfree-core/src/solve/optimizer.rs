@@ -1,7 +1,14 @@
-//! Gauss-Newton and Levenberg-Marquardt over a [`FactorGraph`].
+//! Gauss-Newton, Levenberg-Marquardt and preconditioned conjugate gradients over a
+//! [`FactorGraph`].
 //!
 //! Gauss-Newton solves `JᵀJ δ = −Jᵀr` and always takes the step: a fixed, predictable cost per
 //! iteration, what online tracking wants.
+//!
+//! PCG is Gauss-Newton whose linear system is solved iteratively by conjugate gradients with
+//! the block-Jacobi preconditioner ([`super::pcg`]), from δ₀ = 0, to the relative residual
+//! `options.pcg.relative_tolerance`; the CG iterations are counted in
+//! [`SolveStats::cg_iterations`]. On a well-conditioned problem it reaches the Cholesky path's
+//! solution; on an ill-conditioned one it trades accuracy of each step for memory and time.
 //!
 //! Levenberg-Marquardt solves `(JᵀJ + λD) δ = −Jᵀr` with Marquardt's scaling
 //! `D = diag(JᵀJ)` (clamped away from 0 so that unobserved directions are damped too) and
@@ -18,13 +25,17 @@ use std::time::Instant;
 use nalgebra::DVector;
 use thiserror::Error;
 
+use super::covariance::{marginal_covariances, CovarianceRecoveryError};
 use super::graph::{FactorGraph, VarId};
 use super::normal_equations::{Layout, NormalEquations};
+use super::pcg::{self, PcgOptions};
 
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum SolverMethod {
     GaussNewton,
     LevenbergMarquardt,
+    /// Gauss-Newton steps solved by block-Jacobi preconditioned conjugate gradients.
+    Pcg,
 }
 
 #[derive(Clone, Debug)]
@@ -37,6 +48,8 @@ pub struct SolverOptions {
     pub step_tolerance: f64,
     /// Initial λ; Marquardt's scaling `D = diag(JᵀJ)` makes it relative to the curvature.
     pub initial_lambda: f64,
+    /// Stop rule and preconditioner of the CG solves of [`SolverMethod::Pcg`].
+    pub pcg: PcgOptions,
 }
 
 impl Default for SolverOptions {
@@ -47,6 +60,7 @@ impl Default for SolverOptions {
             function_tolerance: 1e-12,
             step_tolerance: 1e-12,
             initial_lambda: 1e-5,
+            pcg: PcgOptions::default(),
         }
     }
 }
@@ -80,6 +94,8 @@ pub struct SolveStats {
     /// Length of δ.
     pub tangent_dim: usize,
     pub symbolic_factorizations: usize,
+    /// Conjugate-gradient iterations, summed over the linear solves (0 unless PCG).
+    pub cg_iterations: usize,
 }
 
 #[derive(Debug, Error, PartialEq)]
@@ -128,6 +144,7 @@ impl Solver {
             free_variables: layout.offsets.len(),
             tangent_dim: layout.dim,
             symbolic_factorizations: 0,
+            cg_iterations: 0,
         };
         let cost = graph.cost();
         if !cost.is_finite() {
@@ -142,7 +159,7 @@ impl Solver {
         }
         let start_values = snapshot(graph, &layout);
         let result = match options.method {
-            SolverMethod::GaussNewton => self.gauss_newton(graph, &layout, options, &mut stats),
+            SolverMethod::GaussNewton | SolverMethod::Pcg => self.gauss_newton(graph, &layout, options, &mut stats),
             SolverMethod::LevenbergMarquardt => self.levenberg_marquardt(graph, &layout, options, &mut stats),
         };
         if result.is_err() {
@@ -164,9 +181,18 @@ impl Solver {
     ) -> Result<(), SolveError> {
         let mut previous_cost = stats.initial_cost;
         let zero = DVector::zeros(layout.dim);
+        let blocks = layout.blocks();
         for _ in 0..options.max_iterations {
             let system = self.normal_equations.assemble(graph, layout);
-            let delta = self.normal_equations.solve(&system, &zero).map_err(|_| SolveError::NotPositiveDefinite)?;
+            let delta = if options.method == SolverMethod::Pcg {
+                let lower = self.normal_equations.lower_triangle(&system, &zero);
+                let solution = pcg::solve(lower.as_ref(), &(-&system.gradient), &blocks, &options.pcg)
+                    .map_err(|_| SolveError::NotPositiveDefinite)?;
+                stats.cg_iterations += solution.iterations;
+                solution.delta
+            } else {
+                self.normal_equations.solve(&system, &zero).map_err(|_| SolveError::NotPositiveDefinite)?
+            };
             apply(graph, layout, &delta);
             stats.iterations += 1;
             let cost = graph.cost();
@@ -263,6 +289,18 @@ impl Solver {
         }
         stats.termination = Termination::MaxIterations;
         Ok(())
+    }
+}
+
+impl Solver {
+    /// Marginal covariances of the variables `ids` at the current estimate (see
+    /// [`super::covariance`]), reusing this solver's symbolic analysis.
+    pub fn marginal_covariances(
+        &mut self,
+        graph: &FactorGraph,
+        ids: &[VarId],
+    ) -> Result<Vec<nalgebra::DMatrix<f64>>, CovarianceRecoveryError> {
+        marginal_covariances(&mut self.normal_equations, graph, ids)
     }
 }
 
