@@ -16,7 +16,10 @@ use crate::manifold::{Domain, DomainError};
 use crate::params::{ProcessModel, TimeDependency, TimeVaryingParameter};
 use crate::sensors::SensorType;
 use crate::solve::optimizer::Solver;
-use crate::solve::{CovarianceError, SolveError, SolveStats, SolverMethod, SolverOptions, Variable, Whitener};
+use crate::solve::{
+    CovarianceError, CovarianceRecoveryError, FactorId, RobustKernel, SolveError, SolveStats, SolverMethod,
+    SolverOptions, VarId, Variable, Whitener,
+};
 
 #[derive(Debug, Error, PartialEq)]
 pub enum Error {
@@ -62,6 +65,8 @@ pub enum Error {
     InvalidTimeDependency { parameter: String, what: String },
     #[error("prior on {what}: {source}")]
     PriorCovariance { what: String, source: CovarianceError },
+    #[error("covariance of {what}: {reason}")]
+    CovarianceUnavailable { what: String, reason: String },
 }
 
 pub type Result<T> = std::result::Result<T, Error>;
@@ -513,6 +518,30 @@ impl FusionProblem {
         Ok(self.graph.add_reading(Reading { sensor: id, t, z: z.to_vec(), previous_t: None, whitener }))
     }
 
+    /// Give every edge of `sensor` — those attached and those to come — the robust kernel
+    /// `kernel` (`None`: least squares again). Its scale is in standard deviations of the
+    /// whitened residual (see [`crate::solve::robust`]); it takes effect at the next estimate.
+    pub fn set_robust_kernel(&mut self, sensor: &str, kernel: Option<RobustKernel>) -> Result<()> {
+        let id = self.sensor(sensor)?;
+        self.graph.sensors[id].robust = kernel;
+        let edges: Vec<FactorId> = self
+            .graph
+            .factors
+            .factors
+            .keys()
+            .copied()
+            .filter(|&f| self.graph.sensor_of_factor(f) == Some(id))
+            .collect();
+        for f in edges {
+            self.graph.factors.set_robust_kernel(f, kernel);
+        }
+        Ok(())
+    }
+
+    pub fn robust_kernel(&self, sensor: &str) -> Result<Option<RobustKernel>> {
+        Ok(self.graph.sensors[self.sensor(sensor)?].robust)
+    }
+
     pub fn counts(&self, sensor: &str) -> Result<&SensorCounts> {
         Ok(self.graph.counts(self.sensor(sensor)?))
     }
@@ -530,6 +559,50 @@ impl FusionProblem {
         let stats = self.solver.solve(&mut self.graph.factors, &options)?;
         self.last_stats = Some(stats);
         Ok(self.graph.newest_pose())
+    }
+
+    // --- uncertainty ----------------------------------------------------------------------
+
+    /// Marginal covariance of a constant parameter at the current estimate, in its tangent
+    /// space (R^n: the value itself; quaternion: δθ of `q ⊗ exp(δθ)`, body frame; see
+    /// [`crate::solve::covariance`]). Zero if the parameter is fixed. Computed on request: one
+    /// sparse factorization of JᵀJ.
+    pub fn parameter_covariance(&mut self, name: &str) -> Result<DMatrix<f64>> {
+        self.require_parameter(name)?;
+        if self.graph.time_varying(name).is_some() {
+            return Err(Error::Unsupported(format!(
+                "covariance of time-varying parameter '{name}': only constant parameters and poses have one so far"
+            )));
+        }
+        let id = self.graph.parameters[name];
+        self.marginal_covariance(id, &format!("parameter '{name}'"))
+    }
+
+    /// Marginal covariance of the pose node nearest to `t` (the earlier one on a tie), 6×6 on
+    /// the pose tangent `[δp (world, m), δθ (body, rad)]` (`x = [p + δp, q ⊗ exp(δθ)]`), at the
+    /// current estimate; returns the node's time with it. Zero for a fixed pose (e.g. x0).
+    pub fn pose_covariance(&mut self, t: f64) -> Result<(f64, DMatrix<f64>)> {
+        if !t.is_finite() {
+            return Err(Error::NonFiniteTime { sensor: "pose covariance".into(), t });
+        }
+        let (node_time, id) = self.graph.nearest_pose(t);
+        Ok((node_time, self.marginal_covariance(id, &format!("the pose at t={node_time}"))?))
+    }
+
+    fn marginal_covariance(&mut self, id: VarId, what: &str) -> Result<DMatrix<f64>> {
+        let mut blocks = self.solver.marginal_covariances(&self.graph.factors, &[id]).map_err(|e| {
+            let reason = match e {
+                CovarianceRecoveryError::Unconstrained(_) => {
+                    "it is free but no reading constrains it, so its covariance is unbounded (fix it or add a prior)"
+                }
+                CovarianceRecoveryError::Singular => {
+                    "the information matrix JᵀJ is singular at the current estimate: some free variable is not \
+                     determined by the readings, so covariances are unbounded (fix it or add a prior)"
+                }
+            };
+            Error::CovarianceUnavailable { what: what.into(), reason: reason.into() }
+        })?;
+        Ok(blocks.remove(0))
     }
 
     pub fn last_stats(&self) -> Option<&SolveStats> {

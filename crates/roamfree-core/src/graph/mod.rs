@@ -27,7 +27,7 @@ use nalgebra::DMatrix;
 use crate::manifold::{se3, Domain};
 use crate::params::{self, Interpolated, PriorResidual, ProcessModel, ProcessResidual, TimeVaryingParameter};
 use crate::sensors::{frame, SensorEdge, SensorType, DISPLACEMENT_DOMAIN, MISALIGNMENT_DOMAIN};
-use crate::solve::{AutoDiffFactor, Factor, FactorGraph, FactorId, VarId, Variable, Whitener};
+use crate::solve::{AutoDiffFactor, Factor, FactorGraph, FactorId, RobustKernel, VarId, Variable, Whitener};
 
 pub use time::Time;
 
@@ -42,6 +42,8 @@ pub struct Sensor {
     pub misalignment: String,
     /// Standard deviations of the kinematic constraints the error adds (see the sensor's docs).
     pub constraint_std: Vec<f64>,
+    /// Robust kernel given to every edge of this sensor as it is attached.
+    pub robust: Option<RobustKernel>,
 }
 
 /// Why a reading was not used.
@@ -186,6 +188,7 @@ impl PoseGraph {
             displacement,
             misalignment,
             constraint_std: sensor_type.default_constraint_std().to_vec(),
+            robust: None,
         });
         self.counts.push(SensorCounts::default());
         let id = self.sensors.len() - 1;
@@ -358,9 +361,14 @@ impl PoseGraph {
         self.factors.add_factor(Box::new(AutoDiffFactor::new(residual, ids, whitener)))
     }
 
+    /// The pose node nearest to `t` (the earlier one on a tie): (its time, its variable).
+    pub fn nearest_pose(&self, t: f64) -> (f64, VarId) {
+        self.poses_for(0, t.min(self.newest().0)).expect("a pose always exists")[0]
+    }
+
     /// Add a prior on the pose node nearest to `t`; returns that node's time.
     pub fn add_pose_prior(&mut self, t: f64, value: Vec<f64>, whitener: Whitener) -> f64 {
-        let (tp, id) = self.poses_for(0, t.min(self.newest().0)).expect("a pose always exists")[0];
+        let (tp, id) = self.nearest_pose(t);
         let residual = PriorResidual { domain: Domain::SE3, prior: value, weights: vec![1.0] };
         self.factors.add_factor(Box::new(AutoDiffFactor::new(residual, vec![id], whitener)));
         tp
@@ -555,6 +563,7 @@ impl PoseGraph {
             return Outcome::Rejected(RejectReason::NonFiniteResidual);
         }
         let factor = self.factors.add_factor(factor);
+        self.factors.set_robust_kernel(factor, self.sensors[reading.sensor].robust);
         self.factor_sensor.insert(factor, reading.sensor);
         Outcome::Attached { factor, pose_times }
     }
