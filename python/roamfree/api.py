@@ -92,10 +92,28 @@ class ProcessModel(str, enum.Enum):
 
 
 class SolverMethod(str, enum.Enum):
+    """The non-linear least-squares solvers (the paper's three)."""
+
     #: fixed cost per iteration, for online tracking
     GAUSS_NEWTON = "GAUSS_NEWTON"
     #: adaptive damping, rejected steps undone: for calibration from poor guesses
     LEVENBERG_MARQUARDT = "LEVENBERG_MARQUARDT"
+    #: Gauss-Newton whose linear systems are solved by conjugate gradients preconditioned by the
+    #: block-Jacobi of J^T J (each variable's diagonal block, inverted), starting from a zero
+    #: step, to a relative residual of 1e-8 (:meth:`FusionProblem.set_pcg_options`); no sparse
+    #: factorization. ``stats.cg_iterations`` counts the CG iterations.
+    PCG = "PCG"
+
+
+class RobustKernel(str, enum.Enum):
+    """Robust kernels ρ(s) of a sensor's edges, s = squared Mahalanobis distance of the reading
+    (its whitened residual), k its scale in standard deviations. Solved by iteratively reweighted
+    least squares (each edge weighted by ρ'(s) at the linearization point)."""
+
+    #: ρ(s) = s for s ≤ k², 2k√s − k² beyond: an outlier pulls no harder than a k-σ residual
+    HUBER = "HUBER"
+    #: ρ(s) = k² ln(1 + s/k²): a far outlier is all but ignored (non-convex)
+    CAUCHY = "CAUCHY"
 
 
 class MeasurementStatus(str, enum.Enum):
@@ -144,6 +162,8 @@ class SolveStats:
     free_variables: int
     tangent_dim: int
     symbolic_factorizations: int
+    #: conjugate-gradient iterations summed over the linear solves (0 unless PCG)
+    cg_iterations: int = 0
 
 
 def rpy_degrees_to_quaternion(roll: float, pitch: float, yaw: float) -> np.ndarray:
@@ -395,6 +415,33 @@ class FusionProblem:
         status, reason, times = self._core.add_measurement(sensor, t, z, cov)
         return MeasurementResult(MeasurementStatus(status), reason, tuple(times))
 
+    def set_robust_kernel(self, sensor: str, kernel: Optional[RobustKernel], k: float = 1.345) -> None:
+        """Give every edge of ``sensor`` (attached and future) a robust kernel, or ``None`` for
+        least squares. Takes effect at the next :meth:`estimate`.
+
+        ``kernel``: :class:`RobustKernel` (or its name ``'HUBER'``, ``'CAUCHY'``). ``k`` is in
+        standard deviations of the reading's whitened residual (its Mahalanobis distance), the
+        same for every sensor whatever its units: 1.345 (Huber) and 2.385 (Cauchy) give 95 %
+        efficiency on a 1-D Gaussian; an m-dimensional reading's inliers have distances around
+        √m, so e.g. k ≈ 2.8 leaves 95 % of 3-D inliers unweighted.
+        """
+        if kernel is not None:
+            try:
+                kernel = RobustKernel(kernel)
+            except ValueError:
+                raise ValueError(
+                    f"sensor '{sensor}': unknown robust kernel {kernel!r}; one of "
+                    f"{[k.value for k in RobustKernel]} or None"
+                ) from None
+        if isinstance(k, bool) or not isinstance(k, (int, float, np.integer, np.floating)):
+            raise ValueError(f"sensor '{sensor}': robust kernel scale k must be a number, got {k!r}")
+        self._core.set_robust_kernel(sensor, None if kernel is None else kernel.value, float(k))
+
+    def get_robust_kernel(self, sensor: str) -> Tuple[Optional[RobustKernel], Optional[float]]:
+        """(kernel, k) of ``sensor``'s edges, ``(None, None)`` for least squares."""
+        name, k = self._core.robust_kernel(sensor)
+        return (None if name is None else RobustKernel(name)), k
+
     def get_counts(self, sensor: str) -> Dict[str, object]:
         """Per-sensor totals: ``attached``, ``waiting``, ``rejected`` and ``rejected_reasons``
         (a dict from reason to count)."""
@@ -425,6 +472,42 @@ class FusionProblem:
     def set_tolerances(self, function_tolerance: float = 1e-12, step_tolerance: float = 1e-12) -> None:
         """Stop criteria: relative cost decrease and largest step component."""
         self._core.set_tolerances(float(function_tolerance), float(step_tolerance))
+
+    def set_pcg_options(self, relative_tolerance: float = 1e-8, max_iterations: Optional[int] = None) -> None:
+        """:attr:`SolverMethod.PCG`'s stop rule per linear solve: relative residual
+        ``|b - H d| / |b|`` and an iteration cap (``None``: 10 times the number of unknowns)."""
+        if max_iterations is not None and (isinstance(max_iterations, bool) or int(max_iterations) != max_iterations):
+            raise ValueError(f"PCG max_iterations must be a whole number or None, got {max_iterations!r}")
+        self._core.set_pcg_options(float(relative_tolerance), None if max_iterations is None else int(max_iterations))
+
+    # --- uncertainty -----------------------------------------------------------------------
+
+    def get_parameter_covariance(self, name: str) -> np.ndarray:
+        """Marginal covariance of a constant parameter at the current estimate (n×n, n its
+        degrees of freedom), computed on request from the sparse Cholesky factor of J^T J.
+
+        Tangent convention: for Euclidean parameters the value itself (units squared); for a
+        quaternion ``q`` the rotation vector ``dθ`` (rad², body frame) of ``q ⊗ exp(dθ)``. A fixed
+        parameter has zero covariance. Raises ``KeyError`` for an unknown name,
+        ``NotImplementedError`` for a time-varying parameter, :class:`SolverError` if the
+        readings do not determine the problem (unbounded covariance).
+        """
+        return self._core.parameter_covariance(name)
+
+    def get_pose_covariance(self, t: float) -> np.ndarray:
+        """Marginal 6×6 covariance of the pose node nearest to time ``t`` (s) at the current
+        estimate, on the tangent ``[dp (world frame, m), dθ (body frame, rad)]``, i.e. the pose
+        ``[p + dp, q ⊗ exp(dθ)]``; zero for a fixed pose (the default x0). Raises ``ValueError``
+        for a non-finite ``t``, :class:`SolverError` if the readings do not determine it."""
+        if isinstance(t, bool):
+            raise ValueError(f"pose covariance: time {t!r} is not a number")
+        try:
+            t = float(t)
+        except (TypeError, ValueError):
+            raise ValueError(f"pose covariance: time {t!r} is not a number") from None
+        if not math.isfinite(t):
+            raise ValueError(f"pose covariance: time {t} is not finite")
+        return self._core.pose_covariance(t)[1]
 
     @property
     def stats(self) -> Optional[SolveStats]:

@@ -18,7 +18,7 @@ use roamfree_core::manifold::Domain;
 use roamfree_core::nalgebra::DMatrix;
 use roamfree_core::params::{ProcessModel, TimeDependency};
 use roamfree_core::sensors::SensorType;
-use roamfree_core::solve::{SolverMethod, SolverOptions, Termination};
+use roamfree_core::solve::{KernelShape, RobustKernel, SolverMethod, SolverOptions, Termination};
 use roamfree_core::{Error, FusionProblem, ProblemConfig};
 
 create_exception!(_core, SolverError, PyRuntimeError, "The solver could not solve the problem as posed.");
@@ -27,7 +27,7 @@ fn to_py(err: Error) -> PyErr {
     let msg = err.to_string();
     match err {
         Error::UnknownSensor(_) | Error::UnknownParameter(_) => PyKeyError::new_err(msg),
-        Error::Solve(_) => SolverError::new_err(msg),
+        Error::Solve(_) | Error::CovarianceUnavailable { .. } => SolverError::new_err(msg),
         Error::Unsupported(_) => PyNotImplementedError::new_err(msg),
         _ => PyValueError::new_err(msg),
     }
@@ -37,10 +37,39 @@ fn parse_method(name: &str) -> PyResult<SolverMethod> {
     match name {
         "GAUSS_NEWTON" => Ok(SolverMethod::GaussNewton),
         "LEVENBERG_MARQUARDT" => Ok(SolverMethod::LevenbergMarquardt),
+        "PCG" => Ok(SolverMethod::Pcg),
         other => Err(PyValueError::new_err(format!(
-            "solver: unknown method '{other}' (GAUSS_NEWTON or LEVENBERG_MARQUARDT)"
+            "solver: unknown method '{other}' (GAUSS_NEWTON, LEVENBERG_MARQUARDT or PCG)"
         ))),
     }
+}
+
+fn method_name(method: SolverMethod) -> &'static str {
+    match method {
+        SolverMethod::GaussNewton => "GAUSS_NEWTON",
+        SolverMethod::LevenbergMarquardt => "LEVENBERG_MARQUARDT",
+        SolverMethod::Pcg => "PCG",
+    }
+}
+
+/// A kernel from its name and scale; errors name the sensor it was meant for.
+fn parse_kernel(sensor: &str, name: Option<&str>, k: f64) -> PyResult<Option<RobustKernel>> {
+    let shape = match name {
+        None => return Ok(None),
+        Some("HUBER") => KernelShape::Huber,
+        Some("CAUCHY") => KernelShape::Cauchy,
+        Some(other) => {
+            return Err(PyValueError::new_err(format!(
+                "sensor '{sensor}': unknown robust kernel '{other}' (HUBER, CAUCHY or None)"
+            )))
+        }
+    };
+    RobustKernel::new(shape, k).map(Some).map_err(|e| PyValueError::new_err(format!("sensor '{sensor}': {e}")))
+}
+
+fn to_numpy<'py>(py: Python<'py>, m: &DMatrix<f64>) -> PyResult<Bound<'py, PyArray2<f64>>> {
+    let rows: Vec<Vec<f64>> = (0..m.nrows()).map(|r| m.row(r).iter().copied().collect()).collect();
+    PyArray2::from_vec2(py, &rows).map_err(|e| PyRuntimeError::new_err(e.to_string()))
 }
 
 fn parse_domain(name: &str, dim: Option<usize>) -> PyResult<Domain> {
@@ -123,6 +152,49 @@ impl Problem {
             o.step_tolerance = step_tolerance;
             Ok(())
         })
+    }
+
+    /// PCG's stop rule: relative residual and iteration cap per linear solve (None: 10·n).
+    #[pyo3(signature = (relative_tolerance, max_iterations=None))]
+    fn set_pcg_options(&self, relative_tolerance: f64, max_iterations: Option<usize>) -> PyResult<()> {
+        if !(relative_tolerance.is_finite() && relative_tolerance > 0.0 && relative_tolerance < 1.0) {
+            return Err(PyValueError::new_err(format!(
+                "PCG relative_tolerance must be in (0, 1), got {relative_tolerance}"
+            )));
+        }
+        if max_iterations == Some(0) {
+            return Err(PyValueError::new_err("PCG max_iterations must be at least 1 (or None for 10·n)"));
+        }
+        self.with(|p| {
+            let o = &mut p.solver_options_mut().pcg;
+            o.relative_tolerance = relative_tolerance;
+            o.max_iterations = max_iterations;
+            Ok(())
+        })
+    }
+
+    /// kernel: "HUBER", "CAUCHY" or None; k in standard deviations of the whitened residual.
+    #[pyo3(signature = (sensor, kernel, k))]
+    fn set_robust_kernel(&self, sensor: &str, kernel: Option<&str>, k: f64) -> PyResult<()> {
+        let kernel = parse_kernel(sensor, kernel, k)?;
+        self.with(|p| p.set_robust_kernel(sensor, kernel))
+    }
+
+    /// (kernel name or None, k or None) of a sensor.
+    fn robust_kernel(&self, sensor: &str) -> PyResult<(Option<&'static str>, Option<f64>)> {
+        let kernel = self.with(|p| p.robust_kernel(sensor))?;
+        Ok(kernel.map_or((None, None), |k| (Some(k.shape().name()), Some(k.scale()))))
+    }
+
+    fn parameter_covariance<'py>(&self, py: Python<'py>, name: &str) -> PyResult<Bound<'py, PyArray2<f64>>> {
+        let cov = py.detach(|| self.with(|p| p.parameter_covariance(name)))?;
+        to_numpy(py, &cov)
+    }
+
+    /// (time of the nearest pose node, 6×6 covariance on [δp world, δθ body]).
+    fn pose_covariance<'py>(&self, py: Python<'py>, t: f64) -> PyResult<(f64, Bound<'py, PyArray2<f64>>)> {
+        let (node, cov) = py.detach(|| self.with(|p| p.pose_covariance(t)))?;
+        Ok((node, to_numpy(py, &cov)?))
     }
 
     fn add_sensor(&self, name: &str, sensor_type: &str, master: bool) -> PyResult<()> {
@@ -299,11 +371,7 @@ impl Problem {
         let s = self.with(|p| Ok(p.last_stats().cloned()))?;
         let Some(s) = s else { return Ok(None) };
         let d = PyDict::new(py);
-        d.set_item("method", match s.method {
-            SolverMethod::GaussNewton => "GAUSS_NEWTON",
-            SolverMethod::LevenbergMarquardt => "LEVENBERG_MARQUARDT",
-            SolverMethod::Pcg => "PCG",
-        })?;
+        d.set_item("method", method_name(s.method))?;
         d.set_item("iterations", s.iterations)?;
         d.set_item("rejected_steps", s.rejected_steps)?;
         d.set_item("initial_cost", s.initial_cost)?;
@@ -314,6 +382,7 @@ impl Problem {
         d.set_item("free_variables", s.free_variables)?;
         d.set_item("tangent_dim", s.tangent_dim)?;
         d.set_item("symbolic_factorizations", s.symbolic_factorizations)?;
+        d.set_item("cg_iterations", s.cg_iterations)?;
         Ok(Some(d))
     }
 }
