@@ -3,7 +3,8 @@
 For simulated runs of growing length (50 Hz diff-drive encoders, 1 Hz GPS with a 0.3 m lever
 arm, the demo's set-up) it builds roamfree's batch problem — one pose per encoder reading,
 wheel radius and baseline free — and solves it with Gauss-Newton and Levenberg-Marquardt from
-the paper's initial guesses. On the same run, GTSAM (the peer) solves the closest graph it has
+the paper's initial guesses (and with PCG, block-Jacobi preconditioned conjugate gradients, on
+the shorter runs only: its CG iterations per step grow with the run length). On the same run, GTSAM (the peer) solves the closest graph it has
 factors for: the same poses, one `BetweenFactorPose3` per encoder interval (the relative
 motion the encoders imply with the initial r, L, with the same 6-D information as roamfree's
 edge), one `GPSFactorArm` per GPS fix, the first pose held by a tight prior, from the same
@@ -51,6 +52,7 @@ def run_roamfree(scenario, encoders, gps, method, iterations):
     RF.estimate(iterations=iterations)
     s = RF.stats
     return {"build": t_build, "seconds": s.seconds, "iterations": s.iterations, "edges": s.edges,
+            "cg_iterations": s.cg_iterations,
             "unknowns": s.tangent_dim, "final_cost": s.final_cost,
             "r": float(RF.get_parameter("Odo_r")[0]), "L": float(RF.get_parameter("Odo_L")[0])}
 
@@ -94,20 +96,27 @@ def main():
     parser.add_argument("--durations", type=float, nargs="+", default=[60, 120, 300, 600])
     parser.add_argument("--iterations", type=int, default=10)
     parser.add_argument("--repeats", type=int, default=3)
+    parser.add_argument("--methods", nargs="+", default=["GAUSS_NEWTON", "LEVENBERG_MARQUARDT", "PCG"],
+                        choices=[m.value for m in rf.SolverMethod])
+    parser.add_argument("--pcg-max-duration", type=float, default=60.0,
+                        help="run PCG only on runs up to this long (s); it needs ~n CG iterations per step")
+    parser.add_argument("--no-gtsam", action="store_true", help="skip the GTSAM column")
     args = parser.parse_args()
     try:
+        if args.no_gtsam:
+            raise ImportError
         import gtsam  # noqa: F401
         have_gtsam = True
     except ImportError:
         have_gtsam = False
-        print("gtsam is not installed (pip install gtsam): the peer column is left empty")
+        print("gtsam is not installed (pip install gtsam) or --no-gtsam: the peer column is left empty")
 
     print(f"machine: {platform.processor() or platform.machine()}, {platform.system()} {platform.release()}, "
           f"python {platform.python_version()}, date {time.strftime('%Y-%m-%d')}")
     print()
-    print("| run (s) | edges | unknowns | solver | iterations | ms/iteration (median) | r error (mm) | L error (mm) "
-          "| GTSAM LM ms/iteration | roamfree/GTSAM |")
-    print("|---|---|---|---|---|---|---|---|---|---|")
+    print("| run (s) | edges | unknowns | solver | iterations | CG iterations | ms/iteration (median) | r error (mm) "
+          "| L error (mm) | GTSAM LM ms/iteration | roamfree/GTSAM |")
+    print("|---|---|---|---|---|---|---|---|---|---|---|")
     for duration in args.durations:
         scenario = sim.DiffDriveScenario(duration=duration, seed=0)
         encoders, gps = scenario.encoders(), scenario.gps(rate=1.0, displacement=(0.3, 0.0, 0.0), std=0.02)
@@ -115,7 +124,9 @@ def main():
         if have_gtsam:
             runs = [run_gtsam(scenario, encoders, gps, args.iterations) for _ in range(args.repeats)]
             peer = statistics.median(r["seconds"] / max(r["iterations"], 1) for r in runs)
-        for method in (rf.SolverMethod.GAUSS_NEWTON, rf.SolverMethod.LEVENBERG_MARQUARDT):
+        for method in (rf.SolverMethod(m) for m in args.methods):
+            if method == rf.SolverMethod.PCG and duration > args.pcg_max_duration:
+                continue
             runs = [run_roamfree(scenario, encoders, gps, method, args.iterations) for _ in range(args.repeats)]
             per_it = statistics.median(r["seconds"] / r["iterations"] for r in runs)
             r0 = runs[0]
@@ -123,7 +134,7 @@ def main():
             if peer is not None and method == rf.SolverMethod.LEVENBERG_MARQUARDT:
                 peer_cols = (f"{peer * 1000:.1f}", f"{per_it / peer:.2f}")
             print(f"| {duration:.0f} | {r0['edges']} | {r0['unknowns']} | {method.value} | {r0['iterations']} "
-                  f"| {per_it * 1000:.1f} | {(r0['r'] - 0.159) * 1000:+.3f} | {(r0['L'] - 0.545) * 1000:+.3f} "
+                  f"| {r0['cg_iterations'] or ''} | {per_it * 1000:.1f} | {(r0['r'] - 0.159) * 1000:+.3f} | {(r0['L'] - 0.545) * 1000:+.3f} "
                   f"| {peer_cols[0]} | {peer_cols[1]} |")
 
 

@@ -247,12 +247,15 @@ fn pcg_reaches_the_cholesky_solution_of_a_noisy_se3_pose_loop() {
     }
 }
 
+/// `(S_i, y_i)`: a variable's scaling and its exact solution in the scaled coordinates.
+type Scaled = (DMatrix<f64>, DVector<f64>);
+
 /// A chain `e_i = S_i x_i − S_{i+1} x_{i+1} − b_i` plus a prior `e = S_0 x_0 − b_0`, where each
 /// Euclidean(2) variable is scaled and sheared by its own `S_i` (scales 10^±2 apart across
 /// variables, 10 within one): in the coordinates `y_i = S_i x_i` it is a well-conditioned chain,
 /// in x it is not. The system is square, so its exact solution is `y_0 = b_0`,
 /// `y_{i+1} = y_i − b_i`; returned with the graph as (S_i, y_i).
-fn ill_scaled_chain(seed: u64, length: usize) -> (FactorGraph, Vec<(DMatrix<f64>, DVector<f64>)>) {
+fn ill_scaled_chain(seed: u64, length: usize) -> (FactorGraph, Vec<Scaled>) {
     let mut rng = SampleRng::new(seed);
     let mut graph = FactorGraph::new();
     let ids: Vec<VarId> =

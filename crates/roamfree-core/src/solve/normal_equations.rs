@@ -199,7 +199,11 @@ impl NormalEquations {
     }
 
     /// Sparse Cholesky factor of `JᵀJ + diag(damping)`, with the reused symbolic analysis.
-    pub fn factorize(&self, system: &LinearSystem, damping: &DVector<f64>) -> Result<Llt<usize, f64>, NotPositiveDefinite> {
+    pub fn factorize(
+        &self,
+        system: &LinearSystem,
+        damping: &DVector<f64>,
+    ) -> Result<Llt<usize, f64>, NotPositiveDefinite> {
         let s = self.structure.as_ref().expect("assemble before solve");
         let h = self.lower_triangle(system, damping);
         Llt::try_new_with_symbolic(s.cholesky.clone(), h.as_ref(), Side::Lower).map_err(|_| NotPositiveDefinite)

@@ -7,8 +7,10 @@
 //! PCG is Gauss-Newton whose linear system is solved iteratively by conjugate gradients with
 //! the block-Jacobi preconditioner ([`super::pcg`]), from δ₀ = 0, to the relative residual
 //! `options.pcg.relative_tolerance`; the CG iterations are counted in
-//! [`SolveStats::cg_iterations`]. On a well-conditioned problem it reaches the Cholesky path's
-//! solution; on an ill-conditioned one it trades accuracy of each step for memory and time.
+//! [`SolveStats::cg_iterations`]. It reaches the Cholesky path's solution (each outer iteration
+//! shrinks the error by about the CG tolerance) and never factorizes, but block-Jacobi leaves
+//! the conditioning of long pose chains alone: there a step takes on the order of n CG
+//! iterations (bench/RESULTS.md), so it pays where fill-in, not conditioning, is the problem.
 //!
 //! Levenberg-Marquardt solves `(JᵀJ + λD) δ = −Jᵀr` with Marquardt's scaling
 //! `D = diag(JᵀJ)` (clamped away from 0 so that unobserved directions are damped too) and

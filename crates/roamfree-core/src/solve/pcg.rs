@@ -154,7 +154,7 @@ pub fn solve(
     while residual.norm() > target && iterations < max_iterations {
         let hp = symmetric_product(lower, &p);
         let curvature = p.dot(&hp);
-        if !(curvature > 0.0) || !rz.is_finite() {
+        if curvature.is_nan() || curvature <= 0.0 || !rz.is_finite() {
             return Err(NotPositiveDefinite);
         }
         let alpha = rz / curvature;
