@@ -10,8 +10,8 @@ Judged against the simulator's ground truth and against the other solvers, on th
   tolerances (r 1 mm, L 5 mm, position RMSE 2 cm); Huber or Cauchy on the GPS bring the estimate
   back within them, whether the kernel is set before or after the readings;
 * the reported standard deviation of r and L explains the actual error over several seeds
-  (|error| < 4σ each, and for r the sum of squared normalized errors within the χ² 99.9 %
-  bound), and σ is of a plausible size (well below the tolerances every seed meets);
+  (|error| < 4σ each, and the sum of squared normalized errors within the χ² 99.9 % bound),
+  and σ is of a plausible size (well below the tolerances every seed meets);
   pose covariances are 6×6, symmetric positive definite, zero at the fixed x0;
 * bad inputs raise an error that names the culprit and change nothing.
 """
@@ -190,9 +190,10 @@ def test_parameter_covariance_explains_the_calibration_error(calibrated_runs):
             assert abs(error) < 4 * sigma, f"{name}: error {error:.2e} vs σ {sigma:.2e}"
             normalized[name].append(error / sigma)
     # Σ (error/σ)² over 5 seeds is χ²(5) if σ is right: below 20.5 with probability 99.9 %
-    # (for L the estimator's no-slip constraint noise, absent from the simulation, makes σ
-    # conservative: only the 4σ bound above is asserted)
-    assert np.sum(np.square(normalized["Odo_r"])) < 20.5, normalized
+    # (over 16 other seeds the sample spread was 0.248 mm for r and 0.91 mm for L against
+    # reported σ of 0.236 mm and 1.00 mm)
+    for name, z in normalized.items():
+        assert np.sum(np.square(z)) < 20.5, (name, z)
 
 
 def test_pose_covariance_is_a_6x6_spd_matrix_of_plausible_size(calibrated_runs):
