@@ -495,11 +495,14 @@ fn robust_kernels_recover_a_line_fit_with_twenty_percent_gross_outliers() {
         let least_squares = line_error(&graph, x);
         assert!(least_squares > 0.5, "seed {seed}: least squares is not pulled off ({least_squares})");
 
-        for (kernel, bound) in [(RobustKernel::huber(1.345).unwrap(), 0.15), (RobustKernel::cauchy(2.385).unwrap(), 0.1)] {
+        // the 40 inliers alone give the intercept to σ ≈ 0.032 (slope 0.011): allow ~4σ, plus
+        // for Huber the bounded pull of the outliers (each as one 1.345σ residual)
+        for (kernel, bound) in [(RobustKernel::huber(1.345).unwrap(), 0.15), (RobustKernel::cauchy(2.385).unwrap(), 0.13)] {
             for method in [SolverMethod::GaussNewton, SolverMethod::LevenbergMarquardt, SolverMethod::Pcg] {
                 let (mut graph, x) = line_fit(seed, Some(kernel));
                 let stats = optimize(&mut graph, &options(method, 200)).unwrap();
                 let error = line_error(&graph, x);
+                eprintln!("seed {seed} {:?} {method:?}: line error {error:.4} (least squares {least_squares:.3})", kernel.shape());
                 assert!(
                     error < bound,
                     "seed {seed} {kernel:?} {method:?}: error {error} (least squares {least_squares}) {stats:?}"
@@ -599,6 +602,7 @@ fn reported_pose_covariance_matches_the_spread_of_the_estimate_over_monte_carlo_
     }
     // average NEES of a 6-D Gaussian error: 6 ± √(2·6/200) = 6 ± 0.24 (1σ); allow 4σ
     let mean_nees = nees.iter().sum::<f64>() / runs as f64;
+    eprintln!("average NEES of pose {target} over {runs} runs: {mean_nees:.3} (6 expected)");
     assert!((mean_nees - 6.0).abs() < 4.0 * (12.0 / runs as f64).sqrt(), "average NEES {mean_nees}");
     // per-coordinate variances: sample vs mean reported (relative error of a sample variance
     // from 200 draws is √(2/200) = 10 %; allow 40 %)
