@@ -40,6 +40,10 @@
 //! which is the tangent-space derivative the solver's update `x ← x ⊞ δ` needs; the truncation
 //! error is O(h²) and the rounding error O(ε |r| / h), so with h = 1e-6 an entry passes when
 //! `|J − J_fd| ≤ tol · max(1, |J_fd|)`. Fixed variables must get no block (`None`).
+//! A factor under a robust kernel is checked through
+//! [`Reweighted`](crate::solve::robust::Reweighted) inside the kernel's quadratic region only:
+//! elsewhere IRLS deliberately freezes the weight, and the right check is that the reweighted
+//! gradient `J̃ᵀr̃` is the gradient of `½ρ(‖r‖²)` (see `tests/pcg_robust_covariance.rs`).
 //!
 //! Samples come from [`SampleRng`], a small deterministic generator (SplitMix64), so that a
 //! failing check reproduces from its seed without any extra dependency.
