@@ -8,7 +8,9 @@ known) and a camera at [0.2, 0, 0.3] that sees the simulator's 8 ground markers 
 the marker positions free, initialised at their first sighting from the current pose estimate).
 Readings are fed in time order; after every 0.1 s of simulated readings the estimator runs
 `estimate(iterations=5)` (10 Hz of simulated time) and the wall time of that call is recorded.
-Only calls made once the window is full (t > lag) are in the statistics. The time of the
+Only calls made once the window is full (t > lag) are in the statistics. All estimators (the
+roamfree solvers and the peers) run in the same process in lockstep, one 0.1 s cycle each in
+turn, so that the varying load of a shared machine falls on all of them alike. The time of the
 `add_measurement` calls of each 0.1 s is reported separately (marginalization of the poses
 that leave the window happens there or in `estimate`, depending on the implementation; the
 `cycle` columns cover both).
@@ -152,6 +154,7 @@ def run_roamfree(scenario, groups, method, full_budget=False):
             add_times.append(t_add)
             iters.append(RF.stats.iterations)
             edges.append(RF.stats.edges)
+        yield  # lockstep: every estimator does its 0.1 s before any does the next
     tw, xw = RF.get_window()
     rmse, last = window_rmse(scenario, tw, xw[:, :3])
     marker_err = [np.linalg.norm(RF.get_parameter(f"FM_{i}_Fposition") - scenario.default_feature_positions()[i])
@@ -247,6 +250,7 @@ def run_gtsam(scenario, groups, kind):
         est = smoother.calculateEstimate()
         newest = max(guess)
         guess = {k: est.atPose3(X(k)) for k in guess if k >= newest - int(LAG * RATE) and est.exists(X(k))}
+        yield
     est = smoother.calculateEstimate()
     ks = sorted(guess)
     pos = [est.atPose3(X(k)).translation() for k in ks]
@@ -280,31 +284,39 @@ def main():
           + ", ".join(f"{k} {v}" for k, v in counts.items())
           + f"; statistics over the {len([g for g in groups if g[0] > LAG + 1e-9])} estimates with t > {LAG:.0f} s")
 
-    peers = {}
+    # every estimator runs in the same process, in lockstep (each one's 0.1 s cycle in turn), so
+    # that the load of the shared machine falls on all of them alike
+    runners = {}
     if not args.no_gtsam:
         try:
             import gtsam  # noqa: F401
             for kind in ("incremental", "batch"):
-                try:
-                    peers[kind] = run_gtsam(scenario, groups, kind)
-                except Exception as e:  # noqa: BLE001
-                    print(f"GTSAM {kind} fixed-lag smoother failed: {type(e).__name__}: {e}")
+                runners[("peer", kind)] = run_gtsam(scenario, groups, kind)
         except ImportError:
             print("gtsam is not installed (pip install gtsam): no peer columns")
-
     methods = [rf.SolverMethod.GAUSS_NEWTON, rf.SolverMethod.LEVENBERG_MARQUARDT]
     if hasattr(rf.SolverMethod, "PCG"):
         methods.append(rf.SolverMethod.PCG)
     else:
         print("rf.SolverMethod has no PCG in this build: not measured")
-    results = {}
     for m in methods:
         for full in (False, True):
             label = m.value + (" (tolerances 0: all 5 iterations)" if full else "")
+            runners[("roamfree", label)] = run_roamfree(scenario, groups, m, full_budget=full)
+    done = {}
+    while runners:
+        for key in list(runners):
             try:
-                results[label] = run_roamfree(scenario, groups, m, full_budget=full)
+                next(runners[key])
+            except StopIteration as stop:
+                done[key] = stop.value
+                del runners[key]
             except Exception as e:  # noqa: BLE001
-                print(f"roamfree {label} failed: {type(e).__name__}: {e}")
+                print(f"{key[0]} {key[1]} failed: {type(e).__name__}: {e}")
+                del runners[key]
+    peers = {k[1]: v for k, v in done.items() if k[0] == "peer"}
+    results = {k[1]: v for k, v in done.items() if k[0] == "roamfree"}
+    results = {k: results[k] for k in sorted(results, key=lambda n: (n.split()[0] != "GAUSS_NEWTON", n))}
 
     print()
     print("| solver | window poses | edges (median) | iterations (median) | ms/iteration (median) | estimate ms median | estimate ms p99 "

@@ -179,3 +179,41 @@ def test_a_disabled_sensor_leaves_the_cost_and_comes_back_when_re_enabled(scenar
     assert err_without < 0.2 < err_with, (err_without, err_with)
     with pytest.raises(KeyError, match="nope"):
         RF.set_sensor_enabled("nope", False)
+
+
+def _tangent_error(estimate, truth):
+    """[p̂ − p (world), log(q⁻¹ q̂) (body)]: the error in the tangent the covariance is given in."""
+    dp = estimate[:3] - truth[:3]
+    q = sim.quat_mul(sim.quat_conj(truth[3:]), estimate[3:])
+    q = q if q[0] >= 0 else -q
+    n = np.linalg.norm(q[1:])
+    dtheta = np.zeros(3) if n < 1e-15 else 2 * np.arctan2(n, q[0]) * q[1:] / n
+    return np.concatenate([dp, dtheta])
+
+
+def test_fixed_lag_covariance_is_consistent_over_monte_carlo_runs():
+    """Average NEES of the newest pose over independent runs of the nonlinear robot through a
+    5 s window (marginal priors included) — on the planar degrees of freedom x, y, yaw, where
+    the simulator's noise is what the model says: near 3. (The simulated robot is exactly
+    planar, while the model grants z, roll and pitch the no-slip constraints' σ = 0.01: there
+    the reported covariance is conservative by construction, and the 6-D NEES comes out near
+    3.4 rather than 6.) With 24 runs the mean of chi-square(3) samples has a standard deviation
+    of 3·√(2/(3·24)) = 0.5."""
+    planar = [0, 1, 5]
+    nees = []
+    for seed in range(24):
+        scenario = sim.DiffDriveScenario(duration=12.0, r=TRUE_R, L=TRUE_L, seed=100 + seed)
+        RF = _problem(5.0)
+        next_estimate = 1.0
+        for item in _stream(scenario):
+            if item[1] > next_estimate:
+                RF.estimate(iterations=3)
+                next_estimate += 1.0
+            RF.add_measurement(*item)
+        RF.estimate(iterations=5)
+        t_newest, x = RF.get_newest_pose()
+        P = RF.get_pose_covariance(t_newest)[np.ix_(planar, planar)]
+        e = _tangent_error(x, scenario.pose_at(t_newest))[planar]
+        nees.append(e @ np.linalg.solve(P, e))
+    mean = float(np.mean(nees))
+    assert 3 - 1.5 < mean < 3 + 1.5, (mean, nees)

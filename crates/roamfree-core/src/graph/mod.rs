@@ -33,7 +33,9 @@ use crate::manifold::{se3, Domain};
 use crate::params::{self, Interpolated, PriorResidual, ProcessModel, ProcessResidual, TimeVaryingParameter};
 use crate::sensors::timed::TimedEdge;
 use crate::sensors::{frame, SensorEdge, SensorType, DISPLACEMENT_DOMAIN, MISALIGNMENT_DOMAIN};
-use crate::solve::{marginalize, AutoDiffFactor, Factor, FactorGraph, FactorId, Marginalization, VarId, Variable, Whitener};
+use crate::solve::{
+    marginalize, AutoDiffFactor, Factor, FactorGraph, FactorId, Marginalization, RobustKernel, VarId, Variable, Whitener,
+};
 
 pub use controls::SetPoints;
 pub use time::Time;
@@ -61,6 +63,8 @@ pub struct Sensor {
     /// Order-0 readings evaluated at their own timestamp (less `<sensor>_delay`) by
     /// interpolation between the bracketing poses, instead of at the nearest pose.
     pub interpolate: bool,
+    /// Robust kernel given to every edge of this sensor as it is attached.
+    pub robust: Option<RobustKernel>,
 }
 
 /// Why a reading was not used.
@@ -331,6 +335,7 @@ impl PoseGraph {
             gate: None,
             consensus: None,
             interpolate: false,
+            robust: None,
         });
         self.counts.push(SensorCounts::default());
         self.set_points.push(SetPoints::default());
@@ -504,9 +509,14 @@ impl PoseGraph {
         self.factors.add_factor(Box::new(AutoDiffFactor::new(residual, ids, whitener)))
     }
 
+    /// The pose node nearest to `t` (the earlier one on a tie): (its time, its variable).
+    pub fn nearest_pose(&self, t: f64) -> (f64, VarId) {
+        self.poses_for(0, t.min(self.newest().0)).expect("a pose always exists")[0]
+    }
+
     /// Add a prior on the pose node nearest to `t`; returns that node's time.
     pub fn add_pose_prior(&mut self, t: f64, value: Vec<f64>, whitener: Whitener) -> f64 {
-        let (tp, id) = self.poses_for(0, t.min(self.newest().0)).expect("a pose always exists")[0];
+        let (tp, id) = self.nearest_pose(t);
         let residual = PriorResidual { domain: Domain::SE3, prior: value, weights: vec![1.0] };
         self.factors.add_factor(Box::new(AutoDiffFactor::new(residual, vec![id], whitener)));
         tp
@@ -804,6 +814,7 @@ impl PoseGraph {
         }
         let factor = self.factors.add_factor(factor);
         self.factors.factors.get_mut(&factor).expect("just added").enabled = self.sensors[reading.sensor].enabled;
+        self.factors.set_robust_kernel(factor, self.sensors[reading.sensor].robust);
         self.factor_sensor.insert(factor, reading.sensor);
         self.factor_time.insert(factor, reading.t);
         Outcome::Attached { factor, pose_times }

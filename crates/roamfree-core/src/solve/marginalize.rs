@@ -120,7 +120,8 @@ pub fn marginalize(graph: &mut FactorGraph, variables: &BTreeSet<VarId>) -> Marg
         if !e.enabled {
             continue;
         }
-        let lin = e.factor.linearize(&graph.variables_of(e.factor.as_ref()));
+        // with its robust kernel's weight, as the solver sees it
+        let (lin, _) = e.linearize(&graph.variables_of(e.factor.as_ref()));
         let blocks: Vec<(usize, &DMatrix<f64>)> = e
             .factor
             .variables()
