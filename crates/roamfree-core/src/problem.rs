@@ -561,13 +561,7 @@ impl FusionProblem {
     pub fn add_measurement(&mut self, sensor: &str, t: f64, z: &[f64], cov: &DMatrix<f64>) -> Result<Outcome> {
         let id = self.sensor(sensor)?;
         let sensor_type = self.graph.sensors[id].sensor_type;
-        if !t.is_finite() {
-            return Err(Error::NonFiniteTime { sensor: sensor.into(), t });
-        }
-        let t0 = self.t0;
-        if t < t0 {
-            return Err(Error::TimeBeforeStart { sensor: sensor.into(), t, t0 });
-        }
+        self.check_time(sensor, t)?;
         let allowed = sensor_type.measurement_dims();
         if !allowed.contains(&z.len()) {
             return Err(Error::WrongMeasurementSize {
@@ -602,6 +596,17 @@ impl FusionProblem {
         Ok(self.graph.add_reading(Reading { sensor: id, t, z, previous_t: None, whitener }))
     }
 
+    /// A timestamp of `sensor`'s must be finite and not before t0.
+    fn check_time(&self, sensor: &str, t: f64) -> Result<()> {
+        if !t.is_finite() {
+            return Err(Error::NonFiniteTime { sensor: sensor.into(), t });
+        }
+        if t < self.t0 {
+            return Err(Error::TimeBeforeStart { sensor: sensor.into(), t, t0: self.t0 });
+        }
+        Ok(())
+    }
+
     // --- actuator set-points and prediction ------------------------------------------------
 
     /// Add an actuator set-point `u` of the kinematic `sensor` at time `t` (the paper's section
@@ -616,13 +621,7 @@ impl FusionProblem {
         if !sensor_type.is_kinematic() {
             return Err(Error::ControlNotKinematic { sensor: sensor.into(), sensor_type: sensor_type.name() });
         }
-        if !t.is_finite() {
-            return Err(Error::NonFiniteTime { sensor: sensor.into(), t });
-        }
-        let t0 = self.t0;
-        if t < t0 {
-            return Err(Error::TimeBeforeStart { sensor: sensor.into(), t, t0 });
-        }
+        self.check_time(sensor, t)?;
         let allowed = sensor_type.measurement_dims();
         if !allowed.contains(&u.len()) {
             return Err(Error::WrongControlSize {
