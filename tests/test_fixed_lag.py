@@ -217,3 +217,29 @@ def test_fixed_lag_covariance_is_consistent_over_monte_carlo_runs():
         nees.append(e @ np.linalg.solve(P, e))
     mean = float(np.mean(nees))
     assert 3 - 1.5 < mean < 3 + 1.5, (mean, nees)
+
+
+def test_samples_of_a_time_varying_parameter_leave_the_window_with_the_poses():
+    scenario = sim.DiffDriveScenario(duration=60.0, r=TRUE_R, L=TRUE_L, seed=2)
+    RF = _problem(5.0, keep_history=False)
+    RF.add_sensor("Gyro", type=rf.SensorType.ANGULAR_VELOCITY)
+    RF.add_parameter(rf.ParameterType.EUCLIDEAN_3D, "Gyro_bias", [0, 0, 0], fixed=False,
+                     time=rf.TimeDependency.LIMITED_BANDWIDTH, bandwidth=0.5, a=2,
+                     process=rf.ProcessModel.RANDOM_WALK, process_cov=[1e-6] * 3)
+    gyro = scenario.gyroscope(rate=10.0, std=0.005, bias=(0.0, 0.0, 0.02))
+    items = _stream(scenario) + [("Gyro", t, z, gyro.cov) for t, z in zip(gyro.t, gyro.z)]
+    items.sort(key=lambda i: (i[1], i[0] != "Odo"))
+    sample_counts = []
+    next_estimate = 1.0
+    for item in items:
+        if item[1] > next_estimate:
+            RF.estimate(iterations=3)
+            sample_counts.append(len(RF.get_parameter_samples("Gyro_bias")[0]))
+            next_estimate += 1.0
+        RF.add_measurement(*item)
+    # one sample a second (bandwidth 0.5 Hz): a 5 s window reaches ~5 + 2a of them, never 60
+    assert max(sample_counts) <= 5 + 2 * 2 + 2, sample_counts
+    times, _ = RF.get_parameter_samples("Gyro_bias")
+    assert times.min() >= RF.window_start - 3.0
+    # the marginalized samples' information is kept: the constant true bias is known well
+    assert RF.get_parameter("Gyro_bias", 55.0)[2] == pytest.approx(0.02, abs=0.003)
