@@ -209,3 +209,25 @@ def test_predict_inside_the_window_interpolates_between_the_bracketing_poses(car
     yaw = lambda q: np.arctan2(2 * (q[0] * q[3] + q[1] * q[2]), 1 - 2 * (q[2] ** 2 + q[3] ** 2))  # noqa: E731
     assert yaw(middle[3:]) == pytest.approx((yaw(poses[0, 3:]) + yaw(poses[1, 3:])) / 2, abs=1e-12)
     assert car_problem.predict(0.1) == pytest.approx(poses[1])
+
+
+def test_constant_acceleration_extrapolation_follows_a_speeding_up_robot():
+    """A robot on a straight line speeding up at 0.5 m/s², read exactly by a generic odometer:
+    constant acceleration lands on the truth half a second ahead, constant twist (the last
+    reading) falls short by ½·a·Δt² plus the reading's half-interval lag."""
+    a, dt = 0.5, 0.02
+    problem = rf.FusionProblem(t0=0.0)
+    problem.add_sensor("V", type=rf.SensorType.GENERIC_ODOMETER, master=True)
+    for k in range(1, 101):  # readings: the mean speed over each interval (what a constant twist carries)
+        mean_speed = a * (k - 0.5) * dt
+        problem.add_measurement("V", k * dt, [mean_speed, 0, 0, 0, 0, 0], [1e-6] * 6)
+    t_ahead = 2.0 + 0.5
+    truth_x = 0.5 * a * t_ahead**2
+    ca = problem.predict(t_ahead, method="CONSTANT_ACCELERATION")
+    twist = problem.predict(t_ahead)
+    assert ca[0] == pytest.approx(truth_x, abs=1e-6)
+    # the last reading's speed, a·(99.5·dt), carried on for 0.5 s from x(2) = 1: ~6.5 cm short
+    assert twist[0] == pytest.approx(1.0 + a * 99.5 * dt * 0.5, abs=1e-6)
+    assert truth_x - twist[0] > 0.06
+    with pytest.raises(ValueError, match="method"):
+        problem.predict(t_ahead, method="GUESS")

@@ -483,7 +483,7 @@ class FusionProblem:
         u = _vector(u, f"sensor '{sensor}' at t={t}: set-point u")
         return self._core.add_control(sensor, t, u.tolist())
 
-    def predict(self, t: float) -> np.ndarray:
+    def predict(self, t: float, method: str = "KINEMATIC") -> np.ndarray:
         """The robot pose [x y z qw qx qy qz] at time ``t`` (latency compensation).
 
         Inside the window, the pose interpolated between the bracketing pose estimates (linear
@@ -491,7 +491,10 @@ class FusionProblem:
         stretch between set-points with the set-point in force (:meth:`add_control`) or, before
         the first one, with the master's last reading (constant twist), at the current parameter
         values. Nothing is added to the problem. Raises ``ValueError`` for ``t`` before the oldest
-        pose in the window, without a master, or with neither a set-point nor a reading to move with.
+        pose in the window, without a master, or with neither a set-point nor a reading to move with
+        (and fewer than two poses to extrapolate). ``method='CONSTANT_ACCELERATION'``
+        extrapolates the last three pose estimates instead (their body twists extended
+        linearly in time), whatever the set-points.
         """
         if isinstance(t, bool):
             raise ValueError(f"predict: timestamp {t!r} is not a number")
@@ -499,6 +502,10 @@ class FusionProblem:
             t = float(t)
         except (TypeError, ValueError):
             raise ValueError(f"predict: timestamp {t!r} is not a number") from None
+        if method == "CONSTANT_ACCELERATION":
+            return self._core.predict_constant_acceleration(t)
+        if method != "KINEMATIC":
+            raise ValueError(f"predict: method must be 'KINEMATIC' or 'CONSTANT_ACCELERATION', got {method!r}")
         return self._core.predict_pose(t)
 
     def set_sensor_enabled(self, sensor: str, enabled: bool) -> None:

@@ -661,7 +661,25 @@ impl FusionProblem {
         if let Some(parameter) = self.graph.missing_parameters(master).into_iter().next() {
             return Err(Error::MissingParameter { sensor: name.clone(), parameter });
         }
-        self.graph.predict_beyond_newest(t).ok_or_else(|| Error::NothingToPredictWith { sensor: name.clone(), from: newest })
+        match self.graph.predict_beyond_newest(t) {
+            Some(x) => Ok(x),
+            // neither a set-point nor a reading of the master: extrapolate the estimates
+            None if self.graph.pose_count() >= 2 => Ok(self.graph.extrapolate_constant_acceleration(t)),
+            None => Err(Error::NothingToPredictWith { sensor: name.clone(), from: newest }),
+        }
+    }
+
+    /// The pose at `t` ≥ the newest pose by constant-acceleration extrapolation of the latest
+    /// pose estimates, whatever the set-points (see `PoseGraph::extrapolate_constant_acceleration`).
+    pub fn predict_constant_acceleration(&self, t: f64) -> Result<Vec<f64>> {
+        if !t.is_finite() {
+            return Err(Error::NonFinitePredictTime(t));
+        }
+        let newest = self.graph.newest().0;
+        if t < newest {
+            return self.graph.interpolate_pose(t).ok_or(Error::PredictBeforeNewest { t, newest: self.graph.first_time() });
+        }
+        Ok(self.graph.extrapolate_constant_acceleration(t))
     }
 
     /// Enable or disable a sensor at run time (its edges leave or re-enter the cost).

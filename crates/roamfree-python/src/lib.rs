@@ -372,6 +372,11 @@ impl Problem {
         self.with(|p| Ok(p.consensus_events().iter().map(|e| (e.sensor.clone(), e.t, e.disabled, e.estimate_time)).collect()))
     }
 
+    fn predict_constant_acceleration<'py>(&self, py: Python<'py>, t: f64) -> PyResult<Bound<'py, PyArray1<f64>>> {
+        let x = self.with(|p| p.predict_constant_acceleration(t))?;
+        Ok(PyArray1::from_vec(py, x))
+    }
+
     fn set_sensor_interpolation(&self, sensor: &str, interpolate: bool) -> PyResult<()> {
         self.with(|p| p.set_sensor_interpolation(sensor, interpolate))
     }

@@ -685,6 +685,39 @@ impl PoseGraph {
         Some(x)
     }
 
+    /// The pose at `t` ≥ the newest pose by constant-acceleration extrapolation of the last three
+    /// pose estimates: the body twists of the last two intervals, `ξ₁` and `ξ₂` (at their
+    /// mid-times m₁, m₂), are extended linearly, `ξ(s) = ξ₂ + (ξ₂ − ξ₁)(s − m₂)/(m₂ − m₁)`, and
+    /// integrated from the newest pose (midpoint twist over `steps` sub-intervals). With two
+    /// poses, constant twist; with one, the pose itself.
+    pub fn extrapolate_constant_acceleration(&self, t: f64) -> Vec<f64> {
+        const STEPS: usize = 32;
+        let recent: Vec<(f64, Vec<f64>)> =
+            self.poses.iter().rev().take(3).map(|(k, v)| (k.0, self.factors.variable(*v).value.clone())).collect();
+        let (t_newest, newest) = recent[0].clone();
+        if recent.len() == 1 || t <= t_newest {
+            return newest;
+        }
+        let (t1, x1) = &recent[1];
+        let (v2, w2) = frame::twist_between(x1, &newest, t_newest - t1);
+        let m2 = 0.5 * (t1 + t_newest);
+        let (dv, dw, m_slope) = match recent.get(2) {
+            Some((t0, x0)) => {
+                let (v1, w1) = frame::twist_between(x0, x1, t1 - t0);
+                let m1 = 0.5 * (t0 + t1);
+                ((v2 - v1) / (m2 - m1), (w2 - w1) / (m2 - m1), m2)
+            }
+            None => (nalgebra::Vector3::zeros(), nalgebra::Vector3::zeros(), m2),
+        };
+        let h = (t - t_newest) / STEPS as f64;
+        let mut x = newest;
+        for k in 0..STEPS {
+            let s = t_newest + (k as f64 + 0.5) * h;
+            x = frame::integrate_twist(&x, &(v2 + dv * (s - m_slope)), &(w2 + dw * (s - m_slope)), h);
+        }
+        x
+    }
+
     /// Names of the sensor's own parameters, in the order its error function takes them.
     fn parameter_names_of(&self, sensor: usize) -> Vec<String> {
         let s = &self.sensors[sensor];
