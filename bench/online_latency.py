@@ -131,7 +131,7 @@ def run_roamfree(scenario, groups, method, full_budget=False):
     RF.add_sensor("Camera", type=rf.SensorType.FIXED_FEATURE_POSITION)
     RF.set_sensor_displacement("Camera", CAMERA, fixed=True)
     markers = set()
-    est_times, add_times, iters, edges, statuses = [], [], [], [], {}
+    est_times, add_times, iters, edges, cg, statuses = [], [], [], [], [], {}
     for t_est, group in groups:
         start = time.perf_counter()
         for t, _k, _o, sensor, z, cov, mid in group:
@@ -154,12 +154,13 @@ def run_roamfree(scenario, groups, method, full_budget=False):
             add_times.append(t_add)
             iters.append(RF.stats.iterations)
             edges.append(RF.stats.edges)
+            cg.append(getattr(RF.stats, "cg_iterations", 0))
         yield  # lockstep: every estimator does its 0.1 s before any does the next
     tw, xw = RF.get_window()
     rmse, last = window_rmse(scenario, tw, xw[:, :3])
     marker_err = [np.linalg.norm(RF.get_parameter(f"FM_{i}_Fposition") - scenario.default_feature_positions()[i])
                   for i in sorted(markers)]
-    return {"est": est_times, "add": add_times, "iters": iters, "edges": edges, "poses": len(tw),
+    return {"est": est_times, "add": add_times, "iters": iters, "edges": edges, "cg": cg, "poses": len(tw),
             "rmse": rmse, "last": last, "marker_rmse": float(np.sqrt(np.mean(np.square(marker_err)))),
             "statuses": statuses, "markers": len(markers)}
 
@@ -267,7 +268,7 @@ def pct(xs, q):
 
 def main():
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    parser.add_argument("--duration", type=float, default=90.0, help="simulated seconds")
+    parser.add_argument("--duration", type=float, default=60.0, help="simulated seconds")
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--no-gtsam", action="store_true")
     args = parser.parse_args()
@@ -300,7 +301,8 @@ def main():
     else:
         print("rf.SolverMethod has no PCG in this build: not measured")
     for m in methods:
-        for full in (False, True):
+        # PCG costs ~10x a Cholesky solve here: its all-5-iterations variant is left out
+        for full in ((False, True) if m != getattr(rf.SolverMethod, "PCG", None) else (False,)):
             label = m.value + (" (tolerances 0: all 5 iterations)" if full else "")
             runners[("roamfree", label)] = run_roamfree(scenario, groups, m, full_budget=full)
     done = {}
@@ -319,13 +321,14 @@ def main():
     results = {k: results[k] for k in sorted(results, key=lambda n: (n.split()[0] != "GAUSS_NEWTON", n))}
 
     print()
-    print("| solver | window poses | edges (median) | iterations (median) | ms/iteration (median) | estimate ms median | estimate ms p99 "
+    print("| solver | window poses | edges (median) | iterations (median; CG iterations per estimate for PCG) | ms/iteration (median) | estimate ms median | estimate ms p99 "
           "| add_measurement ms per 0.1 s (median) | cycle ms median | cycle ms p99 | window RMSE (mm) "
           "| newest pose error (mm) | marker RMSE (mm) |")
     print("|---|---|---|---|---|---|---|---|---|---|---|---|---|")
     for name, r in results.items():
         cycle = [a + e for a, e in zip(r["add"], r["est"])]
-        print(f"| roamfree {name} | {r['poses']} | {statistics.median(r['edges']):.0f} | {statistics.median(r['iters']):.0f} "
+        print(f"| roamfree {name} | {r['poses']} | {statistics.median(r['edges']):.0f} | {statistics.median(r['iters']):.0f}"
+              f"{' (CG %.0f)' % statistics.median(r['cg']) if any(r['cg']) else ''} "
               f"| {statistics.median([e / max(i, 1) for e, i in zip(r['est'], r['iters'])]) * 1e3:.2f} "
               f"| {statistics.median(r['est']) * 1e3:.2f} | {pct(r['est'], 99) * 1e3:.2f} "
               f"| {statistics.median(r['add']) * 1e3:.2f} | {statistics.median(cycle) * 1e3:.2f} | {pct(cycle, 99) * 1e3:.2f} "
