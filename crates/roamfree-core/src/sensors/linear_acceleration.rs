@@ -15,7 +15,7 @@
 
 use nalgebra::{DVector, Vector3};
 
-use super::residual_parts::vector3;
+use super::residual_parts::{bias, gain_bias_error, GAIN};
 use super::{ParameterScope, ParameterSpec, SensorState};
 use crate::manifold::{so3, Domain, Scalar};
 
@@ -23,20 +23,8 @@ use crate::manifold::{so3, Domain, Scalar};
 pub const STANDARD_GRAVITY: f64 = 9.80665;
 
 pub const PARAMETERS: &[ParameterSpec] = &[
-    ParameterSpec {
-        suffix: "gain",
-        domain: Domain::Euclidean(3),
-        nominal: Some(&[1.0, 1.0, 1.0]),
-        scope: ParameterScope::Sensor,
-        doc: "per-axis scale factor (dimensionless)",
-    },
-    ParameterSpec {
-        suffix: "bias",
-        domain: Domain::Euclidean(3),
-        nominal: Some(&[0.0, 0.0, 0.0]),
-        scope: ParameterScope::Sensor,
-        doc: "per-axis offset (m/s²)",
-    },
+    GAIN,
+    bias("per-axis offset (m/s²)"),
     ParameterSpec {
         suffix: "gravity",
         domain: Domain::Euclidean(1),
@@ -47,9 +35,7 @@ pub const PARAMETERS: &[ParameterSpec] = &[
 ];
 
 pub fn error<T: Scalar>(state: &SensorState<T>, params: &[&[T]], z: &[f64]) -> DVector<T> {
-    let (gain, bias, gravity) = (vector3(params[0]), vector3(params[1]), params[2][0]);
-    let gravity_world = Vector3::new(T::zero(), T::zero(), -gravity);
+    let gravity_world = Vector3::new(T::zero(), T::zero(), -params[2][0]);
     let specific_force = state.acceleration - so3::rotate_inverse(&state.orientation, &gravity_world);
-    let predicted = gain.component_mul(&specific_force) + bias;
-    DVector::from_fn(3, |i, _| predicted[i] - T::cst(z[i]))
+    gain_bias_error(&specific_force, params, z)
 }

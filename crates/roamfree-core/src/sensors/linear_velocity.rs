@@ -11,29 +11,15 @@
 
 use nalgebra::DVector;
 
-use super::residual_parts::vector3;
-use super::{ParameterScope, ParameterSpec, SensorState};
-use crate::manifold::{Domain, Scalar};
+use super::residual_parts::{bias, gain_bias_error, GAIN};
+use super::{ParameterSpec, SensorState};
+use crate::manifold::Scalar;
 
 pub const PARAMETERS: &[ParameterSpec] = &[
-    ParameterSpec {
-        suffix: "gain",
-        domain: Domain::Euclidean(3),
-        nominal: Some(&[1.0, 1.0, 1.0]),
-        scope: ParameterScope::Sensor,
-        doc: "per-axis scale factor (dimensionless)",
-    },
-    ParameterSpec {
-        suffix: "bias",
-        domain: Domain::Euclidean(3),
-        nominal: Some(&[0.0, 0.0, 0.0]),
-        scope: ParameterScope::Sensor,
-        doc: "per-axis offset (m/s)",
-    },
+    GAIN,
+    bias("per-axis offset (m/s)"),
 ];
 
 pub fn error<T: Scalar>(state: &SensorState<T>, params: &[&[T]], z: &[f64]) -> DVector<T> {
-    let (gain, bias) = (vector3(params[0]), vector3(params[1]));
-    let predicted = gain.component_mul(&state.velocity) + bias;
-    DVector::from_fn(3, |i, _| predicted[i] - T::cst(z[i]))
+    gain_bias_error(&state.velocity, params, z)
 }

@@ -8,10 +8,33 @@
 //!   as −3.1 rad is an error of −0.083 rad, not 6.2 rad. The multiple of 2π is chosen on the
 //!   real part, so derivatives pass through unchanged.
 //! * [`vector3`], [`quaternion`]: parameter slices as nalgebra values.
+//! * [`GAIN`], [`bias`], [`gain_bias_error`]: the per-axis scale and offset of the sensors that
+//!   read `z = gain ⊙ x + bias` (velocity, angular rate, specific force).
 
-use nalgebra::{Quaternion, Vector3};
+use nalgebra::{DVector, Quaternion, Vector3};
 
-use crate::manifold::{so3, Scalar};
+use super::{ParameterScope, ParameterSpec};
+use crate::manifold::{so3, Domain, Scalar};
+
+/// `<sensor>_gain`: per-axis scale factor, nominal 1.
+pub const GAIN: ParameterSpec = ParameterSpec {
+    suffix: "gain",
+    domain: Domain::Euclidean(3),
+    nominal: Some(&[1.0, 1.0, 1.0]),
+    scope: ParameterScope::Sensor,
+    doc: "per-axis scale factor (dimensionless)",
+};
+
+/// `<sensor>_bias`: per-axis offset, nominal 0; `doc` gives its unit.
+pub const fn bias(doc: &'static str) -> ParameterSpec {
+    ParameterSpec { suffix: "bias", domain: Domain::Euclidean(3), nominal: Some(&[0.0, 0.0, 0.0]), scope: ParameterScope::Sensor, doc }
+}
+
+/// `e = gain ⊙ x + bias − z`, with gain and bias the first two parameters.
+pub fn gain_bias_error<T: Scalar>(x: &Vector3<T>, params: &[&[T]], z: &[f64]) -> DVector<T> {
+    let predicted = vector3(params[0]).component_mul(x) + vector3(params[1]);
+    DVector::from_fn(3, |i, _| predicted[i] - T::cst(z[i]))
+}
 
 pub fn vector3<T: Scalar>(v: &[T]) -> Vector3<T> {
     Vector3::new(v[0], v[1], v[2])
