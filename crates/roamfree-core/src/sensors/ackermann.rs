@@ -43,9 +43,9 @@
 //! a tape, or `ks = 1` for a steering encoder calibrated in wheel angle). Only the curvature of
 //! `tan` at large steering angles separates them, weakly.
 
-use nalgebra::{DMatrix, DVector, Vector3};
+use nalgebra::{DVector, Vector3};
 
-use super::{constraints, ParameterScope, ParameterSpec, SensorState};
+use super::{ParameterScope, ParameterSpec, SensorState};
 use crate::manifold::{Domain, Scalar};
 
 pub const ERROR_DIM: usize = 6;
@@ -106,8 +106,4 @@ pub fn sensor_twist(params: &[&[f64]], z: &[f64]) -> (Vector3<f64>, Vector3<f64>
     let (kv, ks, delta0, wheelbase) = (params[0][0], params[1][0], params[2][0], params[3][0]);
     let v = kv * z[0];
     (Vector3::new(v, 0.0, 0.0), Vector3::new(0.0, 0.0, v * (ks * z[1] + delta0).tan() / wheelbase))
-}
-
-pub fn error_covariance(reading_cov: &DMatrix<f64>, constraint_std: &[f64]) -> DMatrix<f64> {
-    constraints::error_covariance(reading_cov, constraint_std)
 }

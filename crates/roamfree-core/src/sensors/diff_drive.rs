@@ -20,7 +20,7 @@
 //! reading's 2×2 covariance for the first two components and `diag(σ²)` of the constraint
 //! standard deviations (lateral and vertical speed, roll and pitch rate) for the others.
 
-use nalgebra::{DMatrix, DVector, Vector3};
+use nalgebra::{DVector, Vector3};
 
 use super::{ParameterScope, ParameterSpec, SensorState};
 use crate::manifold::{Domain, Scalar};
@@ -66,13 +66,4 @@ pub fn sensor_twist(params: &[&[f64]], z: &[f64]) -> (Vector3<f64>, Vector3<f64>
     let (r, l) = (params[0][0], params[1][0]);
     let (left, right) = (z[0], z[1]);
     (Vector3::new(0.5 * r * (right + left), 0.0, 0.0), Vector3::new(0.0, 0.0, r / l * (right - left)))
-}
-
-pub fn error_covariance(reading_cov: &DMatrix<f64>, constraint_std: &[f64]) -> DMatrix<f64> {
-    let mut cov = DMatrix::zeros(ERROR_DIM, ERROR_DIM);
-    cov.view_mut((0, 0), (2, 2)).copy_from(reading_cov);
-    for (i, s) in constraint_std.iter().enumerate() {
-        cov[(2 + i, 2 + i)] = s * s;
-    }
-    cov
 }

@@ -320,10 +320,10 @@ impl SensorType {
     /// constraints of wheeled kinematics, whose standard deviations are `constraint_std`).
     pub fn error_covariance(&self, reading_cov: &DMatrix<f64>, constraint_std: &[f64]) -> DMatrix<f64> {
         match self {
-            SensorType::DiffDriveKinematic => diff_drive::error_covariance(reading_cov, constraint_std),
-            SensorType::AckermannKinematic => ackermann::error_covariance(reading_cov, constraint_std),
-            SensorType::SkidSteerKinematic => skid_steer::error_covariance(reading_cov, constraint_std),
-            SensorType::OmnidirectionalKinematic => omnidirectional::error_covariance(reading_cov, constraint_std),
+            SensorType::DiffDriveKinematic
+            | SensorType::AckermannKinematic
+            | SensorType::SkidSteerKinematic
+            | SensorType::OmnidirectionalKinematic => constraints::error_covariance(reading_cov, constraint_std),
             _ => reading_cov.clone(),
         }
     }

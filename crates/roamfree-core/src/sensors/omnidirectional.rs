@@ -35,9 +35,9 @@
 //!   e = [ (a_i v̂_x + b_i v̂_y + c_i g ω̂_z)/r − ω_i  (i = 1..n),  v̂_z,  ω̂_x,  ω̂_y ]
 //! ```
 
-use nalgebra::{DMatrix, DVector, Matrix3, Vector3};
+use nalgebra::{DVector, Matrix3, Vector3};
 
-use super::{constraints, ParameterScope, ParameterSpec, SensorState};
+use super::{ParameterScope, ParameterSpec, SensorState};
 use crate::manifold::{Domain, Scalar};
 
 /// The reading lengths: mecanum first (the default of `measurement_dim`), then three wheels.
@@ -113,8 +113,4 @@ pub fn sensor_twist(params: &[&[f64]], z: &[f64]) -> (Vector3<f64>, Vector3<f64>
     // AᵀA is diagonal and well conditioned for both layouts (see wheel_jacobian)
     let solution = normal.try_inverse().expect("the wheel Jacobians have full column rank") * rhs * r;
     (Vector3::new(solution.x, solution.y, 0.0), Vector3::new(0.0, 0.0, solution.z / geometry))
-}
-
-pub fn error_covariance(reading_cov: &DMatrix<f64>, constraint_std: &[f64]) -> DMatrix<f64> {
-    constraints::error_covariance(reading_cov, constraint_std)
 }

@@ -32,9 +32,9 @@
 //! with covariance the reading's 2×2 for the wheels and `diag(σ²)` of the constraint standard
 //! deviations for the rest.
 
-use nalgebra::{DMatrix, DVector, Vector3};
+use nalgebra::{DVector, Vector3};
 
-use super::{constraints, ParameterScope, ParameterSpec, SensorState};
+use super::{ParameterScope, ParameterSpec, SensorState};
 use crate::manifold::{Domain, Scalar};
 
 pub const ERROR_DIM: usize = 6;
@@ -86,8 +86,4 @@ pub fn sensor_twist(params: &[&[f64]], z: &[f64]) -> (Vector3<f64>, Vector3<f64>
     let (r, baseline, slip) = (params[0][0], params[1][0], params[2][0]);
     let (left, right) = (z[0], z[1]);
     (Vector3::new(slip * 0.5 * r * (right + left), 0.0, 0.0), Vector3::new(0.0, 0.0, r / baseline * (right - left)))
-}
-
-pub fn error_covariance(reading_cov: &DMatrix<f64>, constraint_std: &[f64]) -> DMatrix<f64> {
-    constraints::error_covariance(reading_cov, constraint_std)
 }
