@@ -15,6 +15,8 @@ import pytest
 import roamfree as rf
 from roamfree import sim
 
+from conftest import encoder_gps_events, feed, new_encoder_gps_problem
+
 TRUE_R, TRUE_L = 0.159, 0.545
 LASER_DISPLACEMENT = np.array([0.75, 0.25, 0.0])
 DURATION = 120.0
@@ -45,12 +47,7 @@ def _laser_readings(scenario, rate=10.0, std_v=0.02, std_w=0.01):
 
 
 def _problem(scenario, misalignment_time):
-    RF = rf.FusionProblem(t0=scenario.t0, solver=rf.SolverMethod.LEVENBERG_MARQUARDT)
-    RF.add_sensor("Odo", type=rf.SensorType.DIFF_DRIVE_KINEMATIC, master=True)
-    RF.add_parameter(rf.ParameterType.EUCLIDEAN_1D, "Odo_r", [TRUE_R], fixed=True)
-    RF.add_parameter(rf.ParameterType.EUCLIDEAN_1D, "Odo_L", [TRUE_L], fixed=True)
-    RF.add_sensor("GPS", type=rf.SensorType.ABSOLUTE_POSITION)
-    RF.set_sensor_displacement("GPS", [0.3, 0.0, 0.0])
+    RF = new_encoder_gps_problem(r=TRUE_R, L=TRUE_L, fixed=True)
     RF.add_sensor("Laser", type=rf.SensorType.GENERIC_ODOMETER)
     RF.set_sensor_displacement("Laser", LASER_DISPLACEMENT, fixed=True)
     guess = rf.rpy_degrees_to_quaternion(0, 0, 85.0)
@@ -59,11 +56,7 @@ def _problem(scenario, misalignment_time):
     else:
         RF.add_parameter(rf.ParameterType.QUATERNION, "Laser_misalignment", guess, fixed=False,
                          time=misalignment_time, bandwidth=0.05, a=3)
-    enc, gps = scenario.encoders(), scenario.gps(displacement=(0.3, 0, 0), std=0.02)
-    for t, z in zip(enc.t, enc.z):
-        RF.add_measurement("Odo", t, z, enc.cov)
-    for t, z in zip(gps.t, gps.z):
-        RF.add_measurement("GPS", t, z, gps.cov)
+    feed(RF, encoder_gps_events(scenario))
     times, z, cov = _laser_readings(scenario)
     for t, zi in zip(times, z):
         RF.add_measurement("Laser", t, zi, cov)
@@ -191,24 +184,15 @@ def _drift(t):
 
 
 def _gyro_problem(scenario, time_dependency):
-    RF = rf.FusionProblem(t0=scenario.t0, solver=rf.SolverMethod.LEVENBERG_MARQUARDT)
-    RF.add_sensor("Odo", type=rf.SensorType.DIFF_DRIVE_KINEMATIC, master=True)
-    RF.add_parameter(rf.ParameterType.EUCLIDEAN_1D, "Odo_r", [TRUE_R], fixed=True)
-    RF.add_parameter(rf.ParameterType.EUCLIDEAN_1D, "Odo_L", [TRUE_L], fixed=True)
-    RF.add_sensor("GPS", type=rf.SensorType.ABSOLUTE_POSITION)
-    RF.set_sensor_displacement("GPS", [0.3, 0.0, 0.0])
+    RF = new_encoder_gps_problem(r=TRUE_R, L=TRUE_L, fixed=True)
     RF.add_sensor("Gyro", type=rf.SensorType.ANGULAR_VELOCITY)
     if time_dependency == rf.TimeDependency.CONSTANT:
         RF.add_parameter(rf.ParameterType.EUCLIDEAN_3D, "Gyro_bias", [0, 0, 0], fixed=False)
     else:
         RF.add_parameter(rf.ParameterType.EUCLIDEAN_3D, "Gyro_bias", [0, 0, 0], fixed=False,
                          time=time_dependency, bandwidth=0.05, a=3)
-    enc, gps = scenario.encoders(), scenario.gps(displacement=(0.3, 0, 0), std=0.02)
+    feed(RF, encoder_gps_events(scenario))
     gyro = scenario.gyroscope(rate=10.0, std=0.005)
-    for t, z in zip(enc.t, enc.z):
-        RF.add_measurement("Odo", t, z, enc.cov)
-    for t, z in zip(gps.t, gps.z):
-        RF.add_measurement("GPS", t, z, gps.cov)
     for t, z in zip(gyro.t, gyro.z):
         RF.add_measurement("Gyro", t, z + np.array([0.0, 0.0, _drift(t)]), gyro.cov)
     RF.estimate(iterations=20)

@@ -5,7 +5,11 @@
 //! Also: the prior is positive semi-definite, has the right rank, and its Jacobians pass the
 //! generic check on a manifold blanket.
 
+mod common;
+
 use std::collections::BTreeSet;
+
+use common::PoseBetween;
 
 use nalgebra::{DMatrix, DVector};
 use roamfree_core::manifold::{Domain, Scalar};
@@ -119,34 +123,18 @@ fn fixed_lag_estimate_of_the_remaining_variables_equals_the_batch_estimate() {
 
 #[test]
 fn the_prior_is_psd_of_the_blanket_rank_and_passes_the_jacobian_check_on_manifolds() {
-    // SE3 chain with between-like factors built from a generic "x_b ⊟ x_a ⊞ noise" residual
-    #[derive(Clone)]
-    struct Between {
-        z: Vec<f64>,
-    }
-    impl Residual for Between {
-        fn dim(&self) -> usize {
-            6
-        }
-        fn evaluate<T: Scalar>(&self, x: &[Vec<T>]) -> DVector<T> {
-            let rel = Domain::SE3.compose(&Domain::SE3.inverse(&x[0]), &x[1]);
-            DVector::from_vec(Domain::SE3.minus(&rel, &roamfree_core::manifold::lift(&self.z)))
-        }
-        fn name(&self) -> &'static str {
-            "BETWEEN"
-        }
-    }
+    // an SE3 chain of between factors (tests/common's PoseBetween)
     let mut rng = SampleRng::new(3);
     let mut graph = FactorGraph::new();
     let poses: Vec<VarId> =
         (0..5).map(|_| graph.add_variable(Variable::new(Domain::SE3, random_point(Domain::SE3, &mut rng), false))).collect();
     for k in 0..4 {
-        let f = Between { z: random_point(Domain::SE3, &mut rng) };
+        let f = PoseBetween { z: random_point(Domain::SE3, &mut rng) };
         let w = Whitener::from_covariance(&rng.spd_matrix(6, 0.1), 6).unwrap();
         graph.add_factor(Box::new(AutoDiffFactor::new(f, vec![poses[k], poses[k + 1]], w)));
     }
     // a loop closure from pose 0 to pose 3 makes the blanket of {0, 1} = {2, 3}
-    let f = Between { z: random_point(Domain::SE3, &mut rng) };
+    let f = PoseBetween { z: random_point(Domain::SE3, &mut rng) };
     graph.add_factor(Box::new(AutoDiffFactor::new(f, vec![poses[0], poses[3]], Whitener::identity(6))));
     let report = marginalize(&mut graph, &[poses[0], poses[1]].into());
     assert_eq!(report.blanket, vec![poses[2], poses[3]]);

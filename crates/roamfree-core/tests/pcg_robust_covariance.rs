@@ -197,23 +197,7 @@ fn pcg_refuses_a_variable_that_is_undetermined_on_its_own_and_moves_nothing() {
 /// Five poses around a loop, between factors (noisy), a loop closure and a diagonal; pose 0 fixed.
 fn pose_loop(seed: u64, noise: f64) -> (FactorGraph, Vec<VarId>, Vec<Vec<f64>>) {
     let mut rng = SampleRng::new(seed);
-    let truth: Vec<Vec<f64>> = (0..5)
-        .map(|k| {
-            let angle = k as f64 * 2.0 * std::f64::consts::PI / 5.0;
-            let mut x = vec![3.0 * angle.cos(), 3.0 * angle.sin(), 0.2 * k as f64];
-            x.extend(roamfree_core::manifold::so3::from_roll_pitch_yaw(0.1 * k as f64, -0.05 * k as f64, angle + 1.5));
-            x
-        })
-        .collect();
-    let mut graph = FactorGraph::new();
-    let ids: Vec<VarId> = truth
-        .iter()
-        .enumerate()
-        .map(|(k, x)| {
-            let start = if k == 0 { x.clone() } else { Domain::SE3.plus(x, &rng.normal_vector(6, 0.2)) };
-            graph.add_variable(Variable::new(Domain::SE3, start, k == 0))
-        })
-        .collect();
+    let (mut graph, ids, truth) = common::pose_loop_variables(&mut rng, 0.2, 0.2);
     let sigmas = [0.1, 0.1, 0.1, 0.03, 0.03, 0.03];
     let covariance = DMatrix::from_diagonal(&DVector::from_iterator(6, sigmas.iter().map(|s| s * s)));
     let mut edges: Vec<(usize, usize)> = (0..5).map(|k| (k, (k + 1) % 5)).collect();

@@ -110,3 +110,32 @@ pub fn planar_pose(x: f64, y: f64, yaw: f64) -> Vec<f64> {
 pub fn pose_difference(a: &[f64], b: &[f64]) -> f64 {
     roamfree_core::testing::point_distance(Domain::SE3, a, b)
 }
+
+/// Five poses around a 3-m loop in 3-D, climbing `climb` m per pose and turning in all axes,
+/// as (graph, ids, truth): pose 0 fixed at its true value, the others started `start_noise`
+/// (tangent σ) away from theirs. The callers add their own between factors.
+pub fn pose_loop_variables(
+    rng: &mut roamfree_core::testing::SampleRng,
+    climb: f64,
+    start_noise: f64,
+) -> (roamfree_core::solve::FactorGraph, Vec<roamfree_core::solve::VarId>, Vec<Vec<f64>>) {
+    use roamfree_core::solve::{FactorGraph, Variable};
+    let truth: Vec<Vec<f64>> = (0..5)
+        .map(|k| {
+            let angle = k as f64 * 2.0 * std::f64::consts::PI / 5.0;
+            let mut x = vec![3.0 * angle.cos(), 3.0 * angle.sin(), climb * k as f64];
+            x.extend(roamfree_core::manifold::so3::from_roll_pitch_yaw(0.1 * k as f64, -0.05 * k as f64, angle + 1.5));
+            x
+        })
+        .collect();
+    let mut graph = FactorGraph::new();
+    let ids = truth
+        .iter()
+        .enumerate()
+        .map(|(k, x)| {
+            let start = if k == 0 { x.clone() } else { Domain::SE3.plus(x, &rng.normal_vector(6, start_noise)) };
+            graph.add_variable(Variable::new(Domain::SE3, start, k == 0))
+        })
+        .collect();
+    (graph, ids, truth)
+}
