@@ -29,7 +29,7 @@ use std::ops::Bound::{Excluded, Unbounded};
 
 use nalgebra::DMatrix;
 
-use crate::manifold::{se3, Domain};
+use crate::manifold::Domain;
 use crate::params::{self, Interpolated, PriorResidual, ProcessModel, ProcessResidual, TimeVaryingParameter};
 use crate::sensors::timed::TimedEdge;
 use crate::sensors::{frame, SensorEdge, SensorType, DISPLACEMENT_DOMAIN, MISALIGNMENT_DOMAIN};
@@ -914,11 +914,5 @@ impl PoseGraph {
     /// Pose value at exactly `t`, if there is a pose node there.
     pub fn pose_at(&self, t: f64) -> Option<Vec<f64>> {
         self.poses.get(&Time(t)).map(|id| self.factors.variable(*id).value.clone())
-    }
-
-    /// Position of the first pose, for tests.
-    pub fn first_position(&self) -> [f64; 3] {
-        let p = se3::position(&self.factors.variable(*self.poses.values().next().unwrap()).value);
-        [p.x, p.y, p.z]
     }
 }
