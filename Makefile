@@ -7,7 +7,7 @@
 PYTHON ?= python3
 PIP := $(PYTHON) -m pip
 
-.PHONY: demo test install install-test rust-test py-test bench check-toolchain
+.PHONY: demo test install install-test rust-test py-test bench check-toolchain lint
 
 check-toolchain:
 	@command -v cargo >/dev/null || { echo "roamfree needs a Rust toolchain (cargo, rustc >= 1.89) to build its core"; exit 1; }
@@ -30,6 +30,14 @@ py-test: install-test
 	$(PYTHON) -m pytest tests -q
 
 test: rust-test py-test
+
+# house rules: rustfmt, clippy with warnings as errors, ruff (lint and format)
+lint: check-toolchain
+	cargo fmt --all -- --check
+	cargo clippy --workspace --all-targets -- -D warnings
+	$(PIP) install --quiet "ruff>=0.6"
+	$(PYTHON) -m ruff check python tests bench
+	$(PYTHON) -m ruff format --check python tests bench
 
 bench: install
 	$(PIP) install --quiet gtsam

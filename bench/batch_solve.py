@@ -23,7 +23,6 @@ import statistics
 import time
 
 import numpy as np
-
 import roamfree as rf
 from roamfree import sim
 
@@ -51,10 +50,17 @@ def run_roamfree(scenario, encoders, gps, method, iterations):
     RF.set_tolerances(0.0, 0.0)  # run the whole budget: time per iteration is what we measure
     RF.estimate(iterations=iterations)
     s = RF.stats
-    return {"build": t_build, "seconds": s.seconds, "iterations": s.iterations, "edges": s.edges,
-            "cg_iterations": s.cg_iterations,
-            "unknowns": s.tangent_dim, "final_cost": s.final_cost,
-            "r": float(RF.get_parameter("Odo_r")[0]), "L": float(RF.get_parameter("Odo_L")[0])}
+    return {
+        "build": t_build,
+        "seconds": s.seconds,
+        "iterations": s.iterations,
+        "edges": s.edges,
+        "cg_iterations": s.cg_iterations,
+        "unknowns": s.tangent_dim,
+        "final_cost": s.final_cost,
+        "r": float(RF.get_parameter("Odo_r")[0]),
+        "L": float(RF.get_parameter("Odo_L")[0]),
+    }
 
 
 def run_gtsam(scenario, encoders, gps, iterations):
@@ -72,7 +78,9 @@ def run_gtsam(scenario, encoders, gps, iterations):
     for k, z in enumerate(encoders.z, start=1):
         v = GUESS_R / 2 * (z[0] + z[1])
         w = GUESS_R / GUESS_L * (z[1] - z[0])
-        delta = gtsam.Pose3(gtsam.Rot3.Rz(w * dt), np.array([v * dt * np.cos(w * dt / 2), v * dt * np.sin(w * dt / 2), 0.0]))
+        delta = gtsam.Pose3(
+            gtsam.Rot3.Rz(w * dt), np.array([v * dt * np.cos(w * dt / 2), v * dt * np.sin(w * dt / 2), 0.0])
+        )
         graph.add(gtsam.BetweenFactorPose3(X(k - 1), X(k), delta, odo_noise))
         pose = pose.compose(delta)
         initial.insert(X(k), pose)
@@ -96,26 +104,39 @@ def main():
     parser.add_argument("--durations", type=float, nargs="+", default=[60, 120, 300, 600])
     parser.add_argument("--iterations", type=int, default=10)
     parser.add_argument("--repeats", type=int, default=3)
-    parser.add_argument("--methods", nargs="+", default=["GAUSS_NEWTON", "LEVENBERG_MARQUARDT", "PCG"],
-                        choices=[m.value for m in rf.SolverMethod])
-    parser.add_argument("--pcg-max-duration", type=float, default=60.0,
-                        help="run PCG only on runs up to this long (s); it needs ~n CG iterations per step")
+    parser.add_argument(
+        "--methods",
+        nargs="+",
+        default=["GAUSS_NEWTON", "LEVENBERG_MARQUARDT", "PCG"],
+        choices=[m.value for m in rf.SolverMethod],
+    )
+    parser.add_argument(
+        "--pcg-max-duration",
+        type=float,
+        default=60.0,
+        help="run PCG only on runs up to this long (s); it needs ~n CG iterations per step",
+    )
     parser.add_argument("--no-gtsam", action="store_true", help="skip the GTSAM column")
     args = parser.parse_args()
     try:
         if args.no_gtsam:
             raise ImportError
         import gtsam  # noqa: F401
+
         have_gtsam = True
     except ImportError:
         have_gtsam = False
         print("gtsam is not installed (pip install gtsam) or --no-gtsam: the peer column is left empty")
 
-    print(f"machine: {platform.processor() or platform.machine()}, {platform.system()} {platform.release()}, "
-          f"python {platform.python_version()}, date {time.strftime('%Y-%m-%d')}")
+    print(
+        f"machine: {platform.processor() or platform.machine()}, {platform.system()} {platform.release()}, "
+        f"python {platform.python_version()}, date {time.strftime('%Y-%m-%d')}"
+    )
     print()
-    print("| run (s) | edges | unknowns | solver | iterations | CG iterations | ms/iteration (median) | r error (mm) "
-          "| L error (mm) | GTSAM LM ms/iteration | roamfree/GTSAM |")
+    print(
+        "| run (s) | edges | unknowns | solver | iterations | CG iterations | ms/iteration (median) | r error (mm) "
+        "| L error (mm) | GTSAM LM ms/iteration | roamfree/GTSAM |"
+    )
     print("|---|---|---|---|---|---|---|---|---|---|---|")
     for duration in args.durations:
         scenario = sim.DiffDriveScenario(duration=duration, seed=0)
@@ -133,9 +154,11 @@ def main():
             peer_cols = ("", "")
             if peer is not None and method == rf.SolverMethod.LEVENBERG_MARQUARDT:
                 peer_cols = (f"{peer * 1000:.1f}", f"{per_it / peer:.2f}")
-            print(f"| {duration:.0f} | {r0['edges']} | {r0['unknowns']} | {method.value} | {r0['iterations']} "
-                  f"| {r0['cg_iterations'] or ''} | {per_it * 1000:.1f} | {(r0['r'] - 0.159) * 1000:+.3f} | {(r0['L'] - 0.545) * 1000:+.3f} "
-                  f"| {peer_cols[0]} | {peer_cols[1]} |")
+            print(
+                f"| {duration:.0f} | {r0['edges']} | {r0['unknowns']} | {method.value} | {r0['iterations']} "
+                f"| {r0['cg_iterations'] or ''} | {per_it * 1000:.1f} | {(r0['r'] - 0.159) * 1000:+.3f} | {(r0['L'] - 0.545) * 1000:+.3f} "
+                f"| {peer_cols[0]} | {peer_cols[1]} |"
+            )
 
 
 if __name__ == "__main__":

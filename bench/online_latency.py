@@ -48,7 +48,6 @@ import subprocess
 import time
 
 import numpy as np
-
 import roamfree as rf
 from roamfree import sim
 
@@ -68,7 +67,7 @@ CONSTRAINT_STD = 0.01
 def machine():
     try:
         out = subprocess.run(["lscpu"], capture_output=True, text=True).stdout
-        model = next(l.split(":", 1)[1].strip() for l in out.splitlines() if l.startswith("Model name"))
+        model = next(line.split(":", 1)[1].strip() for line in out.splitlines() if line.startswith("Model name"))
     except Exception:  # noqa: BLE001
         model = platform.processor() or platform.machine()
     return model
@@ -84,7 +83,9 @@ def readings(duration, seed):
         od = sc.odometer(rate=10.0, displacement=S, misalignment=q, std_v=LASER_STD_V, std_w=LASER_STD_W, name=name)
         items += [(t, int(round(t * RATE)), 1, name, z, od.cov, None) for t, z in zip(od.t, od.z)]
     feats = sc.features(displacement=CAMERA, rate=10.0, max_range=4.0, std=FEATURE_STD, name="camera")
-    items += [(t, int(round(t * RATE)), 2, f"FM_{i}", z, feats.cov, int(i)) for t, z, i in zip(feats.t, feats.z, feats.ids)]
+    items += [
+        (t, int(round(t * RATE)), 2, f"FM_{i}", z, feats.cov, int(i)) for t, z, i in zip(feats.t, feats.z, feats.ids)
+    ]
     items.sort(key=lambda it: (it[1], it[2], it[3]))
     return sc, items
 
@@ -116,6 +117,7 @@ def window_rmse(scenario, times, positions):
 # ---------------------------------------------------------------------------------------------
 # roamfree
 # ---------------------------------------------------------------------------------------------
+
 
 def run_roamfree(scenario, groups, method, full_budget=False):
     RF = rf.FusionProblem(fixed_lag_length=LAG, t0=0.0, solver=method, keep_history=False)
@@ -158,16 +160,29 @@ def run_roamfree(scenario, groups, method, full_budget=False):
         yield  # lockstep: every estimator does its 0.1 s before any does the next
     tw, xw = RF.get_window()
     rmse, last = window_rmse(scenario, tw, xw[:, :3])
-    marker_err = [np.linalg.norm(RF.get_parameter(f"FM_{i}_Fposition") - scenario.default_feature_positions()[i])
-                  for i in sorted(markers)]
-    return {"est": est_times, "add": add_times, "iters": iters, "edges": edges, "cg": cg, "poses": len(tw),
-            "rmse": rmse, "last": last, "marker_rmse": float(np.sqrt(np.mean(np.square(marker_err)))),
-            "statuses": statuses, "markers": len(markers)}
+    marker_err = [
+        np.linalg.norm(RF.get_parameter(f"FM_{i}_Fposition") - scenario.default_feature_positions()[i])
+        for i in sorted(markers)
+    ]
+    return {
+        "est": est_times,
+        "add": add_times,
+        "iters": iters,
+        "edges": edges,
+        "cg": cg,
+        "poses": len(tw),
+        "rmse": rmse,
+        "last": last,
+        "marker_rmse": float(np.sqrt(np.mean(np.square(marker_err)))),
+        "statuses": statuses,
+        "markers": len(markers),
+    }
 
 
 # ---------------------------------------------------------------------------------------------
 # GTSAM
 # ---------------------------------------------------------------------------------------------
+
 
 def arc_pose3(gtsam, v, w, dt):
     """Relative pose after moving dt at forward speed v, yaw rate w (planar arc)."""
@@ -197,10 +212,11 @@ def run_gtsam(scenario, groups, kind):
     sw = R_TRUE / L_TRUE * math.sqrt(2) * ENC_STD
     c = CONSTRAINT_STD
     enc_noise = gtsam.noiseModel.Diagonal.Sigmas(np.array([c, c, sw, sv, c, c]) * DT)
-    laser_noise = gtsam.noiseModel.Diagonal.Sigmas(
-        np.array([LASER_STD_W] * 3 + [LASER_STD_V] * 3) * DT)
-    laser_geom = {name: (np.asarray(S), sim.quat_to_rot(rf.rpy_degrees_to_quaternion(0, 0, yaw)))
-                  for name, (S, yaw) in LASERS.items()}
+    laser_noise = gtsam.noiseModel.Diagonal.Sigmas(np.array([LASER_STD_W] * 3 + [LASER_STD_V] * 3) * DT)
+    laser_geom = {
+        name: (np.asarray(S), sim.quat_to_rot(rf.rpy_degrees_to_quaternion(0, 0, yaw)))
+        for name, (S, yaw) in LASERS.items()
+    }
     cam = np.asarray(CAMERA)
 
     guess = {0: gtsam.Pose3()}  # current best guess of every pose in the window
@@ -216,7 +232,7 @@ def run_gtsam(scenario, groups, kind):
             stamps[X(0)] = 0.0
             graph.add(gtsam.PriorFactorPose3(X(0), gtsam.Pose3(), gtsam.noiseModel.Isotropic.Sigma(6, 1e-6)))
             first = False
-        for t, k, _o, sensor, z, cov, mid in group:
+        for t, k, _o, sensor, z, _cov, mid in group:
             if sensor == "Odo":
                 v = R_TRUE / 2 * (z[0] + z[1])
                 w = R_TRUE / L_TRUE * (z[1] - z[0])
@@ -258,8 +274,15 @@ def run_gtsam(scenario, groups, kind):
     rmse, last = window_rmse(scenario, [k * DT for k in ks], pos)
     truth_lm = scenario.default_feature_positions()
     lm_err = [np.linalg.norm(est.atPoint3(Lm(i)) - truth_lm[i]) for i in sorted(landmarks)]
-    return {"upd": upd_times, "factors": sizes, "iters": iters, "rmse": rmse, "last": last, "poses": len(ks),
-            "marker_rmse": float(np.sqrt(np.mean(np.square(lm_err))))}
+    return {
+        "upd": upd_times,
+        "factors": sizes,
+        "iters": iters,
+        "rmse": rmse,
+        "last": last,
+        "poses": len(ks),
+        "marker_rmse": float(np.sqrt(np.mean(np.square(lm_err)))),
+    }
 
 
 def pct(xs, q):
@@ -273,17 +296,21 @@ def main():
     parser.add_argument("--no-gtsam", action="store_true")
     args = parser.parse_args()
 
-    print(f"machine: {machine()}, {platform.system()} {platform.release()}, python {platform.python_version()}, "
-          f"date {time.strftime('%Y-%m-%d %H:%M UTC', time.gmtime())}")
+    print(
+        f"machine: {machine()}, {platform.system()} {platform.release()}, python {platform.python_version()}, "
+        f"date {time.strftime('%Y-%m-%d %H:%M UTC', time.gmtime())}"
+    )
     scenario, items = readings(args.duration, args.seed)
     groups = batches(items, args.duration)
     counts = {}
     for it in items:
         key = "encoders" if it[3] == "Odo" else ("lasers" if it[6] is None else "markers")
         counts[key] = counts.get(key, 0) + 1
-    print(f"run: {args.duration:.0f} s simulated, lag {LAG:.0f} s, estimate every {ESTIMATE_PERIOD} s; readings "
-          + ", ".join(f"{k} {v}" for k, v in counts.items())
-          + f"; statistics over the {len([g for g in groups if g[0] > LAG + 1e-9])} estimates with t > {LAG:.0f} s")
+    print(
+        f"run: {args.duration:.0f} s simulated, lag {LAG:.0f} s, estimate every {ESTIMATE_PERIOD} s; readings "
+        + ", ".join(f"{k} {v}" for k, v in counts.items())
+        + f"; statistics over the {len([g for g in groups if g[0] > LAG + 1e-9])} estimates with t > {LAG:.0f} s"
+    )
 
     # every estimator runs in the same process, in lockstep (each one's 0.1 s cycle in turn), so
     # that the load of the shared machine falls on all of them alike
@@ -291,6 +318,7 @@ def main():
     if not args.no_gtsam:
         try:
             import gtsam  # noqa: F401
+
             for kind in ("incremental", "batch"):
                 runners[("peer", kind)] = run_gtsam(scenario, groups, kind)
         except ImportError:
@@ -302,7 +330,7 @@ def main():
         print("rf.SolverMethod has no PCG in this build: not measured")
     for m in methods:
         # PCG costs ~10x a Cholesky solve here: its all-5-iterations variant is left out
-        for full in ((False, True) if m != getattr(rf.SolverMethod, "PCG", None) else (False,)):
+        for full in (False, True) if m != getattr(rf.SolverMethod, "PCG", None) else (False,):
             label = m.value + (" (tolerances 0: all 5 iterations)" if full else "")
             runners[("roamfree", label)] = run_roamfree(scenario, groups, m, full_budget=full)
     done = {}
@@ -321,35 +349,48 @@ def main():
     results = {k: results[k] for k in sorted(results, key=lambda n: (n.split()[0] != "GAUSS_NEWTON", n))}
 
     print()
-    print("| solver | window poses | edges (median) | iterations (median; CG iterations per estimate for PCG) | ms/iteration (median) | estimate ms median | estimate ms p99 "
-          "| add_measurement ms per 0.1 s (median) | cycle ms median | cycle ms p99 | window RMSE (mm) "
-          "| newest pose error (mm) | marker RMSE (mm) |")
+    print(
+        "| solver | window poses | edges (median) | iterations (median; CG iterations per estimate for PCG) | ms/iteration (median) | estimate ms median | estimate ms p99 "
+        "| add_measurement ms per 0.1 s (median) | cycle ms median | cycle ms p99 | window RMSE (mm) "
+        "| newest pose error (mm) | marker RMSE (mm) |"
+    )
     print("|---|---|---|---|---|---|---|---|---|---|---|---|---|")
     for name, r in results.items():
         cycle = [a + e for a, e in zip(r["add"], r["est"])]
-        print(f"| roamfree {name} | {r['poses']} | {statistics.median(r['edges']):.0f} | {statistics.median(r['iters']):.0f}"
-              f"{' (CG %.0f)' % statistics.median(r['cg']) if any(r['cg']) else ''} "
-              f"| {statistics.median([e / max(i, 1) for e, i in zip(r['est'], r['iters'])]) * 1e3:.2f} "
-              f"| {statistics.median(r['est']) * 1e3:.2f} | {pct(r['est'], 99) * 1e3:.2f} "
-              f"| {statistics.median(r['add']) * 1e3:.2f} | {statistics.median(cycle) * 1e3:.2f} | {pct(cycle, 99) * 1e3:.2f} "
-              f"| {r['rmse'] * 1e3:.1f} | {r['last'] * 1e3:.1f} | {r['marker_rmse'] * 1e3:.1f} |")
-    labels = {"incremental": "GTSAM IncrementalFixedLagSmoother (iSAM2)", "batch": "GTSAM BatchFixedLagSmoother (LM, 5 it.)"}
+        print(
+            f"| roamfree {name} | {r['poses']} | {statistics.median(r['edges']):.0f} | {statistics.median(r['iters']):.0f}"
+            f"{' (CG {:.0f})'.format(statistics.median(r['cg'])) if any(r['cg']) else ''} "
+            f"| {statistics.median([e / max(i, 1) for e, i in zip(r['est'], r['iters'])]) * 1e3:.2f} "
+            f"| {statistics.median(r['est']) * 1e3:.2f} | {pct(r['est'], 99) * 1e3:.2f} "
+            f"| {statistics.median(r['add']) * 1e3:.2f} | {statistics.median(cycle) * 1e3:.2f} | {pct(cycle, 99) * 1e3:.2f} "
+            f"| {r['rmse'] * 1e3:.1f} | {r['last'] * 1e3:.1f} | {r['marker_rmse'] * 1e3:.1f} |"
+        )
+    labels = {
+        "incremental": "GTSAM IncrementalFixedLagSmoother (iSAM2)",
+        "batch": "GTSAM BatchFixedLagSmoother (LM, 5 it.)",
+    }
     for kind, p in peers.items():
-        print(f"| {labels[kind]} | {p['poses']} | {statistics.median(p['factors']):.0f} factors | {statistics.median(p['iters']):.0f} "
-              f"| {statistics.median([u / max(i, 1) for u, i in zip(p['upd'], p['iters'])]) * 1e3:.2f} "
-              f"| {statistics.median(p['upd']) * 1e3:.2f} | {pct(p['upd'], 99) * 1e3:.2f} | (in update) "
-              f"| {statistics.median(p['upd']) * 1e3:.2f} | {pct(p['upd'], 99) * 1e3:.2f} "
-              f"| {p['rmse'] * 1e3:.1f} | {p['last'] * 1e3:.1f} | {p['marker_rmse'] * 1e3:.1f} |")
+        print(
+            f"| {labels[kind]} | {p['poses']} | {statistics.median(p['factors']):.0f} factors | {statistics.median(p['iters']):.0f} "
+            f"| {statistics.median([u / max(i, 1) for u, i in zip(p['upd'], p['iters'])]) * 1e3:.2f} "
+            f"| {statistics.median(p['upd']) * 1e3:.2f} | {pct(p['upd'], 99) * 1e3:.2f} | (in update) "
+            f"| {statistics.median(p['upd']) * 1e3:.2f} | {pct(p['upd'], 99) * 1e3:.2f} "
+            f"| {p['rmse'] * 1e3:.1f} | {p['last'] * 1e3:.1f} | {p['marker_rmse'] * 1e3:.1f} |"
+        )
     if peers and results:
         print()
-        print("| roamfree solver | peer | estimate median / peer median | estimate p99 / peer p99 | cycle median / peer median | cycle p99 / peer p99 |")
+        print(
+            "| roamfree solver | peer | estimate median / peer median | estimate p99 / peer p99 | cycle median / peer median | cycle p99 / peer p99 |"
+        )
         print("|---|---|---|---|---|---|")
         for name, r in results.items():
             cycle = [a + e for a, e in zip(r["add"], r["est"])]
             for kind, p in peers.items():
                 pm, pp = statistics.median(p["upd"]), pct(p["upd"], 99)
-                print(f"| {name} | {labels[kind]} | {statistics.median(r['est']) / pm:.2f} | {pct(r['est'], 99) / pp:.2f} "
-                      f"| {statistics.median(cycle) / pm:.2f} | {pct(cycle, 99) / pp:.2f} |")
+                print(
+                    f"| {name} | {labels[kind]} | {statistics.median(r['est']) / pm:.2f} | {pct(r['est'], 99) / pp:.2f} "
+                    f"| {statistics.median(cycle) / pm:.2f} | {pct(cycle, 99) / pp:.2f} |"
+                )
     for name, r in results.items():
         if set(r["statuses"]) - {"ATTACHED"}:
             print(f"note: roamfree {name} reading statuses {r['statuses']}")

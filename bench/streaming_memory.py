@@ -25,7 +25,6 @@ import subprocess
 import time
 
 import numpy as np
-
 import roamfree as rf
 from roamfree import sim
 
@@ -39,7 +38,7 @@ CHUNK = 60.0
 def machine():
     try:
         out = subprocess.run(["lscpu"], capture_output=True, text=True).stdout
-        return next(l.split(":", 1)[1].strip() for l in out.splitlines() if l.startswith("Model name"))
+        return next(line.split(":", 1)[1].strip() for line in out.splitlines() if line.startswith("Model name"))
     except Exception:  # noqa: BLE001
         return platform.processor() or platform.machine()
 
@@ -78,10 +77,14 @@ def main():
     args = parser.parse_args()
     checkpoints = sorted(c for c in set(args.checkpoints) if 1 <= c <= args.minutes)
 
-    print(f"machine: {machine()}, {platform.system()} {platform.release()}, python {platform.python_version()}, "
-          f"date {time.strftime('%Y-%m-%d %H:%M UTC', time.gmtime())}")
-    print(f"run: {args.minutes} simulated minutes, 50 Hz encoders + 1 Hz GPS, lag {LAG:.0f} s, keep_history=False, "
-          f"{args.solver} estimate(iterations={args.iterations}) every {args.period:g} s of simulated time")
+    print(
+        f"machine: {machine()}, {platform.system()} {platform.release()}, python {platform.python_version()}, "
+        f"date {time.strftime('%Y-%m-%d %H:%M UTC', time.gmtime())}"
+    )
+    print(
+        f"run: {args.minutes} simulated minutes, 50 Hz encoders + 1 Hz GPS, lag {LAG:.0f} s, keep_history=False, "
+        f"{args.solver} estimate(iterations={args.iterations}) every {args.period:g} s of simulated time"
+    )
 
     RF = rf.FusionProblem(fixed_lag_length=LAG, t0=0.0, solver=rf.SolverMethod(args.solver), keep_history=False)
     RF.add_sensor("Odo", type=rf.SensorType.DIFF_DRIVE_KINEMATIC, master=True)
@@ -125,35 +128,59 @@ def main():
             truth = sc.pose_at(np.clip(tw, sc.t0, sc.t_end))[:, :3]
             err = np.linalg.norm(xw[:, :3] - truth, axis=1)
             s = RF.stats
-            rows.append({"minute": minute + 1, "wall": time.perf_counter() - wall0, "rss": vm_rss_kib(),
-                         "maxrss": max_rss_kib(), "poses": len(RF.get_window()[0]), "edges": s.edges,
-                         "unknowns": s.tangent_dim, "rmse": float(np.sqrt(np.mean(err**2))), "last": float(err[-1]),
-                         "marg": RF.marginalizations,
-                         "est_med": float(np.median(est_seconds[:n_done])),
-                         "est_p99": float(np.percentile(est_seconds[:n_done], 99))})
-            print(f"  minute {minute + 1}: wall {rows[-1]['wall']:.0f} s, VmRSS {rows[-1]['rss'] / 1024:.1f} MiB, "
-                  f"window {rows[-1]['poses']} poses / {s.edges} edges, RMSE {rows[-1]['rmse'] * 1e3:.1f} mm", flush=True)
+            rows.append(
+                {
+                    "minute": minute + 1,
+                    "wall": time.perf_counter() - wall0,
+                    "rss": vm_rss_kib(),
+                    "maxrss": max_rss_kib(),
+                    "poses": len(RF.get_window()[0]),
+                    "edges": s.edges,
+                    "unknowns": s.tangent_dim,
+                    "rmse": float(np.sqrt(np.mean(err**2))),
+                    "last": float(err[-1]),
+                    "marg": RF.marginalizations,
+                    "est_med": float(np.median(est_seconds[:n_done])),
+                    "est_p99": float(np.percentile(est_seconds[:n_done], 99)),
+                }
+            )
+            print(
+                f"  minute {minute + 1}: wall {rows[-1]['wall']:.0f} s, VmRSS {rows[-1]['rss'] / 1024:.1f} MiB, "
+                f"window {rows[-1]['poses']} poses / {s.edges} edges, RMSE {rows[-1]['rmse'] * 1e3:.1f} mm",
+                flush=True,
+            )
         del sc, items
 
     counts = RF.counts
     print()
-    print(f"baseline before the first reading (numpy, roamfree, problem built): VmRSS {baseline[0] / 1024:.1f} MiB, "
-          f"peak {baseline[1] / 1024:.1f} MiB; estimates {n_done}; marginalizations {RF.marginalizations}; "
-          + "; ".join(f"{k}: attached {v['attached']}, waiting {v['waiting']}, rejected {v['rejected']}" for k, v in counts.items()))
+    print(
+        f"baseline before the first reading (numpy, roamfree, problem built): VmRSS {baseline[0] / 1024:.1f} MiB, "
+        f"peak {baseline[1] / 1024:.1f} MiB; estimates {n_done}; marginalizations {RF.marginalizations}; "
+        + "; ".join(
+            f"{k}: attached {v['attached']}, waiting {v['waiting']}, rejected {v['rejected']}"
+            for k, v in counts.items()
+        )
+    )
     print()
-    print("| simulated minute | wall (s) | VmRSS (MiB) | peak RSS ru_maxrss (MiB) | window poses | edges | unknowns "
-          "| window position RMSE (mm) | newest pose error (mm) | estimate ms median (so far) | estimate ms p99 (so far) |")
+    print(
+        "| simulated minute | wall (s) | VmRSS (MiB) | peak RSS ru_maxrss (MiB) | window poses | edges | unknowns "
+        "| window position RMSE (mm) | newest pose error (mm) | estimate ms median (so far) | estimate ms p99 (so far) |"
+    )
     print("|---|---|---|---|---|---|---|---|---|---|---|")
     for r in rows:
-        print(f"| {r['minute']} | {r['wall']:.0f} | {r['rss'] / 1024:.1f} | {r['maxrss'] / 1024:.1f} | {r['poses']} "
-              f"| {r['edges']} | {r['unknowns']} | {r['rmse'] * 1e3:.1f} | {r['last'] * 1e3:.1f} "
-              f"| {r['est_med'] * 1e3:.2f} | {r['est_p99'] * 1e3:.2f} |")
+        print(
+            f"| {r['minute']} | {r['wall']:.0f} | {r['rss'] / 1024:.1f} | {r['maxrss'] / 1024:.1f} | {r['poses']} "
+            f"| {r['edges']} | {r['unknowns']} | {r['rmse'] * 1e3:.1f} | {r['last'] * 1e3:.1f} "
+            f"| {r['est_med'] * 1e3:.2f} | {r['est_p99'] * 1e3:.2f} |"
+        )
     first = next((r for r in rows if r["minute"] == 5), rows[0])
     last = rows[-1]
     print()
-    print(f"growth from minute {first['minute']} to minute {last['minute']}: VmRSS {(last['rss'] - first['rss']) / 1024:+.2f} MiB, "
-          f"peak RSS {(last['maxrss'] - first['maxrss']) / 1024:+.2f} MiB "
-          f"(window poses {first['poses']} -> {last['poses']}, edges {first['edges']} -> {last['edges']})")
+    print(
+        f"growth from minute {first['minute']} to minute {last['minute']}: VmRSS {(last['rss'] - first['rss']) / 1024:+.2f} MiB, "
+        f"peak RSS {(last['maxrss'] - first['maxrss']) / 1024:+.2f} MiB "
+        f"(window poses {first['poses']} -> {last['poses']}, edges {first['edges']} -> {last['edges']})"
+    )
 
 
 if __name__ == "__main__":

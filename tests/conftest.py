@@ -15,11 +15,11 @@ simulator's ground truth, so they need the same few things again and again:
 
 from __future__ import annotations
 
-from typing import Dict, List, NamedTuple, Sequence, Tuple
+from collections.abc import Sequence
+from typing import NamedTuple
 
 import numpy as np
 import pytest
-
 import roamfree as rf
 from roamfree import sim
 
@@ -47,7 +47,7 @@ class Event(NamedTuple):
     cov: np.ndarray
 
 
-def time_ordered(streams: Sequence[Tuple[str, sim.Readings]]) -> List[Event]:
+def time_ordered(streams: Sequence[tuple[str, sim.Readings]]) -> list[Event]:
     """Merge readings of several sensors by timestamp.
 
     Readings with the same timestamp keep the order of ``streams`` (list the master first, so
@@ -61,11 +61,11 @@ def time_ordered(streams: Sequence[Tuple[str, sim.Readings]]) -> List[Event]:
     return [Event(t, sensor, readings.z[i], readings.cov) for t, _, i, sensor, readings in keyed]
 
 
-def feed(problem: rf.FusionProblem, events: Sequence[Event]) -> List[rf.MeasurementResult]:
+def feed(problem: rf.FusionProblem, events: Sequence[Event]) -> list[rf.MeasurementResult]:
     return [problem.add_measurement(e.sensor, e.t, e.z, e.cov) for e in events]
 
 
-def encoder_gps_events(scenario: sim.DiffDriveScenario, gps_rate: float = GPS_RATE) -> List[Event]:
+def encoder_gps_events(scenario: sim.DiffDriveScenario, gps_rate: float = GPS_RATE) -> list[Event]:
     """The demo's readings: 50 Hz encoders (sim default noise) and the lever-armed GPS."""
     encoders = scenario.encoders()
     gps = scenario.gps(rate=gps_rate, displacement=GPS_LEVER_ARM, std=GPS_STD)
@@ -101,7 +101,7 @@ def position_rmse(problem: rf.FusionProblem, scenario: sim.DiffDriveScenario) ->
     return float(np.sqrt(np.mean(position_errors(problem, scenario) ** 2)))
 
 
-def snapshot(problem: rf.FusionProblem) -> Dict[str, object]:
+def snapshot(problem: rf.FusionProblem) -> dict[str, object]:
     """Everything the API lets a caller observe, copied."""
     times, poses = problem.get_trajectory()
     return {
@@ -118,7 +118,7 @@ def snapshot(problem: rf.FusionProblem) -> Dict[str, object]:
     }
 
 
-def assert_same_state(before: Dict[str, object], after: Dict[str, object]) -> None:
+def assert_same_state(before: dict[str, object], after: dict[str, object]) -> None:
     """Exact equality: a refused call must not touch anything."""
     assert after["sensors"] == before["sensors"]
     assert after["counts"] == before["counts"]

@@ -23,23 +23,21 @@ import math
 
 import numpy as np
 import pytest
-
 import roamfree as rf
-from roamfree import sim
-
 from conftest import (
     GPS,
     GPS_LEVER_ARM,
     MASTER,
     TRUE_L,
-    Event,
     TRUE_R,
+    Event,
     encoder_gps_events,
     feed,
     new_encoder_gps_problem,
     position_errors,
     time_ordered,
 )
+from roamfree import sim
 
 LM = rf.SolverMethod.LEVENBERG_MARQUARDT
 GN = rf.SolverMethod.GAUSS_NEWTON
@@ -48,6 +46,7 @@ GN = rf.SolverMethod.GAUSS_NEWTON
 # ---------------------------------------------------------------------------
 # Independent quaternion arithmetic (w, x, y, z), Hamilton convention
 # ---------------------------------------------------------------------------
+
 
 def hamilton(a, b):
     """a ⊗ b, in the scalar/vector form."""
@@ -101,6 +100,7 @@ def wrap(angle):
 # Names and construction (listing 1)
 # ---------------------------------------------------------------------------
 
+
 def test_roamfree_is_the_paper_name_of_fusion_problem():
     assert rf.ROAMFREE is rf.FusionProblem
 
@@ -128,6 +128,7 @@ def test_solver_methods_and_sensor_types_are_the_issue_names():
 # ---------------------------------------------------------------------------
 # Sensor geometry (listings 2-4)
 # ---------------------------------------------------------------------------
+
 
 def test_new_sensor_has_zero_displacement_and_identity_misalignment_both_fixed():
     problem = rf.FusionProblem()
@@ -165,7 +166,9 @@ def test_set_sensor_displacement_sets_value_and_fixed_flag():
 )
 def test_misalignment_in_degrees_is_roll_pitch_yaw(roll, pitch, yaw, expected):
     if expected is None:
-        expected = hamilton(hamilton(axis_angle([0, 0, 1], yaw), axis_angle([0, 1, 0], pitch)), axis_angle([1, 0, 0], roll))
+        expected = hamilton(
+            hamilton(axis_angle([0, 0, 1], yaw), axis_angle([0, 1, 0], pitch)), axis_angle([1, 0, 0], roll)
+        )
     problem = rf.FusionProblem()
     problem.add_sensor("Hokuyo_left", type=rf.SensorType.GENERIC_ODOMETER)
     problem.set_sensor_misalignment("Hokuyo_left", [roll, pitch, yaw], fixed=False)
@@ -207,6 +210,7 @@ def test_typed_in_quaternion_close_to_unit_is_normalized():
 # ---------------------------------------------------------------------------
 # Parameters
 # ---------------------------------------------------------------------------
+
 
 def test_add_and_get_parameter_returns_numpy_arrays():
     problem = rf.FusionProblem()
@@ -252,6 +256,7 @@ def test_fixed_parameter_does_not_move_and_freed_one_does(short_scenario):
 # Sharing geometric parameters (listing 4)
 # ---------------------------------------------------------------------------
 
+
 def test_shared_sensors_read_and_write_the_same_displacement_and_misalignment():
     problem = rf.FusionProblem()
     problem.add_sensor("Camera", type=rf.SensorType.FIXED_FEATURE_POSITION)
@@ -260,7 +265,9 @@ def test_shared_sensors_read_and_write_the_same_displacement_and_misalignment():
     problem.add_sensor("FM_5", type=rf.SensorType.FIXED_FEATURE_POSITION)
     problem.share_geometric_parameters("FM_5", "Camera")
     np.testing.assert_array_equal(problem.get_parameter("FM_5_displacement"), [0.2, 0.0, 0.4])
-    np.testing.assert_array_equal(problem.get_parameter("FM_5_misalignment"), problem.get_parameter("Camera_misalignment"))
+    np.testing.assert_array_equal(
+        problem.get_parameter("FM_5_misalignment"), problem.get_parameter("Camera_misalignment")
+    )
     assert problem.is_parameter_fixed("FM_5_displacement")
     assert not problem.is_parameter_fixed("FM_5_misalignment")
 
@@ -425,10 +432,13 @@ def test_reading_newer_than_newest_pose_waits_then_attaches(sensor, z, var):
     assert problem.stats.edges == 3 + 3 + 1
 
 
-@pytest.mark.parametrize("sensor, z, var, direct_poses", [
-    ("GPS", [0.17, 0.01, 0.0], [1e-4] * 3, (1.5,)),
-    ("VO", [0.12, 0, 0, 0, 0, 0.05], VO_VAR, (1.5, 1.75)),
-])
+@pytest.mark.parametrize(
+    "sensor, z, var, direct_poses",
+    [
+        ("GPS", [0.17, 0.01, 0.0], [1e-4] * 3, (1.5,)),
+        ("VO", [0.12, 0, 0, 0, 0, 0.05], VO_VAR, (1.5, 1.75)),
+    ],
+)
 def test_deferred_reading_is_attached_as_if_it_had_come_late(sensor, z, var, direct_poses):
     """A reading that waited ends up attached to the same poses as the same reading added after
     those poses exist (whose pose_times we see): both problems give the same estimate."""
@@ -477,6 +487,7 @@ def test_measurement_result_compares_and_hashes_like_its_status():
 # ---------------------------------------------------------------------------
 # Estimation results: newest pose, trajectory, statistics
 # ---------------------------------------------------------------------------
+
 
 @pytest.fixture(scope="module")
 def solved_short_problem(short_scenario):
@@ -567,6 +578,7 @@ def test_covariance_as_variances_equals_covariance_as_diagonal_matrix(short_scen
 # ---------------------------------------------------------------------------
 # GENERIC_ODOMETER as the master
 # ---------------------------------------------------------------------------
+
 
 def _odometer_master_problem(readings, displacement, misalignment, x0):
     problem = rf.FusionProblem(fixed_lag_length=None, t0=0.0, x0=x0, solver=GN)
@@ -703,7 +715,10 @@ def test_laser_odometer_misalignment_recovers_90_degrees_from_80(demo_scenario):
     )
     v, w = clean.z[:, :3], clean.z[:, 3:]
     information = np.array(
-        [np.sum(np.delete(v, axis, 1) ** 2) / 0.02**2 + np.sum(np.delete(w, axis, 1) ** 2) / 0.01**2 for axis in range(3)]
+        [
+            np.sum(np.delete(v, axis, 1) ** 2) / 0.02**2 + np.sum(np.delete(w, axis, 1) ** 2) / 0.01**2
+            for axis in range(3)
+        ]
     )
     sigma = 1 / np.sqrt(information)
 

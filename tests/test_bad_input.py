@@ -22,12 +22,7 @@ import re
 
 import numpy as np
 import pytest
-from hypothesis import assume, given, settings
-from hypothesis import strategies as st
-from hypothesis.extra import numpy as hnp
-
 import roamfree as rf
-
 from conftest import (
     GPS,
     MASTER,
@@ -37,6 +32,9 @@ from conftest import (
     new_encoder_gps_problem,
     snapshot,
 )
+from hypothesis import assume, given, settings
+from hypothesis import strategies as st
+from hypothesis.extra import numpy as hnp
 
 ITERATIONS = 30
 HALF_TIME = 10.0
@@ -135,8 +133,24 @@ BAD_READINGS = [
     ("too few variances", MASTER, BAD_T, ODO_Z, [4e-4], ValueError, [MASTER, COV, AT_T]),
     ("cov scalar", GPS, BAD_T, GPS_Z, 4e-4, ValueError, [GPS, COV, AT_T]),
     ("cov 3-d", GPS, BAD_T, GPS_Z, np.ones((3, 3, 1)), ValueError, [GPS, COV, AT_T]),
-    ("cov not symmetric", GPS, BAD_T, GPS_Z, [[1, 0, 0], [0.5, 1, 0], [0, 0, 1]], ValueError, [GPS, COV, "symmetric", AT_T]),
-    ("cov indefinite", GPS, BAD_T, GPS_Z, [[1, 2, 0], [2, 1, 0], [0, 0, 1]], ValueError, [GPS, COV, "positive definite", AT_T]),
+    (
+        "cov not symmetric",
+        GPS,
+        BAD_T,
+        GPS_Z,
+        [[1, 0, 0], [0.5, 1, 0], [0, 0, 1]],
+        ValueError,
+        [GPS, COV, "symmetric", AT_T],
+    ),
+    (
+        "cov indefinite",
+        GPS,
+        BAD_T,
+        GPS_Z,
+        [[1, 2, 0], [2, 1, 0], [0, 0, 1]],
+        ValueError,
+        [GPS, COV, "positive definite", AT_T],
+    ),
     ("cov singular", MASTER, BAD_T, ODO_Z, [[1, 1], [1, 1]], ValueError, [MASTER, COV, "positive definite", AT_T]),
     ("cov negative definite", GPS, BAD_T, GPS_Z, -GPS_COV, ValueError, [GPS, COV, AT_T]),
     ("cov zero matrix", GPS, BAD_T, GPS_Z, np.zeros((3, 3)), ValueError, [GPS, COV, AT_T]),
@@ -145,7 +159,15 @@ BAD_READINGS = [
     ("NaN in z", GPS, BAD_T, [1.0, math.nan, 0.0], GPS_COV, ValueError, [GPS, Z, AT_T]),
     ("inf in z", MASTER, BAD_T, [math.inf, 3.0], ODO_COV, ValueError, [MASTER, Z, AT_T]),
     ("-inf in z", GPS, BAD_T, [1.0, 2.0, -math.inf], GPS_COV, ValueError, [GPS, Z, AT_T]),
-    ("NaN in cov matrix", GPS, BAD_T, GPS_Z, [[4e-4, 0, 0], [0, 4e-4, 0], [0, 0, math.nan]], ValueError, [GPS, COV, AT_T]),
+    (
+        "NaN in cov matrix",
+        GPS,
+        BAD_T,
+        GPS_Z,
+        [[4e-4, 0, 0], [0, 4e-4, 0], [0, 0, math.nan]],
+        ValueError,
+        [GPS, COV, AT_T],
+    ),
     ("inf in cov matrix", MASTER, BAD_T, ODO_Z, [[math.inf, 0], [0, 1]], ValueError, [MASTER, COV, AT_T]),
     ("NaN variance", GPS, BAD_T, GPS_Z, [4e-4, math.nan, 4e-4], ValueError, [GPS, COV, AT_T]),
     ("inf variance", MASTER, BAD_T, ODO_Z, [2.5e-3, math.inf], ValueError, [MASTER, COV, AT_T]),
@@ -161,7 +183,9 @@ BAD_READINGS = [
 
 
 @pytest.mark.parametrize(
-    "sensor, t, z, cov, exception, culprits", [case[1:] for case in BAD_READINGS], ids=[case[0] for case in BAD_READINGS]
+    "sensor, t, z, cov, exception, culprits",
+    [case[1:] for case in BAD_READINGS],
+    ids=[case[0] for case in BAD_READINGS],
 )
 def test_bad_reading_is_refused_and_changes_nothing(events, twin_result, sensor, t, z, cov, exception, culprits):
     check_bad_call(events, twin_result, lambda p: p.add_measurement(sensor, t, z, cov), exception, culprits)
@@ -170,6 +194,7 @@ def test_bad_reading_is_refused_and_changes_nothing(events, twin_result, sensor,
 # ---------------------------------------------------------------------------
 # Bad configuration calls on a problem that already has readings
 # ---------------------------------------------------------------------------
+
 
 def _add_marker_sensor(problem):
     problem.add_sensor("Marker", type=rf.SensorType.FIXED_FEATURE_POSITION)
@@ -181,8 +206,20 @@ def _add_fixed_parameter_named_like_a_lever_arm(problem):
 
 BAD_CALLS = [
     # id, setup, bad call, exception, culprits
-    ("unknown sensor: displacement", None, lambda p: p.set_sensor_displacement("Sonar", [0, 0, 0]), KeyError, ["Sonar"]),
-    ("unknown sensor: misalignment", None, lambda p: p.set_sensor_misalignment("Sonar", [0, 0, 90]), KeyError, ["Sonar"]),
+    (
+        "unknown sensor: displacement",
+        None,
+        lambda p: p.set_sensor_displacement("Sonar", [0, 0, 0]),
+        KeyError,
+        ["Sonar"],
+    ),
+    (
+        "unknown sensor: misalignment",
+        None,
+        lambda p: p.set_sensor_misalignment("Sonar", [0, 0, 90]),
+        KeyError,
+        ["Sonar"],
+    ),
     ("unknown sensor: share target", None, lambda p: p.share_geometric_parameters("Sonar", GPS), KeyError, ["Sonar"]),
     ("unknown sensor: share source", None, lambda p: p.share_geometric_parameters(GPS, "Sonar"), KeyError, ["Sonar"]),
     ("unknown sensor: counts", None, lambda p: p.get_counts("Sonar"), KeyError, ["Sonar"]),
@@ -192,55 +229,154 @@ BAD_CALLS = [
     ("unknown parameter: fix", None, lambda p: p.set_parameter_fixed("Odo_radius", True), KeyError, ["Odo_radius"]),
     ("unknown parameter: is fixed", None, lambda p: p.is_parameter_fixed("Odo_radius"), KeyError, ["Odo_radius"]),
     ("duplicate sensor", None, lambda p: p.add_sensor(GPS, type=rf.SensorType.ABSOLUTE_POSITION), ValueError, [GPS]),
-    ("duplicate sensor of another type", None,
-     lambda p: p.add_sensor(GPS, type=rf.SensorType.GENERIC_ODOMETER), ValueError, [GPS]),
+    (
+        "duplicate sensor of another type",
+        None,
+        lambda p: p.add_sensor(GPS, type=rf.SensorType.GENERIC_ODOMETER),
+        ValueError,
+        [GPS],
+    ),
     ("duplicate parameter", None, lambda p: p.add_parameter(E1, "Odo_r", [0.2], fixed=True), ValueError, ["Odo_r"]),
-    ("duplicate of a sensor's lever arm", None,
-     lambda p: p.add_parameter(E3, "GPS_displacement", [0, 0, 0]), ValueError, ["GPS_displacement"]),
-    ("sensor whose lever arm name is taken", _add_fixed_parameter_named_like_a_lever_arm,
-     lambda p: p.add_sensor("Cam", type=rf.SensorType.FIXED_FEATURE_POSITION), ValueError, ["Cam_displacement"]),
-    ("zero-norm misalignment", None, lambda p: p.set_sensor_misalignment(GPS, [0, 0, 0, 0]), ValueError, [GPS, "zero norm"]),
-    ("far-from-unit misalignment", None, lambda p: p.set_sensor_misalignment(GPS, [0.5, 0, 0, 0]), ValueError, [GPS, "unit"]),
+    (
+        "duplicate of a sensor's lever arm",
+        None,
+        lambda p: p.add_parameter(E3, "GPS_displacement", [0, 0, 0]),
+        ValueError,
+        ["GPS_displacement"],
+    ),
+    (
+        "sensor whose lever arm name is taken",
+        _add_fixed_parameter_named_like_a_lever_arm,
+        lambda p: p.add_sensor("Cam", type=rf.SensorType.FIXED_FEATURE_POSITION),
+        ValueError,
+        ["Cam_displacement"],
+    ),
+    (
+        "zero-norm misalignment",
+        None,
+        lambda p: p.set_sensor_misalignment(GPS, [0, 0, 0, 0]),
+        ValueError,
+        [GPS, "zero norm"],
+    ),
+    (
+        "far-from-unit misalignment",
+        None,
+        lambda p: p.set_sensor_misalignment(GPS, [0.5, 0, 0, 0]),
+        ValueError,
+        [GPS, "unit"],
+    ),
     ("non-unit misalignment", None, lambda p: p.set_sensor_misalignment(GPS, [1, 1, 0, 0]), ValueError, [GPS, "unit"]),
     ("NaN misalignment angle", None, lambda p: p.set_sensor_misalignment(GPS, [0, math.nan, 0]), ValueError, [GPS]),
     ("misalignment of 2 values", None, lambda p: p.set_sensor_misalignment(GPS, [1, 0]), ValueError, [GPS]),
-    ("zero-norm misalignment as parameter", None,
-     lambda p: p.set_parameter("GPS_misalignment", [0, 0, 0, 0]), ValueError, ["GPS_misalignment"]),
+    (
+        "zero-norm misalignment as parameter",
+        None,
+        lambda p: p.set_parameter("GPS_misalignment", [0, 0, 0, 0]),
+        ValueError,
+        ["GPS_misalignment"],
+    ),
     ("displacement of 2 values", None, lambda p: p.set_sensor_displacement(GPS, [0.3, 0]), ValueError, [GPS]),
     ("inf displacement", None, lambda p: p.set_sensor_displacement(GPS, [0.3, 0, math.inf]), ValueError, [GPS]),
-    ("zero-norm quaternion parameter", None,
-     lambda p: p.add_parameter(rf.ParameterType.QUATERNION, "Cam_q", [0, 0, 0, 0]), ValueError, ["Cam_q", "zero norm"]),
-    ("far-from-unit quaternion parameter", None,
-     lambda p: p.add_parameter(rf.ParameterType.QUATERNION, "Cam_q", [2, 0, 0, 0]), ValueError, ["Cam_q", "unit"]),
-    ("quaternion parameter of 3 values", None,
-     lambda p: p.add_parameter(rf.ParameterType.QUATERNION, "Cam_q", [1, 0, 0]), ValueError, ["Cam_q"]),
-    ("zero-norm quaternion in SE3 parameter", None,
-     lambda p: p.add_parameter(rf.ParameterType.SE3, "Base", [0, 0, 0, 0, 0, 0, 0]), ValueError, ["Base", "zero norm"]),
-    ("parameter of the wrong size", None, lambda p: p.add_parameter(E3, "FM_1_Fposition", [1, 2]), ValueError, ["FM_1_Fposition"]),
+    (
+        "zero-norm quaternion parameter",
+        None,
+        lambda p: p.add_parameter(rf.ParameterType.QUATERNION, "Cam_q", [0, 0, 0, 0]),
+        ValueError,
+        ["Cam_q", "zero norm"],
+    ),
+    (
+        "far-from-unit quaternion parameter",
+        None,
+        lambda p: p.add_parameter(rf.ParameterType.QUATERNION, "Cam_q", [2, 0, 0, 0]),
+        ValueError,
+        ["Cam_q", "unit"],
+    ),
+    (
+        "quaternion parameter of 3 values",
+        None,
+        lambda p: p.add_parameter(rf.ParameterType.QUATERNION, "Cam_q", [1, 0, 0]),
+        ValueError,
+        ["Cam_q"],
+    ),
+    (
+        "zero-norm quaternion in SE3 parameter",
+        None,
+        lambda p: p.add_parameter(rf.ParameterType.SE3, "Base", [0, 0, 0, 0, 0, 0, 0]),
+        ValueError,
+        ["Base", "zero norm"],
+    ),
+    (
+        "parameter of the wrong size",
+        None,
+        lambda p: p.add_parameter(E3, "FM_1_Fposition", [1, 2]),
+        ValueError,
+        ["FM_1_Fposition"],
+    ),
     ("NaN parameter", None, lambda p: p.add_parameter(E1, "Odo_gain", [math.nan]), ValueError, ["Odo_gain"]),
-    ("wrong domain for a sensor's parameter", _add_marker_sensor,
-     lambda p: p.add_parameter(E1, "Marker_Fposition", [1.0]), ValueError, ["Marker_Fposition"]),
+    (
+        "wrong domain for a sensor's parameter",
+        _add_marker_sensor,
+        lambda p: p.add_parameter(E1, "Marker_Fposition", [1.0]),
+        ValueError,
+        ["Marker_Fposition"],
+    ),
     ("set parameter of the wrong size", None, lambda p: p.set_parameter("Odo_r", [0.15, 0.16]), ValueError, ["Odo_r"]),
     ("set parameter to NaN", None, lambda p: p.set_parameter("Odo_L", [math.nan]), ValueError, ["Odo_L"]),
-    ("unknown parameter type", None, lambda p: p.add_parameter("EUCLIDEAN_4D", "Odo_x", [1, 2, 3, 4]), ValueError,
-     ["Odo_x", "EUCLIDEAN_4D"]),
-    ("reading without its parameter", _add_marker_sensor,
-     lambda p: p.add_measurement("Marker", 5.0, [1.0, 0.0, 0.0], [1e-4] * 3), ValueError, ["Marker", "Marker_Fposition"]),
-    ("second master", None,
-     lambda p: p.add_sensor("Lidar_ICP", type=rf.SensorType.GENERIC_ODOMETER, master=True), ValueError,
-     # the message must name both the refused sensor and the sensor that is the master
-     ["Lidar_ICP", f"'{MASTER}'"]),
-    ("non-kinematic second master", None,
-     lambda p: p.add_sensor("GPS2", type=rf.SensorType.ABSOLUTE_POSITION, master=True), ValueError, ["GPS2"]),
+    (
+        "unknown parameter type",
+        None,
+        lambda p: p.add_parameter("EUCLIDEAN_4D", "Odo_x", [1, 2, 3, 4]),
+        ValueError,
+        ["Odo_x", "EUCLIDEAN_4D"],
+    ),
+    (
+        "reading without its parameter",
+        _add_marker_sensor,
+        lambda p: p.add_measurement("Marker", 5.0, [1.0, 0.0, 0.0], [1e-4] * 3),
+        ValueError,
+        ["Marker", "Marker_Fposition"],
+    ),
+    (
+        "second master",
+        None,
+        lambda p: p.add_sensor("Lidar_ICP", type=rf.SensorType.GENERIC_ODOMETER, master=True),
+        ValueError,
+        # the message must name both the refused sensor and the sensor that is the master
+        ["Lidar_ICP", f"'{MASTER}'"],
+    ),
+    (
+        "non-kinematic second master",
+        None,
+        lambda p: p.add_sensor("GPS2", type=rf.SensorType.ABSOLUTE_POSITION, master=True),
+        ValueError,
+        ["GPS2"],
+    ),
     ("unknown sensor type", None, lambda p: p.add_sensor("Sonar", type="SONAR"), ValueError, ["Sonar", "SONAR"]),
-    ("constraint std of the wrong size", None, lambda p: p.set_constraint_std(MASTER, [0.01, 0.01]), ValueError, [MASTER]),
-    ("negative constraint std", None, lambda p: p.set_constraint_std(MASTER, [0.01, -0.01, 0.01, 0.01]), ValueError, [MASTER]),
+    (
+        "constraint std of the wrong size",
+        None,
+        lambda p: p.set_constraint_std(MASTER, [0.01, 0.01]),
+        ValueError,
+        [MASTER],
+    ),
+    (
+        "negative constraint std",
+        None,
+        lambda p: p.set_constraint_std(MASTER, [0.01, -0.01, 0.01, 0.01]),
+        ValueError,
+        [MASTER],
+    ),
     ("zero iterations", None, lambda p: p.estimate(iterations=0), ValueError, ["iterations"]),
     ("negative iterations", None, lambda p: p.estimate(iterations=-3), ValueError, ["iterations"]),
     ("fractional iterations", None, lambda p: p.estimate(iterations=2.7), ValueError, ["iterations", "2.7"]),
     ("iterations None", None, lambda p: p.estimate(iterations=None), ValueError, ["iterations"]),
-    ("boolean timestamp", None, lambda p: p.add_measurement("GPS", True, [0.0, 0.0, 0.0], [1e-4] * 3), ValueError,
-     ["GPS", "True"]),
+    (
+        "boolean timestamp",
+        None,
+        lambda p: p.add_measurement("GPS", True, [0.0, 0.0, 0.0], [1e-4] * 3),
+        ValueError,
+        ["GPS", "True"],
+    ),
 ]
 
 
@@ -308,6 +444,7 @@ def test_finite_reading_whose_squared_residual_overflows_does_not_poison_the_pro
 # ---------------------------------------------------------------------------
 # Bad construction
 # ---------------------------------------------------------------------------
+
 
 @pytest.mark.parametrize(
     "kwargs, culprits",

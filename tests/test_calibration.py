@@ -17,10 +17,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-
 import roamfree as rf
-from roamfree import sim
-
 from conftest import (
     GUESS_L,
     GUESS_R,
@@ -31,6 +28,7 @@ from conftest import (
     new_encoder_gps_problem,
     position_rmse,
 )
+from roamfree import sim
 
 ITERATIONS = 50
 R_TOLERANCE = 1e-3  # m, issue 2

@@ -13,11 +13,9 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-
 import roamfree as rf
-from roamfree import sim
-
 from conftest import assert_same_state, snapshot
+from roamfree import sim
 
 NEWEST = 10.0  # s: the master's readings stop here, the set-points go on
 
@@ -37,11 +35,34 @@ def _vehicles():
     omni3 = sim.OmniScenario(duration=15.0, layout="omni3", geometry=0.25)
     diff = sim.DiffDriveScenario(duration=15.0, encoder_rate=20.0)
     return [
-        ("ackermann", car, rf.SensorType.ACKERMANN_KINEMATIC, car.true_readings(),
-         dict(kv=car.kv, ks=car.ks, delta0=car.delta0, wheelbase=car.wheelbase)),
-        ("skid", skid, rf.SensorType.SKID_STEER_KINEMATIC, skid.true_wheel_speeds(), dict(r=skid.r, B=skid.B, slip=skid.slip)),
-        ("mecanum", mecanum, rf.SensorType.OMNIDIRECTIONAL_KINEMATIC, mecanum.true_wheel_speeds(), dict(r=mecanum.r, geometry=mecanum.geometry)),
-        ("omni3", omni3, rf.SensorType.OMNIDIRECTIONAL_KINEMATIC, omni3.true_wheel_speeds(), dict(r=omni3.r, geometry=omni3.geometry)),
+        (
+            "ackermann",
+            car,
+            rf.SensorType.ACKERMANN_KINEMATIC,
+            car.true_readings(),
+            dict(kv=car.kv, ks=car.ks, delta0=car.delta0, wheelbase=car.wheelbase),
+        ),
+        (
+            "skid",
+            skid,
+            rf.SensorType.SKID_STEER_KINEMATIC,
+            skid.true_wheel_speeds(),
+            dict(r=skid.r, B=skid.B, slip=skid.slip),
+        ),
+        (
+            "mecanum",
+            mecanum,
+            rf.SensorType.OMNIDIRECTIONAL_KINEMATIC,
+            mecanum.true_wheel_speeds(),
+            dict(r=mecanum.r, geometry=mecanum.geometry),
+        ),
+        (
+            "omni3",
+            omni3,
+            rf.SensorType.OMNIDIRECTIONAL_KINEMATIC,
+            omni3.true_wheel_speeds(),
+            dict(r=omni3.r, geometry=omni3.geometry),
+        ),
         ("diff", diff, rf.SensorType.DIFF_DRIVE_KINEMATIC, diff.true_wheel_speeds().z, dict(r=diff.r, L=diff.L)),
     ]
 
@@ -68,8 +89,12 @@ def _drive_until_newest(problem, scenario, readings):
     return ticks, n
 
 
-@pytest.mark.parametrize("name,scenario,sensor_type,readings,parameters", _vehicles(), ids=lambda v: v if isinstance(v, str) else "")
-def test_set_points_equal_to_the_true_commands_predict_the_true_pose_ahead(name, scenario, sensor_type, readings, parameters):
+@pytest.mark.parametrize(
+    "name,scenario,sensor_type,readings,parameters", _vehicles(), ids=lambda v: v if isinstance(v, str) else ""
+)
+def test_set_points_equal_to_the_true_commands_predict_the_true_pose_ahead(
+    name, scenario, sensor_type, readings, parameters
+):
     problem = _problem(sensor_type, parameters)
     ticks, n = _drive_until_newest(problem, scenario, readings)
     assert problem.get_newest_pose()[0] == ticks[n]
@@ -78,13 +103,19 @@ def test_set_points_equal_to_the_true_commands_predict_the_true_pose_ahead(name,
         assert problem.add_control("K", ticks[k], readings[k]) is True
     for ahead in (0.0, 0.37, 1.0, 3.96):
         t = ticks[n] + ahead
-        np.testing.assert_allclose(_canonical(problem.predict(t)), scenario.pose_at(t), atol=1e-9, err_msg=f"{name} at {t}")
+        np.testing.assert_allclose(
+            _canonical(problem.predict(t)), scenario.pose_at(t), atol=1e-9, err_msg=f"{name} at {t}"
+        )
     assert problem.get_trajectory()[0][-1] == ticks[n], "predict adds no pose"
 
 
 def _arc(x, y, psi, vx, w, dt):
     """Closed-form planar arc of a forward speed vx turning at w for dt."""
-    return (x + vx / w * (np.sin(psi + w * dt) - np.sin(psi)), y - vx / w * (np.cos(psi + w * dt) - np.cos(psi)), psi + w * dt)
+    return (
+        x + vx / w * (np.sin(psi + w * dt) - np.sin(psi)),
+        y - vx / w * (np.cos(psi + w * dt) - np.cos(psi)),
+        psi + w * dt,
+    )
 
 
 def test_without_set_points_the_last_reading_carries_on():
@@ -116,7 +147,9 @@ def test_prediction_after_calibration_tracks_the_truth_on_set_points():
     problem.set_sensor_displacement("GPS", (0.8, 0.0, 1.2))
     ticks = _tick_times(car)
     n = int(np.searchsorted(ticks, NEWEST))
-    events = sorted([(ticks[k], 0, k - 1) for k in range(1, n + 1)] + [(t, 1, i) for i, t in enumerate(gps.t) if t <= NEWEST])
+    events = sorted(
+        [(ticks[k], 0, k - 1) for k in range(1, n + 1)] + [(t, 1, i) for i, t in enumerate(gps.t) if t <= NEWEST]
+    )
     for t, which, i in events:
         if which == 0:
             problem.add_measurement("K", t, noisy.z[i], noisy.cov)

@@ -5,7 +5,6 @@ the reference, a non-unit quaternion is refused naming the sensor and time."""
 
 import numpy as np
 import pytest
-
 import roamfree as rf
 from roamfree import sim
 

@@ -12,7 +12,6 @@ import time
 
 import numpy as np
 import pytest
-
 import roamfree as rf
 from roamfree import sim
 
@@ -223,9 +222,17 @@ def test_samples_of_a_time_varying_parameter_leave_the_window_with_the_poses():
     scenario = sim.DiffDriveScenario(duration=60.0, r=TRUE_R, L=TRUE_L, seed=2)
     RF = _problem(5.0, keep_history=False)
     RF.add_sensor("Gyro", type=rf.SensorType.ANGULAR_VELOCITY)
-    RF.add_parameter(rf.ParameterType.EUCLIDEAN_3D, "Gyro_bias", [0, 0, 0], fixed=False,
-                     time=rf.TimeDependency.LIMITED_BANDWIDTH, bandwidth=0.5, a=2,
-                     process=rf.ProcessModel.RANDOM_WALK, process_cov=[1e-6] * 3)
+    RF.add_parameter(
+        rf.ParameterType.EUCLIDEAN_3D,
+        "Gyro_bias",
+        [0, 0, 0],
+        fixed=False,
+        time=rf.TimeDependency.LIMITED_BANDWIDTH,
+        bandwidth=0.5,
+        a=2,
+        process=rf.ProcessModel.RANDOM_WALK,
+        process_cov=[1e-6] * 3,
+    )
     gyro = scenario.gyroscope(rate=10.0, std=0.005, bias=(0.0, 0.0, 0.02))
     items = _stream(scenario) + [("Gyro", t, z, gyro.cov) for t, z in zip(gyro.t, gyro.z)]
     items.sort(key=lambda i: (i[1], i[0] != "Odo"))

@@ -36,11 +36,8 @@ omni geometry      1.1e-3 m     5e-3       0.04-0.07
 
 from __future__ import annotations
 
-from typing import Dict, Tuple
-
 import numpy as np
 import pytest
-
 import roamfree as rf
 from roamfree import sim
 
@@ -51,7 +48,7 @@ DURATION = 30.0
 ITERATIONS = 100
 
 
-def calibrate(scenario, sensor_type, readings, parameters: Dict[str, Tuple[float, bool]]) -> rf.FusionProblem:
+def calibrate(scenario, sensor_type, readings, parameters: dict[str, tuple[float, bool]]) -> rf.FusionProblem:
     """Master ``K`` of ``sensor_type`` with ``parameters`` {suffix: (guess, fixed)} and a GPS."""
     gps = scenario.gps(rate=GPS_RATE, displacement=GPS_LEVER_ARM, std=GPS_STD)
     problem = rf.FusionProblem(t0=scenario.t0, solver=rf.SolverMethod.LEVENBERG_MARQUARDT)
@@ -153,7 +150,9 @@ def test_ackermann_steering_gain_and_wheelbase_free_together_give_only_their_rat
 
 def test_skid_steer_recovers_radius_and_effective_baseline():
     robot = sim.SkidSteerScenario(duration=DURATION, seed=0, slip=1.0)
-    problem = calibrate(robot, rf.SensorType.SKID_STEER_KINEMATIC, robot.encoders(), {"r": (0.10, False), "B": (0.6, False)})
+    problem = calibrate(
+        robot, rf.SensorType.SKID_STEER_KINEMATIC, robot.encoders(), {"r": (0.10, False), "B": (0.6, False)}
+    )
     assert abs(value(problem, "r") - robot.r) < 1e-3
     assert abs(value(problem, "B") - robot.B) < 1e-2
     assert position_rmse(problem, robot) < GPS_STD
@@ -161,7 +160,9 @@ def test_skid_steer_recovers_radius_and_effective_baseline():
 
 def test_skid_steer_with_nominal_slip_estimates_the_effective_radius_and_baseline():
     robot = sim.SkidSteerScenario(duration=DURATION, seed=1, slip=0.93)
-    problem = calibrate(robot, rf.SensorType.SKID_STEER_KINEMATIC, robot.encoders(), {"r": (0.10, False), "B": (0.6, False)})
+    problem = calibrate(
+        robot, rf.SensorType.SKID_STEER_KINEMATIC, robot.encoders(), {"r": (0.10, False), "B": (0.6, False)}
+    )
     # only slip·r and r/B are observable: the slip folds into both
     assert abs(value(problem, "r") - robot.slip * robot.r) < 1e-3
     assert abs(value(problem, "B") - robot.slip * robot.B) < 1e-2
@@ -201,7 +202,10 @@ def test_the_new_types_are_kinematic_in_the_core_and_named_alike_in_python():
     problem = rf.FusionProblem()
     problem.add_sensor("Car", type=rf.SensorType.ACKERMANN_KINEMATIC, master=True)
     assert {n: float(v[0]) for n, v in problem.parameters.items() if n.startswith("Car_") and v.size == 1} == {
-        "Car_kv": 1.0, "Car_ks": 1.0, "Car_delta0": 0.0}
+        "Car_kv": 1.0,
+        "Car_ks": 1.0,
+        "Car_delta0": 0.0,
+    }
     with pytest.raises(ValueError, match="Car_wheelbase"):
         problem.add_measurement("Car", 0.1, [1.0, 0.0], [1e-4, 1e-4])
     # both omni reading lengths are accepted, others refused

@@ -6,7 +6,6 @@ the report names the disabled edges."""
 
 import numpy as np
 import pytest
-
 import roamfree as rf
 from roamfree import sim
 

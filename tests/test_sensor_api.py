@@ -6,7 +6,6 @@ trajectory cost nothing)."""
 
 import numpy as np
 import pytest
-
 import roamfree as rf
 from roamfree import _core
 
@@ -110,27 +109,60 @@ def _generated(scenario):
     Q = scenario.default_feature_orientations()
     place = dict(displacement=LEVER_ARM, misalignment=MOUNT)
     gain_bias = {"gain": GAIN, "bias": BIAS}
-    first = lambda r: rf.sim.Readings(r.t[r.ids == 0], r.z[r.ids == 0], r.cov, None, r.name)
+
+    def first(r):
+        return rf.sim.Readings(r.t[r.ids == 0], r.z[r.ids == 0], r.cov, None, r.name)
+
     return [
         ("ABSOLUTE_POSITION", scenario.gps(rate=10, displacement=LEVER_ARM, std=0), {}, {"displacement": LEVER_ARM}),
         ("GENERIC_ODOMETER", scenario.odometer(std_v=0, std_w=0, **place), {}, place),
         ("FIXED_FEATURE_POSITION", first(scenario.features(std=0, **place)), {"Fposition": F[0]}, place),
         ("ABSOLUTE_POSE", scenario.absolute_pose(std_position=0, std_orientation=0, **place), {}, place),
         ("ABSOLUTE_ORIENTATION", scenario.absolute_orientation(misalignment=MOUNT, std=0), {}, {"misalignment": MOUNT}),
-        ("ABSOLUTE_VELOCITY", scenario.absolute_velocity(displacement=LEVER_ARM, std=0), {}, {"displacement": LEVER_ARM}),
+        (
+            "ABSOLUTE_VELOCITY",
+            scenario.absolute_velocity(displacement=LEVER_ARM, std=0),
+            {},
+            {"displacement": LEVER_ARM},
+        ),
         ("LINEAR_VELOCITY", scenario.linear_velocity(std=0, gain=GAIN, bias=BIAS, **place), gain_bias, place),
-        ("ANGULAR_VELOCITY", scenario.gyroscope(misalignment=MOUNT, std=0, gain=GAIN, bias=BIAS), gain_bias, {"misalignment": MOUNT}),
-        ("LINEAR_ACCELERATION", scenario.accelerometer(std=0, gain=GAIN, bias=BIAS, gravity=9.79, **place),
-         dict(gain_bias, gravity=[9.79]), place),
-        ("VECTOR_FIELD", scenario.magnetometer(misalignment=MOUNT, A=A, b=BIAS, h=(1.5, 21.0, -42.0), std=0),
-         {"A": A.ravel(), "b": BIAS, "h": (1.5, 21.0, -42.0)}, {"misalignment": MOUNT}),
-        ("FIXED_FEATURE_POSE", first(scenario.feature_pose(std_position=0, std_orientation=0, **place)),
-         {"Fposition": F[0], "Forientation": Q[0]}, place),
-        ("FIXED_FEATURE_RANGE_BEARING", first(scenario.range_bearing(std_range=0, std_bearing=0, **place)),
-         {"Fposition": F[0]}, place),
+        (
+            "ANGULAR_VELOCITY",
+            scenario.gyroscope(misalignment=MOUNT, std=0, gain=GAIN, bias=BIAS),
+            gain_bias,
+            {"misalignment": MOUNT},
+        ),
+        (
+            "LINEAR_ACCELERATION",
+            scenario.accelerometer(std=0, gain=GAIN, bias=BIAS, gravity=9.79, **place),
+            dict(gain_bias, gravity=[9.79]),
+            place,
+        ),
+        (
+            "VECTOR_FIELD",
+            scenario.magnetometer(misalignment=MOUNT, A=A, b=BIAS, h=(1.5, 21.0, -42.0), std=0),
+            {"A": A.ravel(), "b": BIAS, "h": (1.5, 21.0, -42.0)},
+            {"misalignment": MOUNT},
+        ),
+        (
+            "FIXED_FEATURE_POSE",
+            first(scenario.feature_pose(std_position=0, std_orientation=0, **place)),
+            {"Fposition": F[0], "Forientation": Q[0]},
+            place,
+        ),
+        (
+            "FIXED_FEATURE_RANGE_BEARING",
+            first(scenario.range_bearing(std_range=0, std_bearing=0, **place)),
+            {"Fposition": F[0]},
+            place,
+        ),
         ("DISPLACEMENT", scenario.displacement(std_position=0, std_orientation=0, **place), {}, place),
-        ("FIXED_FEATURE_RANGE_BEARING", first(scenario.range_bearing(with_elevation=True, std_range=0, std_bearing=0,
-                                                                     std_elevation=0, **place)), {"Fposition": F[0]}, place),
+        (
+            "FIXED_FEATURE_RANGE_BEARING",
+            first(scenario.range_bearing(with_elevation=True, std_range=0, std_bearing=0, std_elevation=0, **place)),
+            {"Fposition": F[0]},
+            place,
+        ),
     ]
 
 
@@ -159,7 +191,9 @@ def test_noise_free_simulated_readings_cost_nothing_at_the_true_trajectory():
             problem.set_sensor_misalignment("S", placement["misalignment"])
         for suffix, value in params.items():
             name = suffix if suffix == "gravity" else f"S_{suffix}"
-            domain = {9: rf.ParameterType.MATRIX_3D, 4: rf.ParameterType.QUATERNION}.get(len(value), rf.ParameterType.EUCLIDEAN_ND)
+            domain = {9: rf.ParameterType.MATRIX_3D, 4: rf.ParameterType.QUATERNION}.get(
+                len(value), rf.ParameterType.EUCLIDEAN_ND
+            )
             problem.add_parameter(domain, name, value, fixed=True)
         for t, z in zip(encoders.t, encoders.z):
             problem.add_measurement("Odo", t, z, [1e-4, 1e-4])
@@ -169,7 +203,10 @@ def test_noise_free_simulated_readings_cost_nothing_at_the_true_trajectory():
         counts = problem.get_counts("S")
         # a relative sensor's first reading is its reference, accounted for as rejected
         reference = 1 if sensor_type == "DISPLACEMENT" else 0
-        assert counts["attached"] == len(readings) - reference > 3 and counts["rejected"] == reference, (sensor_type, counts)
+        assert counts["attached"] == len(readings) - reference > 3 and counts["rejected"] == reference, (
+            sensor_type,
+            counts,
+        )
         problem.estimate(iterations=1)
         # the accelerometer's period average matches the central difference of the poses to
         # second order in the per-tick change of the twist: ~1e-6 m/s^2 here, i.e. a cost of

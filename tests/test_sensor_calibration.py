@@ -25,12 +25,10 @@ import math
 
 import numpy as np
 import pytest
-
 import roamfree as rf
+from conftest import GPS_LEVER_ARM, GPS_STD, TRUE_L, TRUE_R, feed, time_ordered
 from roamfree import sim
 from roamfree.sim_tumbling import TumblingScenario
-
-from conftest import GPS_LEVER_ARM, GPS_STD, TRUE_L, TRUE_R, feed, time_ordered
 
 DURATION = 30.0
 ENCODER_STD = 0.05  # rad/s per wheel, the sim's default

@@ -11,13 +11,12 @@ import numpy as np
 import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
-
 from roamfree import sim
-
 
 # ---------------------------------------------------------------------------
 # Independent references
 # ---------------------------------------------------------------------------
+
 
 def ref_qmul(a, b):
     """Hamilton product written out via the scalar/vector form."""
@@ -71,6 +70,7 @@ def gt(scen):
 # Quaternion helpers
 # ---------------------------------------------------------------------------
 
+
 @given(unit_quats(), unit_quats())
 def test_quat_mul_matches_reference(a, b):
     np.testing.assert_allclose(sim.quat_mul(a, b), ref_qmul(a, b), atol=1e-12)
@@ -111,6 +111,7 @@ def test_quat_conventions_compose_like_rotations():
 # ---------------------------------------------------------------------------
 # Ground truth
 # ---------------------------------------------------------------------------
+
 
 def test_ground_truth_shapes_and_start(scen, gt):
     t, poses = gt
@@ -216,9 +217,7 @@ def test_pose_at_between_ticks_lies_on_the_arc(scen, gt):
         for frac in [0.25, 0.5, 0.9]:
             p = scen.pose_at(t[k - 1] + frac * (t[k] - t[k - 1]))
             assert np.linalg.norm(p[:2] - centre) == pytest.approx(abs(v / w), rel=1e-9)
-            assert yaw_of(p) == pytest.approx(
-                math.remainder(th0 + w * frac / scen.encoder_rate, 2 * math.pi), abs=1e-9
-            )
+            assert yaw_of(p) == pytest.approx(math.remainder(th0 + w * frac / scen.encoder_rate, 2 * math.pi), abs=1e-9)
 
 
 def test_pose_at_rejects_times_outside_the_range(scen):
@@ -265,6 +264,7 @@ def test_truth_stays_close_to_reference_path(scen, gt):
 # ---------------------------------------------------------------------------
 # Determinism and noise streams
 # ---------------------------------------------------------------------------
+
 
 def all_readings(s):
     return [s.encoders(), s.gps(), s.odometer(), s.features()]
@@ -340,6 +340,7 @@ def test_noise_statistics():
 # ---------------------------------------------------------------------------
 # Sensors
 # ---------------------------------------------------------------------------
+
 
 def test_encoder_times(scen):
     enc = scen.encoders()
@@ -460,6 +461,7 @@ def test_default_features(scen):
 # ---------------------------------------------------------------------------
 # Argument validation
 # ---------------------------------------------------------------------------
+
 
 @pytest.mark.parametrize(
     "kwargs,name",

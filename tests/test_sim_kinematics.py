@@ -15,7 +15,6 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-
 from roamfree import sim
 
 
@@ -62,7 +61,9 @@ def test_a_sideways_twist_moves_sideways_without_turning():
 
 def test_the_twist_is_held_per_interval_at_its_midpoint_value():
     scenario = sim.PlanarTwistScenario(twist=lambda t: (1.0 + t, 0.0 * t, 0.1 * t), duration=2.0, rate=4.0)
-    np.testing.assert_allclose(scenario.twist_at([0.1, 0.25, 0.26, 2.0]), [[1.125, 0, 0.0125]] * 2 + [[1.375, 0, 0.0375], [2.875, 0, 0.1875]])
+    np.testing.assert_allclose(
+        scenario.twist_at([0.1, 0.25, 0.26, 2.0]), [[1.125, 0, 0.0125]] * 2 + [[1.375, 0, 0.0375], [2.875, 0, 0.1875]]
+    )
 
 
 # --- every vehicle: the truth moves as its noise-free readings say -------------------------
@@ -85,7 +86,9 @@ def _omni_twist(scenario):
     r, g = scenario.r, scenario.geometry
     if scenario.layout == "mecanum":
         fl, fr, rl, rr = z.T
-        return np.stack([r / 4 * (fl + fr + rl + rr), r / 4 * (-fl + fr + rl - rr), r / (4 * g) * (-fl + fr - rl + rr)], axis=-1)
+        return np.stack(
+            [r / 4 * (fl + fr + rl + rr), r / 4 * (-fl + fr + rl - rr), r / (4 * g) * (-fl + fr - rl + rr)], axis=-1
+        )
     # three wheels: solve the 3x3 system built from the wheel positions and drive directions
     rows = [[-np.sin(th), np.cos(th), g] for th in np.radians([90.0, 210.0, 330.0])]
     return np.linalg.solve(np.array(rows), (r * z).T).T
@@ -149,7 +152,9 @@ def test_noise_is_std_times_a_reproducible_private_standard_normal():
     assert np.all(np.abs(std - 1.0) < 0.1), std
 
 
-@pytest.mark.parametrize("scenario", [sim.SkidSteerScenario(duration=30.0), sim.OmniScenario(duration=30.0, layout="omni3")])
+@pytest.mark.parametrize(
+    "scenario", [sim.SkidSteerScenario(duration=30.0), sim.OmniScenario(duration=30.0, layout="omni3")]
+)
 def test_wheel_encoders_carry_the_stated_noise(scenario):
     readings = scenario.encoders(std=0.05)
     residual = readings.z - scenario.true_wheel_speeds()
@@ -163,7 +168,9 @@ def test_gps_reads_the_lever_armed_antenna_on_pose_times():
     fixes = base.gps(rate=5.0, displacement=(0.2, 0.1, 0.3), std=0.0)
     poses = base.pose_at(fixes.t)
     psi = _heading(poses)
-    want = poses[:, :3] + np.stack([0.2 * np.cos(psi) - 0.1 * np.sin(psi), 0.2 * np.sin(psi) + 0.1 * np.cos(psi), 0.3 + 0 * psi], axis=-1)
+    want = poses[:, :3] + np.stack(
+        [0.2 * np.cos(psi) - 0.1 * np.sin(psi), 0.2 * np.sin(psi) + 0.1 * np.cos(psi), 0.3 + 0 * psi], axis=-1
+    )
     np.testing.assert_allclose(fixes.z, want, atol=1e-12)
     assert set(fixes.t) <= set(base.tick_times)
 

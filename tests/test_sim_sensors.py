@@ -8,14 +8,13 @@ import math
 
 import numpy as np
 import pytest
-
 from roamfree import sim
 from roamfree.sim_tumbling import TumblingScenario
-
 
 # ---------------------------------------------------------------------------
 # Independent references
 # ---------------------------------------------------------------------------
+
 
 def ref_qmul(a, b):
     a, b = np.asarray(a, float), np.asarray(b, float)
@@ -93,6 +92,7 @@ def sample(readings, every=17):
 # Absolute pose, orientation, velocity
 # ---------------------------------------------------------------------------
 
+
 def test_absolute_pose_noise_free_is_the_sensor_pose(scen):
     r = scen.absolute_pose(rate=10, displacement=S, misalignment=Q_OS, std_position=0, std_orientation=0)
     assert r.z.shape == (len(r.t), 7) and r.cov.shape == (6, 6)
@@ -155,7 +155,10 @@ def mean_specific_force(scen, t, displacement, q_os, gravity, pieces=40):
     step at the tick itself."""
     dt = scen.dt
     edges = t + dt * (np.arange(pieces + 1) / pieces - 0.5)
-    rot = lambda s: ref_qmul(scen.pose_at(s)[3:], q_os)
+
+    def rot(s):
+        return ref_qmul(scen.pose_at(s)[3:], q_os)
+
     total = np.zeros(3)
     for a, b in zip(edges[:-1], edges[1:]):
         dv = left_velocity(scen, b, displacement) - right_velocity(scen, a, displacement)
@@ -186,6 +189,7 @@ def test_level_accelerometer_reads_gravity_up_and_the_centripetal_acceleration(s
 # Vector field
 # ---------------------------------------------------------------------------
 
+
 def test_magnetometer_is_equation_2(scen):
     A = np.array([[1.1, 0.05, 0.0], [0.02, 0.9, -0.03], [0.0, 0.04, 1.2]])
     b = np.array([3.0, -1.0, 2.0])
@@ -200,6 +204,7 @@ def test_magnetometer_is_equation_2(scen):
 # ---------------------------------------------------------------------------
 # Features
 # ---------------------------------------------------------------------------
+
 
 def test_feature_pose_reconstructs_the_feature_in_the_world(scen):
     r = scen.feature_pose(rate=10, displacement=S, misalignment=Q_OS, std_position=0, std_orientation=0)
@@ -216,7 +221,9 @@ def test_feature_pose_reconstructs_the_feature_in_the_world(scen):
 
 
 def test_spatial_range_bearing_reconstructs_the_feature(scen):
-    r = scen.range_bearing(with_elevation=True, displacement=S, misalignment=Q_OS, std_range=0, std_bearing=0, std_elevation=0)
+    r = scen.range_bearing(
+        with_elevation=True, displacement=S, misalignment=Q_OS, std_range=0, std_bearing=0, std_elevation=0
+    )
     F = scen.default_feature_positions()
     assert r.z.shape[1] == 3 and r.cov.shape == (3, 3)
     for t, (rho, beta, eps), i in list(zip(r.t, r.z, r.ids))[::11]:
@@ -259,9 +266,19 @@ def test_range_bearing_noise_and_wrapping(scen):
 # Streams and arguments
 # ---------------------------------------------------------------------------
 
+
 def test_every_generator_has_its_own_reproducible_noise_stream(scen):
-    makers = ["absolute_pose", "absolute_orientation", "absolute_velocity", "linear_velocity", "gyroscope",
-              "accelerometer", "magnetometer", "feature_pose", "range_bearing"]
+    makers = [
+        "absolute_pose",
+        "absolute_orientation",
+        "absolute_velocity",
+        "linear_velocity",
+        "gyroscope",
+        "accelerometer",
+        "magnetometer",
+        "feature_pose",
+        "range_bearing",
+    ]
     for name in makers:
         first, again = getattr(scen, name)(), getattr(scen, name)()
         np.testing.assert_array_equal(first.z, again.z)
@@ -295,6 +312,7 @@ def test_bad_arguments_name_the_argument(scen, method, kwargs, argument):
 # ---------------------------------------------------------------------------
 # The tumbling body
 # ---------------------------------------------------------------------------
+
 
 @pytest.fixture(scope="module")
 def tumbling():

@@ -22,10 +22,7 @@ import math
 
 import numpy as np
 import pytest
-
 import roamfree as rf
-from roamfree import sim
-
 from conftest import (
     GPS,
     GPS_LEVER_ARM,
@@ -42,6 +39,7 @@ from conftest import (
     snapshot,
     time_ordered,
 )
+from roamfree import sim
 
 R_TOLERANCE = 1e-3  # m, the demo's (issue 2)
 L_TOLERANCE = 5e-3  # m
@@ -61,6 +59,7 @@ def _errors(problem, scenario):
 
 
 # --- PCG -----------------------------------------------------------------------------------
+
 
 def test_pcg_reaches_the_levenberg_marquardt_minimum_of_the_demo(short_scenario):
     events = encoder_gps_events(short_scenario)
@@ -97,6 +96,7 @@ def test_pcg_iteration_cap_and_tolerance_are_options(short_scenario):
 
 
 # --- robust kernels --------------------------------------------------------------------------
+
 
 def _gps_with_outliers(scenario, fraction=0.1, offset=5.0, seed=0):
     """The demo's GPS with `fraction` of the fixes moved `offset` metres horizontally."""
@@ -165,6 +165,7 @@ def test_a_kernel_set_after_the_readings_reaches_the_attached_edges(outlier_run)
 
 # --- covariances -----------------------------------------------------------------------------
 
+
 @pytest.fixture(scope="module")
 def calibrated_runs():
     runs = []
@@ -179,7 +180,7 @@ def calibrated_runs():
 
 def test_parameter_covariance_explains_the_calibration_error(calibrated_runs):
     normalized = {"Odo_r": [], "Odo_L": []}
-    for scenario, problem in calibrated_runs:
+    for _scenario, problem in calibrated_runs:
         for name, truth, tolerance in (("Odo_r", TRUE_R, R_TOLERANCE), ("Odo_L", TRUE_L, L_TOLERANCE)):
             cov = problem.get_parameter_covariance(name)
             assert cov.shape == (1, 1)
@@ -216,6 +217,7 @@ def test_pose_covariance_is_a_6x6_spd_matrix_of_plausible_size(calibrated_runs):
 
 
 # --- bad inputs ------------------------------------------------------------------------------
+
 
 @pytest.fixture
 def fed_problem(short_scenario):

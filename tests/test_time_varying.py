@@ -11,11 +11,9 @@ import math
 
 import numpy as np
 import pytest
-
 import roamfree as rf
-from roamfree import sim
-
 from conftest import encoder_gps_events, feed, new_encoder_gps_problem
+from roamfree import sim
 
 TRUE_R, TRUE_L = 0.159, 0.545
 LASER_DISPLACEMENT = np.array([0.75, 0.25, 0.0])
@@ -54,8 +52,15 @@ def _problem(scenario, misalignment_time):
     if misalignment_time == rf.TimeDependency.CONSTANT:
         RF.set_sensor_misalignment("Laser", guess, fixed=False)
     else:
-        RF.add_parameter(rf.ParameterType.QUATERNION, "Laser_misalignment", guess, fixed=False,
-                         time=misalignment_time, bandwidth=0.05, a=3)
+        RF.add_parameter(
+            rf.ParameterType.QUATERNION,
+            "Laser_misalignment",
+            guess,
+            fixed=False,
+            time=misalignment_time,
+            bandwidth=0.05,
+            a=3,
+        )
     feed(RF, encoder_gps_events(scenario))
     times, z, cov = _laser_readings(scenario)
     for t, zi in zip(times, z):
@@ -126,8 +131,11 @@ def test_random_walk_ties_samples_and_gauss_markov_pulls_towards_the_mean():
         # a Gauss-Markov process around the initial value 1 with a tiny stationary spread (its
         # first sample starts in the stationary distribution): the samples stay near 1 against
         # weak priors at 3 and 5
-        (rf.ProcessModel.GAUSS_MARKOV, {"process_cov": [1e-6], "tau": 5.0},
-         lambda a, b: abs(a - 1) < 0.01 and abs(b - 1) < 0.01),
+        (
+            rf.ProcessModel.GAUSS_MARKOV,
+            {"process_cov": [1e-6], "tau": 5.0},
+            lambda a, b: abs(a - 1) < 0.01 and abs(b - 1) < 0.01,
+        ),
     ]:
         RF = _linear_problem(time=rf.TimeDependency.LINEAR_INTERPOLATION, spacing=1.0, process=process, **kwargs)
         for k in range(1, 21):
@@ -153,21 +161,40 @@ def test_share_parameter_makes_two_names_one_parameter():
         RF.share_parameter("Odo_L", "Odo_r")  # already read by an edge
 
 
-@pytest.mark.parametrize("kwargs, culprit", [
-    ({"time": "SOMETIMES"}, "SOMETIMES"),
-    ({"time": rf.TimeDependency.LIMITED_BANDWIDTH}, "bandwidth"),
-    ({"time": rf.TimeDependency.LIMITED_BANDWIDTH, "bandwidth": -1.0}, "bandwidth"),
-    ({"time": rf.TimeDependency.LIMITED_BANDWIDTH, "bandwidth": 0.1, "a": 0}, "kernel size"),
-    ({"time": rf.TimeDependency.LINEAR_INTERPOLATION}, "spacing"),
-    ({"time": rf.TimeDependency.LINEAR_INTERPOLATION, "spacing": float("nan")}, "spacing"),
-    ({"time": rf.TimeDependency.LINEAR_INTERPOLATION, "spacing": 1.0, "process": rf.ProcessModel.RANDOM_WALK},
-     "process_cov"),
-    ({"time": rf.TimeDependency.LINEAR_INTERPOLATION, "spacing": 1.0, "process": rf.ProcessModel.RANDOM_WALK,
-      "process_cov": [[-1.0]]}, "covariance"),
-    ({"time": rf.TimeDependency.LINEAR_INTERPOLATION, "spacing": 1.0, "process": rf.ProcessModel.GAUSS_MARKOV,
-      "process_cov": [1.0]}, "tau"),
-    ({"process": rf.ProcessModel.RANDOM_WALK, "process_cov": [1.0]}, "time-varying"),
-])
+@pytest.mark.parametrize(
+    "kwargs, culprit",
+    [
+        ({"time": "SOMETIMES"}, "SOMETIMES"),
+        ({"time": rf.TimeDependency.LIMITED_BANDWIDTH}, "bandwidth"),
+        ({"time": rf.TimeDependency.LIMITED_BANDWIDTH, "bandwidth": -1.0}, "bandwidth"),
+        ({"time": rf.TimeDependency.LIMITED_BANDWIDTH, "bandwidth": 0.1, "a": 0}, "kernel size"),
+        ({"time": rf.TimeDependency.LINEAR_INTERPOLATION}, "spacing"),
+        ({"time": rf.TimeDependency.LINEAR_INTERPOLATION, "spacing": float("nan")}, "spacing"),
+        (
+            {"time": rf.TimeDependency.LINEAR_INTERPOLATION, "spacing": 1.0, "process": rf.ProcessModel.RANDOM_WALK},
+            "process_cov",
+        ),
+        (
+            {
+                "time": rf.TimeDependency.LINEAR_INTERPOLATION,
+                "spacing": 1.0,
+                "process": rf.ProcessModel.RANDOM_WALK,
+                "process_cov": [[-1.0]],
+            },
+            "covariance",
+        ),
+        (
+            {
+                "time": rf.TimeDependency.LINEAR_INTERPOLATION,
+                "spacing": 1.0,
+                "process": rf.ProcessModel.GAUSS_MARKOV,
+                "process_cov": [1.0],
+            },
+            "tau",
+        ),
+        ({"process": rf.ProcessModel.RANDOM_WALK, "process_cov": [1.0]}, "time-varying"),
+    ],
+)
 def test_bad_time_dependency_arguments_raise_naming_the_parameter_and_change_nothing(kwargs, culprit):
     RF = rf.FusionProblem(t0=0.0)
     RF.add_sensor("Odo", type=rf.SensorType.GENERIC_ODOMETER, master=True)
@@ -189,8 +216,15 @@ def _gyro_problem(scenario, time_dependency):
     if time_dependency == rf.TimeDependency.CONSTANT:
         RF.add_parameter(rf.ParameterType.EUCLIDEAN_3D, "Gyro_bias", [0, 0, 0], fixed=False)
     else:
-        RF.add_parameter(rf.ParameterType.EUCLIDEAN_3D, "Gyro_bias", [0, 0, 0], fixed=False,
-                         time=time_dependency, bandwidth=0.05, a=3)
+        RF.add_parameter(
+            rf.ParameterType.EUCLIDEAN_3D,
+            "Gyro_bias",
+            [0, 0, 0],
+            fixed=False,
+            time=time_dependency,
+            bandwidth=0.05,
+            a=3,
+        )
     feed(RF, encoder_gps_events(scenario))
     gyro = scenario.gyroscope(rate=10.0, std=0.005)
     for t, z in zip(gyro.t, gyro.z):

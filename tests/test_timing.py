@@ -5,7 +5,6 @@ stamped 50 ms late."""
 
 import numpy as np
 import pytest
-
 import roamfree as rf
 from roamfree import sim
 

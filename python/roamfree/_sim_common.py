@@ -8,7 +8,6 @@ from __future__ import annotations
 import dataclasses
 import math
 import numbers
-from typing import Optional
 
 import numpy as np
 
@@ -21,6 +20,7 @@ _QUAT_NORM_TOL = 1e-3
 # --------------------------------------------------------------------------
 # Quaternion helpers, all (w, x, y, z), Hamilton, broadcasting over leading axes
 # --------------------------------------------------------------------------
+
 
 def quat_mul(a, b):
     """Hamilton product a (x) b of quaternions (w, x, y, z); broadcasts."""
@@ -73,9 +73,7 @@ def rot_to_quat(R):
     tr = np.trace(R)
     diag = np.diag(R)
     # 4 * component^2 for w, x, y, z
-    squares = np.array(
-        [1 + tr, 1 + 2 * diag[0] - tr, 1 + 2 * diag[1] - tr, 1 + 2 * diag[2] - tr]
-    )
+    squares = np.array([1 + tr, 1 + 2 * diag[0] - tr, 1 + 2 * diag[1] - tr, 1 + 2 * diag[2] - tr])
     i = int(np.argmax(squares))
     s = 2.0 * math.sqrt(max(squares[i], 0.0))  # = 4 * |component i|
     if i == 0:
@@ -108,6 +106,7 @@ def _wrap_angle(a):
 # --------------------------------------------------------------------------
 # Argument validation: every error names the offending argument
 # --------------------------------------------------------------------------
+
 
 def _is_real(value) -> bool:
     return isinstance(value, numbers.Real) and not isinstance(value, bool)
@@ -149,9 +148,7 @@ def _unit_quat(name: str, value) -> np.ndarray:
     q = _vector(name, value, 4)
     norm = float(np.linalg.norm(q))
     if abs(norm - 1.0) > _QUAT_NORM_TOL:
-        raise ValueError(
-            f"{name} must be a unit quaternion (w, x, y, z), got norm {norm:.6g}"
-        )
+        raise ValueError(f"{name} must be a unit quaternion (w, x, y, z), got norm {norm:.6g}")
     return q / norm
 
 
@@ -177,6 +174,7 @@ def _sensor_name(name) -> str:
 # Result containers
 # --------------------------------------------------------------------------
 
+
 # eq=False: element-wise array comparison has no single truth value.
 @dataclasses.dataclass(frozen=True, eq=False)
 class Readings:
@@ -192,7 +190,7 @@ class Readings:
     t: np.ndarray
     z: np.ndarray
     cov: np.ndarray
-    ids: Optional[np.ndarray] = None
+    ids: np.ndarray | None = None
     name: str = ""
 
     def __len__(self) -> int:

@@ -18,8 +18,8 @@ from __future__ import annotations
 
 import enum
 import math
+from collections.abc import Sequence
 from dataclasses import dataclass
-from typing import Dict, Optional, Sequence, Tuple
 
 import numpy as np
 
@@ -166,9 +166,9 @@ class MeasurementResult:
     """
 
     status: MeasurementStatus
-    reason: Optional[str] = None
+    reason: str | None = None
     #: timestamps of the pose nodes the edge was attached to (empty unless ATTACHED)
-    pose_times: Tuple[float, ...] = ()
+    pose_times: tuple[float, ...] = ()
 
     def __eq__(self, other):
         if isinstance(other, (MeasurementStatus, str)):
@@ -263,7 +263,7 @@ class FusionProblem:
 
     def __init__(
         self,
-        fixed_lag_length: Optional[float] = None,
+        fixed_lag_length: float | None = None,
         t0: float = 0.0,
         x0: Sequence[float] = (0, 0, 0, 1, 0, 0, 0),
         solver: SolverMethod = SolverMethod.GAUSS_NEWTON,
@@ -279,7 +279,7 @@ class FusionProblem:
             fixed_lag_length=None if fixed_lag_length is None else float(fixed_lag_length),
             keep_history=bool(keep_history),
         )
-        self._sensor_types: Dict[str, SensorType] = {}
+        self._sensor_types: dict[str, SensorType] = {}
 
     # --- sensors ---------------------------------------------------------------------------
 
@@ -292,13 +292,17 @@ class FusionProblem:
         try:
             stype = SensorType(type)
         except ValueError:
-            raise ValueError(f"sensor '{name}': unknown type {type!r}; one of {[t.value for t in SensorType]}") from None
+            raise ValueError(
+                f"sensor '{name}': unknown type {type!r}; one of {[t.value for t in SensorType]}"
+            ) from None
         self._core.add_sensor(str(name), stype.value, bool(master))
         self._sensor_types[str(name)] = stype
 
     def set_sensor_displacement(self, sensor: str, displacement: Sequence[float], fixed: bool = True) -> None:
         """Origin of the sensor frame in the robot frame, ``[x y z]`` in metres."""
-        self._core.set_sensor_displacement(sensor, _vector(displacement, f"{sensor} displacement").tolist(), bool(fixed))
+        self._core.set_sensor_displacement(
+            sensor, _vector(displacement, f"{sensor} displacement").tolist(), bool(fixed)
+        )
 
     def set_sensor_misalignment(self, sensor: str, misalignment: Sequence[float], fixed: bool = True) -> None:
         """Orientation of the sensor frame in the robot frame (q_OS).
@@ -330,7 +334,7 @@ class FusionProblem:
         self._core.set_constraint_std(sensor, _vector(std, f"{sensor} constraint std").tolist())
 
     @property
-    def sensors(self) -> Dict[str, SensorType]:
+    def sensors(self) -> dict[str, SensorType]:
         return dict(self._sensor_types)
 
     # --- parameters ------------------------------------------------------------------------
@@ -342,12 +346,12 @@ class FusionProblem:
         value: Sequence[float],
         fixed: bool = False,
         time: TimeDependency = TimeDependency.CONSTANT,
-        bandwidth: Optional[float] = None,
+        bandwidth: float | None = None,
         a: int = 3,
-        spacing: Optional[float] = None,
+        spacing: float | None = None,
         process: ProcessModel = ProcessModel.NONE,
         process_cov=None,
-        tau: Optional[float] = None,
+        tau: float | None = None,
     ) -> None:
         """Add a calibration parameter ``name`` (e.g. ``'Odo_r'``) with initial value ``value``.
 
@@ -389,23 +393,32 @@ class FusionProblem:
         tangent = {"EUCLIDEAN": dim, "QUATERNION": 3, "SE3": 6}[domain]
         cov = None if process_cov is None else _covariance(process_cov, tangent, f"parameter '{name}': process_cov")
         self._core.add_time_varying_parameter(
-            str(name), domain, dim, v.tolist(), bool(fixed), time.value, rate, int(a), process.value, cov,
+            str(name),
+            domain,
+            dim,
+            v.tolist(),
+            bool(fixed),
+            time.value,
+            rate,
+            int(a),
+            process.value,
+            cov,
             None if tau is None else float(tau),
         )
 
-    def get_parameter(self, name: str, t: Optional[float] = None) -> np.ndarray:
+    def get_parameter(self, name: str, t: float | None = None) -> np.ndarray:
         """Current value of a parameter (after :meth:`estimate`, the estimate); at time ``t``
         (s) for a time-varying one."""
         return self._core.get_parameter(name, None if t is None else float(t))
 
-    def get_parameter_samples(self, name: str) -> Tuple[np.ndarray, np.ndarray]:
+    def get_parameter_samples(self, name: str) -> tuple[np.ndarray, np.ndarray]:
         """Sample times (N,) and values (N, n) of a time-varying parameter."""
         return self._core.parameter_samples(name)
 
     def is_time_varying(self, name: str) -> bool:
         return self._core.is_time_varying(name)
 
-    def add_prior(self, name: str, value: Sequence[float], cov, t: Optional[float] = None) -> None:
+    def add_prior(self, name: str, value: Sequence[float], cov, t: float | None = None) -> None:
         """A prior on parameter ``name``: ``value`` with covariance ``cov`` in its tangent space
         (matrix or variances), at time ``t`` for a time-varying parameter."""
         v = _vector(value, f"prior on '{name}'")
@@ -415,8 +428,9 @@ class FusionProblem:
     def add_pose_prior(self, t: float, pose: Sequence[float], cov) -> float:
         """A prior on the pose node nearest to ``t``: ``pose`` [x y z qw qx qy qz] with a 6×6
         covariance (or 6 variances) on [δp (world, m), δθ (body, rad)]. Returns the node's time."""
-        return self._core.add_pose_prior(float(t), _vector(pose, "pose prior").tolist(),
-                                         _covariance(cov, 6, "pose prior: cov"))
+        return self._core.add_pose_prior(
+            float(t), _vector(pose, "pose prior").tolist(), _covariance(cov, 6, "pose prior: cov")
+        )
 
     def share_parameter(self, from_name: str, to_name: str) -> None:
         """Make parameter name ``to_name`` denote the parameter ``from_name``."""
@@ -433,7 +447,7 @@ class FusionProblem:
         return self._core.is_parameter_fixed(name)
 
     @property
-    def parameters(self) -> Dict[str, np.ndarray]:
+    def parameters(self) -> dict[str, np.ndarray]:
         return {n: self._core.get_parameter(n) for n in self._core.parameter_names()}
 
     # --- readings --------------------------------------------------------------------------
@@ -523,14 +537,14 @@ class FusionProblem:
             raise ValueError(f"sensor '{sensor}': timing must be 'NEAREST' or 'INTERPOLATE', got {timing!r}")
         self._core.set_sensor_interpolation(sensor, timing == "INTERPOLATE")
 
-    def set_gate(self, sensor: str, chi2: Optional[float]) -> None:
+    def set_gate(self, sensor: str, chi2: float | None) -> None:
         """Mahalanobis gating of ``sensor``'s new readings: one whose squared whitened residual
         at the current estimate exceeds ``chi2`` is REJECTED (reason says so). Take ``chi2``
         from the chi-square distribution of the reading's dimension (3-D, 99 %: 11.34).
         ``None`` turns gating off."""
         self._core.set_gate(sensor, None if chi2 is None else float(chi2))
 
-    def set_consensus(self, sensor: str, threshold: Optional[float] = 25.0) -> None:
+    def set_consensus(self, sensor: str, threshold: float | None = 25.0) -> None:
         """Check ``sensor`` against the other sensors after every estimate (wheel slip: the
         encoders report motion that laser odometry and the IMU do not see): its recent edges
         (last second) are compared with the solution without them, and those whose squared
@@ -558,7 +572,8 @@ class FusionProblem:
             return float(t)
         except (TypeError, ValueError):
             raise ValueError(f"sensor '{sensor}': timestamp {t!r} is not a number") from None
-    def set_robust_kernel(self, sensor: str, kernel: Optional[RobustKernel], k: float = 1.345) -> None:
+
+    def set_robust_kernel(self, sensor: str, kernel: RobustKernel | None, k: float = 1.345) -> None:
         """Give every edge of ``sensor`` (attached and future) a robust kernel, or ``None`` for
         least squares. Takes effect at the next :meth:`estimate`.
 
@@ -580,12 +595,12 @@ class FusionProblem:
             raise ValueError(f"sensor '{sensor}': robust kernel scale k must be a number, got {k!r}")
         self._core.set_robust_kernel(sensor, None if kernel is None else kernel.value, float(k))
 
-    def get_robust_kernel(self, sensor: str) -> Tuple[Optional[RobustKernel], Optional[float]]:
+    def get_robust_kernel(self, sensor: str) -> tuple[RobustKernel | None, float | None]:
         """(kernel, k) of ``sensor``'s edges, ``(None, None)`` for least squares."""
         name, k = self._core.robust_kernel(sensor)
         return (None if name is None else RobustKernel(name)), k
 
-    def get_counts(self, sensor: str) -> Dict[str, object]:
+    def get_counts(self, sensor: str) -> dict[str, object]:
         """Per-sensor totals: ``attached``, ``waiting``, ``rejected`` and ``rejected_reasons``
         (a dict from reason to count)."""
         counts = self._core.counts(sensor)
@@ -593,7 +608,7 @@ class FusionProblem:
         return counts
 
     @property
-    def counts(self) -> Dict[str, Dict[str, object]]:
+    def counts(self) -> dict[str, dict[str, object]]:
         return {name: self.get_counts(name) for name in self._core.sensor_names()}
 
     # --- estimation ------------------------------------------------------------------------
@@ -616,7 +631,7 @@ class FusionProblem:
         """Stop criteria: relative cost decrease and largest step component."""
         self._core.set_tolerances(float(function_tolerance), float(step_tolerance))
 
-    def set_pcg_options(self, relative_tolerance: float = 1e-8, max_iterations: Optional[int] = None) -> None:
+    def set_pcg_options(self, relative_tolerance: float = 1e-8, max_iterations: int | None = None) -> None:
         """:attr:`SolverMethod.PCG`'s stop rule per linear solve: relative residual
         ``|b - H d| / |b|`` and an iteration cap (``None``: 10 times the number of unknowns)."""
         if max_iterations is not None and (isinstance(max_iterations, bool) or int(max_iterations) != max_iterations):
@@ -653,21 +668,21 @@ class FusionProblem:
         return self._core.pose_covariance(t)[1]
 
     @property
-    def stats(self) -> Optional[SolveStats]:
+    def stats(self) -> SolveStats | None:
         """Statistics of the last solve (``None`` before the first)."""
         s = self._core.stats()
         return None if s is None else SolveStats(**s)
 
-    def get_newest_pose(self) -> Tuple[float, np.ndarray]:
+    def get_newest_pose(self) -> tuple[float, np.ndarray]:
         """(t, [x y z qw qx qy qz]) of the newest pose node."""
         return self._core.newest_pose()
 
-    def get_trajectory(self) -> Tuple[np.ndarray, np.ndarray]:
+    def get_trajectory(self) -> tuple[np.ndarray, np.ndarray]:
         """All poses, oldest first: times (N,) and poses (N, 7) [x y z qw qx qy qz] — with a
         fixed lag, the kept history of marginalized poses followed by the window."""
         return self._core.full_trajectory()
 
-    def get_window(self) -> Tuple[np.ndarray, np.ndarray]:
+    def get_window(self) -> tuple[np.ndarray, np.ndarray]:
         """The pose nodes currently in the window (all of them in batch mode)."""
         return self._core.trajectory()
 

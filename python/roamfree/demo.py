@@ -13,8 +13,8 @@ from __future__ import annotations
 import argparse
 import sys
 import time
+from collections.abc import Sequence
 from dataclasses import dataclass
-from typing import Optional, Sequence
 
 import numpy as np
 
@@ -49,8 +49,9 @@ def run_demo(duration: float = 60.0, seed: int = 0, iterations: int = 50) -> Dem
     encoders = scenario.encoders()
     gps = scenario.gps(rate=1.0, displacement=GPS_DISPLACEMENT, std=GPS_STD)
 
-    RF = FusionProblem(fixed_lag_length=None, t0=scenario.t0, x0=[0, 0, 0, 1, 0, 0, 0],
-                       solver=SolverMethod.LEVENBERG_MARQUARDT)
+    RF = FusionProblem(
+        fixed_lag_length=None, t0=scenario.t0, x0=[0, 0, 0, 1, 0, 0, 0], solver=SolverMethod.LEVENBERG_MARQUARDT
+    )
     RF.add_sensor("Odo", type=SensorType.DIFF_DRIVE_KINEMATIC, master=True)
     RF.add_parameter(ParameterType.EUCLIDEAN_1D, "Odo_r", [GUESS_R], fixed=False)
     RF.add_parameter(ParameterType.EUCLIDEAN_1D, "Odo_L", [GUESS_L], fixed=False)
@@ -82,7 +83,7 @@ def run_demo(duration: float = 60.0, seed: int = 0, iterations: int = 50) -> Dem
 def format_report(res: DemoResult) -> str:
     s = res.stats
     lines = [
-        f"roamfree demo: differential-drive calibration from encoders (50 Hz) + GPS (1 Hz, 2 cm, lever arm 0.3 m)",
+        "roamfree demo: differential-drive calibration from encoders (50 Hz) + GPS (1 Hz, 2 cm, lever arm 0.3 m)",
         f"simulated {res.duration:.0f} s on an eight, {res.readings} readings, no ground truth used by the estimator",
         "",
         f"{'parameter':<22}{'initial':>10}{'estimated':>12}{'true':>10}{'error':>12}",
@@ -98,7 +99,7 @@ def format_report(res: DemoResult) -> str:
     return "\n".join(lines)
 
 
-def main(argv: Optional[Sequence[str]] = None) -> int:
+def main(argv: Sequence[str] | None = None) -> int:
     parser = argparse.ArgumentParser(prog="roamfree demo", description=__doc__.split("\n\n")[0])
     parser.add_argument("--duration", type=float, default=60.0, help="simulated seconds (default 60)")
     parser.add_argument("--seed", type=int, default=0, help="random seed of the simulated noise (default 0)")

@@ -152,6 +152,7 @@ class GroundTruth(NamedTuple):
 # The scenario
 # --------------------------------------------------------------------------
 
+
 @dataclasses.dataclass(frozen=True)
 class DiffDriveScenario(SensorReadings):
     """A differential-drive robot repeatedly driving a lemniscate of Gerono.
@@ -487,6 +488,7 @@ class DiffDriveScenario(SensorReadings):
 # --------------------------------------------------------------------------
 # Planar kinematics helpers
 # --------------------------------------------------------------------------
+
 
 def _arc(v, w, theta, tau):
     """Displacement (dx, dy) after moving for tau at constant v, w from heading theta.

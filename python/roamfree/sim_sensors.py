@@ -296,7 +296,7 @@ class SensorReadings:
         self,
         rate=10.0,
         misalignment=(1.0, 0.0, 0.0, 0.0),
-        A=np.eye(3),
+        A=((1.0, 0.0, 0.0), (0.0, 1.0, 0.0), (0.0, 0.0, 1.0)),
         b=(0.0, 0.0, 0.0),
         h=DEFAULT_MAGNETIC_FIELD,
         std=0.3,
@@ -409,7 +409,9 @@ class SensorReadings:
         if with_elevation:
             f = np.einsum("nji,nj->ni", R_ws, rel)
             across = np.hypot(f[:, 0], f[:, 1])
-            truth = np.stack([np.linalg.norm(f, axis=-1), np.arctan2(f[:, 1], f[:, 0]), np.arctan2(f[:, 2], across)], axis=-1)
+            truth = np.stack(
+                [np.linalg.norm(f, axis=-1), np.arctan2(f[:, 1], f[:, 0]), np.arctan2(f[:, 2], across)], axis=-1
+            )
         else:
             # the pole's point in the scan plane: n . (X - p_S) = 0, n = R_WS e_z
             n = R_ws[:, :, 2]

@@ -33,7 +33,17 @@ import numbers
 
 import numpy as np
 
-from ._sim_common import Readings, _finite, _non_negative, _positive, _sensor_name, _unit_quat, _vector, quat_mul, quat_to_rot
+from ._sim_common import (
+    Readings,
+    _finite,
+    _non_negative,
+    _positive,
+    _sensor_name,
+    _unit_quat,
+    _vector,
+    quat_mul,
+    quat_to_rot,
+)
 from .sim import DiffDriveScenario, GroundTruth
 from .sim_sensors import SensorReadings, _canonical, quat_exp
 
@@ -124,7 +134,11 @@ class TumblingScenario(SensorReadings):
             [np.sin(two_pi * tau / 7.0), np.sin(two_pi * tau / 11.0 + 1.0), np.cos(two_pi * tau / 13.0)], axis=-1
         )
         v = self.speed * np.stack(
-            [1.0 + 0.3 * np.sin(two_pi * tau / 5.0), 0.3 * np.cos(two_pi * tau / 9.0), 0.2 * np.sin(two_pi * tau / 6.0)],
+            [
+                1.0 + 0.3 * np.sin(two_pi * tau / 5.0),
+                0.3 * np.cos(two_pi * tau / 9.0),
+                0.2 * np.sin(two_pi * tau / 6.0),
+            ],
             axis=-1,
         )
         return v, w

@@ -49,7 +49,7 @@ import functools
 import math
 import numbers
 import zlib
-from typing import Callable, Optional, Tuple
+from typing import Callable
 
 import numpy as np
 
@@ -89,7 +89,7 @@ class PlanarTwistScenario:
     t0       : start time [s]; the pose at t0 is [0, 0, 0, 1, 0, 0, 0]
     """
 
-    twist: Optional[Twist] = None
+    twist: Twist | None = None
     duration: float = 30.0
     rate: float = 50.0
     seed: int = 0
@@ -238,7 +238,7 @@ class AckermannScenario(PlanarTwistScenario):
     speed: float = 3.0
     steer_amplitude: float = 0.4
     ramp: float = 3.0
-    stop: Optional[Tuple[float, float]] = None
+    stop: tuple[float, float] | None = None
 
     def _speed_factor(self, t):
         """0..1 multiplier of the cruise speed: the start from rest and the optional stop."""

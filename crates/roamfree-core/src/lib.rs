@@ -6,14 +6,14 @@
 //! error models), [`graph`] (pose nodes by time and attachment of readings) and [`problem`]
 //! (the façade). Nothing below `sensors` knows about robots.
 
-pub mod manifold;
-pub mod solve;
-pub mod sensors;
 pub mod consensus;
 pub mod graph;
+pub mod manifold;
 pub mod problem;
+pub mod sensors;
+pub mod solve;
 pub mod testing;
 
-pub use problem::{Error, FusionProblem, ProblemConfig};
 pub use nalgebra;
+pub use problem::{Error, FusionProblem, ProblemConfig};
 pub mod params;

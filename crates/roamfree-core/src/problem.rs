@@ -144,7 +144,8 @@ impl EstimateJob {
         if self.consensus.is_empty() {
             return Ok(stats);
         }
-        let (changes, last) = consensus::check(&mut self.graph, &mut self.solver, &self.options, &self.consensus, self.newest)?;
+        let (changes, last) =
+            consensus::check(&mut self.graph, &mut self.solver, &self.options, &self.consensus, self.newest)?;
         self.changes = changes;
         Ok(match last {
             Some(last) => SolveStats {
@@ -195,7 +196,8 @@ impl FusionProblem {
                 return Err(Error::InvalidWindow { lag });
             }
         }
-        let x0 = Domain::SE3.validate(&config.x0).map_err(|source| Error::InvalidValue { what: "x0".into(), source })?;
+        let x0 =
+            Domain::SE3.validate(&config.x0).map_err(|source| Error::InvalidValue { what: "x0".into(), source })?;
         let mut graph = PoseGraph::new(config.t0, x0, config.x0_fixed);
         graph.set_window(config.fixed_lag_length);
         graph.set_keep_history(config.keep_history);
@@ -353,7 +355,8 @@ impl FusionProblem {
         process: ProcessModel,
     ) -> Result<()> {
         let replaceable = self.graph.is_placeholder(name) || self.is_default_placement(name);
-        if self.graph.has_parameter(name) && !(replaceable && !self.graph.parameter_in_use(name)) {
+        // an existing parameter may only be replaced while it is a placeholder no edge reads yet
+        if self.graph.has_parameter(name) && (!replaceable || self.graph.parameter_in_use(name)) {
             return Err(Error::DuplicateParameter(name.into()));
         }
         let value = domain.validate(value).map_err(|source| Error::InvalidValue { what: name.into(), source })?;
@@ -547,7 +550,8 @@ impl FusionProblem {
         if !t.is_finite() {
             return Err(Error::NonFiniteTime { sensor: "pose prior".into(), t });
         }
-        let pose = Domain::SE3.validate(pose).map_err(|source| Error::InvalidValue { what: "pose prior".into(), source })?;
+        let pose =
+            Domain::SE3.validate(pose).map_err(|source| Error::InvalidValue { what: "pose prior".into(), source })?;
         let whitener = Whitener::from_covariance(cov, 6)
             .map_err(|source| Error::PriorCovariance { what: "pose prior".into(), source })?;
         Ok(self.graph.add_pose_prior(t, pose, whitener))
@@ -579,14 +583,21 @@ impl FusionProblem {
         if let Some(at) = sensor_type.quaternion_in_reading() {
             // the same rule as for quaternion parameters: refuse zero or far-from-unit norms,
             // normalize the rounding of typed-in or logged values
-            let q = Domain::SO3
-                .validate(&z[at..at + 4])
-                .map_err(|source| Error::InvalidQuaternionReading { sensor: sensor.into(), t, at, source })?;
+            let q = Domain::SO3.validate(&z[at..at + 4]).map_err(|source| Error::InvalidQuaternionReading {
+                sensor: sensor.into(),
+                t,
+                at,
+                source,
+            })?;
             z[at..at + 4].copy_from_slice(&q);
         }
         // a quaternion's covariance is that of its 3 rotation-vector axes
         let expected = sensor_type.covariance_dim(z.len());
-        Whitener::from_covariance(cov, expected).map_err(|source| Error::Covariance { sensor: sensor.into(), t, source })?;
+        Whitener::from_covariance(cov, expected).map_err(|source| Error::Covariance {
+            sensor: sensor.into(),
+            t,
+            source,
+        })?;
         if let Some(parameter) = self.graph.missing_parameters(id).into_iter().next() {
             return Err(Error::MissingParameter { sensor: sensor.into(), parameter });
         }
@@ -655,7 +666,10 @@ impl FusionProblem {
         let newest = self.graph.newest().0;
         if t < newest {
             // inside the window: interpolate between the bracketing pose estimates
-            return self.graph.interpolate_pose(t).ok_or(Error::PredictBeforeNewest { t, newest: self.graph.first_time() });
+            return self
+                .graph
+                .interpolate_pose(t)
+                .ok_or(Error::PredictBeforeNewest { t, newest: self.graph.first_time() });
         }
         let name = &self.graph.sensors[master].name;
         if let Some(parameter) = self.graph.missing_parameters(master).into_iter().next() {
@@ -677,7 +691,10 @@ impl FusionProblem {
         }
         let newest = self.graph.newest().0;
         if t < newest {
-            return self.graph.interpolate_pose(t).ok_or(Error::PredictBeforeNewest { t, newest: self.graph.first_time() });
+            return self
+                .graph
+                .interpolate_pose(t)
+                .ok_or(Error::PredictBeforeNewest { t, newest: self.graph.first_time() });
         }
         Ok(self.graph.extrapolate_constant_acceleration(t))
     }
@@ -768,7 +785,9 @@ impl FusionProblem {
         if let Some(t) = threshold {
             if !(t.is_finite() && t > 0.0) {
                 return Err(Error::InvalidValue {
-                    what: format!("consensus threshold of sensor '{sensor}' (a positive squared residual per dimension)"),
+                    what: format!(
+                        "consensus threshold of sensor '{sensor}' (a positive squared residual per dimension)"
+                    ),
                     source: DomainError::NotFinite { index: 0, value: t },
                 });
             }

@@ -262,14 +262,9 @@ fn edge_case_increments(domain: Domain) -> Vec<(Vec<f64>, bool)> {
                 let n = norm(&a);
                 a.map(|v| v / n)
             };
-            for (angle, exactly_pi) in [
-                (1e-9, false),
-                (0.9e-5, false),
-                (1.1e-5, false),
-                (1.0, false),
-                (PI - 1e-6, false),
-                (PI, true),
-            ] {
+            for (angle, exactly_pi) in
+                [(1e-9, false), (0.9e-5, false), (1.1e-5, false), (1.0, false), (PI - 1e-6, false), (PI, true)]
+            {
                 out.push((with_rotation(axis.map(|v| v * angle), 1e-9), exactly_pi));
                 out.push((with_rotation(axis.map(|v| v * angle), 1.5), exactly_pi));
             }
@@ -377,7 +372,12 @@ fn check_increment(domain: Domain, x: &[f64], delta: &[f64], exactly_pi: bool, t
 
 /// The `Dual64` evaluation of ⊞/⊟ has the `f64` result as real part, and the derivative part
 /// of `x ⊞ (δ + ε e_c)` matches a central difference of ⊞ in δ.
-fn check_dual_evaluation(domain: Domain, points: &[Vec<f64>], increments: &[(Vec<f64>, bool)], tol: f64) -> CheckResult {
+fn check_dual_evaluation(
+    domain: Domain,
+    points: &[Vec<f64>],
+    increments: &[(Vec<f64>, bool)],
+    tol: f64,
+) -> CheckResult {
     const H: f64 = 1e-6;
     let lift = |v: &[f64], seed: Option<usize>| -> Vec<Dual64> {
         v.iter().enumerate().map(|(i, &re)| Dual64::new(re, if Some(i) == seed { 1.0 } else { 0.0 })).collect()
@@ -507,7 +507,8 @@ pub fn check_group_axioms(domain: Domain, elements: &[Vec<f64>], vectors: &[Vec<
 pub fn check_validate(domain: Domain, valid: &[f64]) -> CheckResult {
     let m = domain.ambient_dim();
     ensure!(valid.len() == m, "{domain:?}: the valid sample must have {m} values");
-    let accepted = domain.validate(valid).map_err(|e| CheckError(format!("{domain:?}: valid {valid:?} refused: {e}")))?;
+    let accepted =
+        domain.validate(valid).map_err(|e| CheckError(format!("{domain:?}: valid {valid:?} refused: {e}")))?;
     ensure!(
         max_abs_difference(&accepted, valid) <= 1e-12,
         "{domain:?}: validate changed the valid point {valid:?} into {accepted:?}"
@@ -551,14 +552,15 @@ pub fn check_validate(domain: Domain, valid: &[f64]) -> CheckResult {
         );
     }
     // so small that its norm underflows: refused either way
-    let tiny = domain.validate(&with_quaternion([unit[0] * 1e-200, unit[1] * 1e-200, unit[2] * 1e-200, unit[3] * 1e-200]));
+    let tiny =
+        domain.validate(&with_quaternion([unit[0] * 1e-200, unit[1] * 1e-200, unit[2] * 1e-200, unit[3] * 1e-200]));
     ensure!(tiny.is_err(), "{domain:?}: quaternion of norm 1e-200 accepted as {tiny:?}");
     // typed-in values such as (0.7071, 0, 0, 0.7071) are accepted and normalized
     for factor in [1.0 + 5e-4, 1.0 - 5e-4] {
         let scaled = [unit[0] * factor, unit[1] * factor, unit[2] * factor, unit[3] * factor];
-        let got = domain.validate(&with_quaternion(scaled)).map_err(|e| {
-            CheckError(format!("{domain:?}: near-unit quaternion (norm {factor}) refused: {e}"))
-        })?;
+        let got = domain
+            .validate(&with_quaternion(scaled))
+            .map_err(|e| CheckError(format!("{domain:?}: near-unit quaternion (norm {factor}) refused: {e}")))?;
         ensure!(
             (norm(&got[q.clone()]) - 1.0).abs() <= 1e-14,
             "{domain:?}: near-unit quaternion not normalized: {got:?}"
@@ -648,7 +650,9 @@ pub fn check_factor_jacobians(factor: &dyn Factor, variables: &[&Variable], tol:
         let k = var.domain.tangent_dim();
         let block = match (var.fixed, block) {
             (true, None) => continue,
-            (true, Some(_)) => return Err(CheckError(format!("{kind}: variable {i} is fixed but has a Jacobian block"))),
+            (true, Some(_)) => {
+                return Err(CheckError(format!("{kind}: variable {i} is fixed but has a Jacobian block")))
+            }
             (false, None) => return Err(CheckError(format!("{kind}: variable {i} is free but has no Jacobian block"))),
             (false, Some(b)) => b,
         };

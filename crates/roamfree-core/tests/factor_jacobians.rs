@@ -49,7 +49,8 @@ fn random_poses(rng: &mut SampleRng, n: usize, motion: Motion) -> (Vec<f64>, Vec
             Motion::Random => rng.normal_vector(3, 1.0).iter().map(|w| w * dt).collect(),
             Motion::Straight => vec![0.0; 3],
         };
-        let increment = [world_step.x, world_step.y, world_step.z, rotation_step[0], rotation_step[1], rotation_step[2]];
+        let increment =
+            [world_step.x, world_step.y, world_step.z, rotation_step[0], rotation_step[1], rotation_step[2]];
         poses.push(Domain::SE3.plus(&last, &increment));
         times.push(t);
     }
@@ -289,7 +290,13 @@ fn ackermann_jacobians_are_correct_in_every_steering_regime() {
     let readings = [[3.0, 0.3], [-2.0, -0.4], [0.1, 0.2], [0.0999, 0.2], [0.0, 0.5], [-0.05, -0.6], [8.0, 0.0]];
     for (k, z) in readings.iter().enumerate() {
         for seed in 0..3 {
-            let case = case_with_reading(SensorType::AckermannKinematic, 600 + 10 * k as u64 + seed, Motion::Random, Some(z.to_vec()), |_| false);
+            let case = case_with_reading(
+                SensorType::AckermannKinematic,
+                600 + 10 * k as u64 + seed,
+                Motion::Random,
+                Some(z.to_vec()),
+                |_| false,
+            );
             check(&case);
         }
     }
@@ -300,7 +307,13 @@ fn omnidirectional_jacobians_are_correct_for_both_wheel_layouts() {
     for wheels in [3usize, 4] {
         for seed in 0..6 {
             let z: Vec<f64> = (0..wheels).map(|i| 2.0 - i as f64 * 1.3).collect();
-            check(&case_with_reading(SensorType::OmnidirectionalKinematic, 700 + seed, Motion::Random, Some(z), |_| false));
+            check(&case_with_reading(
+                SensorType::OmnidirectionalKinematic,
+                700 + seed,
+                Motion::Random,
+                Some(z),
+                |_| false,
+            ));
         }
     }
 }
@@ -342,7 +355,8 @@ fn predicted_sensor_state_of_every_order_has_correct_jacobians() {
             let mut rng = SampleRng::new(500 + seed);
             let motion = if seed % 3 == 2 { Motion::Straight } else { Motion::Random };
             let (pose_times, poses) = random_poses(&mut rng, n_poses, motion);
-            let mut variables: Vec<Variable> = poses.into_iter().map(|x| Variable::new(Domain::SE3, x, false)).collect();
+            let mut variables: Vec<Variable> =
+                poses.into_iter().map(|x| Variable::new(Domain::SE3, x, false)).collect();
             variables.push(Variable::new(Domain::Euclidean(3), rng.normal_vector(3, 0.5), false));
             variables.push(Variable::new(Domain::SO3, rng.unit_quaternion().to_vec(), seed == 1));
             let factor = AutoDiffFactor::new(
@@ -366,7 +380,8 @@ fn se3_prior_and_between_residuals_have_correct_jacobians() {
         let b = Variable::new(Domain::SE3, random_point(Domain::SE3, &mut rng), false);
         let z = random_point(Domain::SE3, &mut rng);
         let cov = rng.spd_matrix(6, 0.2);
-        let prior = AutoDiffFactor::new(PosePrior { z: z.clone() }, vec![0], Whitener::from_covariance(&cov, 6).unwrap());
+        let prior =
+            AutoDiffFactor::new(PosePrior { z: z.clone() }, vec![0], Whitener::from_covariance(&cov, 6).unwrap());
         check_factor_jacobians(&prior, &[&a], TOLERANCE).unwrap();
         let between = AutoDiffFactor::new(PoseBetween { z }, vec![0, 1], Whitener::from_covariance(&cov, 6).unwrap());
         check_factor_jacobians(&between, &[&a, &b], TOLERANCE).unwrap();
@@ -443,4 +458,3 @@ fn checker_rejects_a_wrong_jacobian_and_a_block_for_a_fixed_variable() {
     let free = Variable::new(Domain::Euclidean(1), vec![2.0], false);
     check_factor_jacobians(&BlockForFixed, &[&free], TOLERANCE).unwrap();
 }
-

@@ -75,7 +75,12 @@ fn masters() -> Vec<Master> {
         (
             SensorType::OmnidirectionalKinematic,
             vec![("r", mecanum_r), ("geometry", k)],
-            vec![(vx - vy - k * w) / mecanum_r, (vx + vy + k * w) / mecanum_r, (vx + vy - k * w) / mecanum_r, (vx - vy + k * w) / mecanum_r],
+            vec![
+                (vx - vy - k * w) / mecanum_r,
+                (vx + vy + k * w) / mecanum_r,
+                (vx + vy - k * w) / mecanum_r,
+                (vx - vy + k * w) / mecanum_r,
+            ],
             (vx, vy, w),
         ),
     ]

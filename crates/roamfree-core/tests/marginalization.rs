@@ -14,7 +14,8 @@ use common::PoseBetween;
 use nalgebra::{DMatrix, DVector};
 use roamfree_core::manifold::{Domain, Scalar};
 use roamfree_core::solve::{
-    marginalize, optimize, AutoDiffFactor, FactorGraph, Residual, SolverMethod, SolverOptions, VarId, Variable, Whitener,
+    marginalize, optimize, AutoDiffFactor, FactorGraph, Residual, SolverMethod, SolverOptions, VarId, Variable,
+    Whitener,
 };
 use roamfree_core::testing::{check_factor_jacobians, random_point, SampleRng};
 
@@ -56,8 +57,9 @@ struct Chain {
 fn chain(n: usize, seed: u64) -> Chain {
     let mut rng = SampleRng::new(seed);
     let mut graph = FactorGraph::new();
-    let states: Vec<VarId> =
-        (0..n).map(|_| graph.add_variable(Variable::new(Domain::Euclidean(2), rng.normal_vector(2, 3.0), false))).collect();
+    let states: Vec<VarId> = (0..n)
+        .map(|_| graph.add_variable(Variable::new(Domain::Euclidean(2), rng.normal_vector(2, 3.0), false)))
+        .collect();
     let parameter = graph.add_variable(Variable::new(Domain::Euclidean(1), vec![0.0], false));
     let noise = |rng: &mut SampleRng, m: usize| Whitener::from_covariance(&rng.spd_matrix(m, 0.05), m).unwrap();
     let eye = DMatrix::<f64>::identity(2, 2);
@@ -126,8 +128,9 @@ fn the_prior_is_psd_of_the_blanket_rank_and_passes_the_jacobian_check_on_manifol
     // an SE3 chain of between factors (tests/common's PoseBetween)
     let mut rng = SampleRng::new(3);
     let mut graph = FactorGraph::new();
-    let poses: Vec<VarId> =
-        (0..5).map(|_| graph.add_variable(Variable::new(Domain::SE3, random_point(Domain::SE3, &mut rng), false))).collect();
+    let poses: Vec<VarId> = (0..5)
+        .map(|_| graph.add_variable(Variable::new(Domain::SE3, random_point(Domain::SE3, &mut rng), false)))
+        .collect();
     for k in 0..4 {
         let f = PoseBetween { z: random_point(Domain::SE3, &mut rng) };
         let w = Whitener::from_covariance(&rng.spd_matrix(6, 0.1), 6).unwrap();

@@ -73,11 +73,14 @@ impl LinearProblem {
         layout.push((vec![1, 4], 2));
         layout.push((vec![usize::MAX, 5], 2)); // tie to the fixed anchor
         layout.push((vec![3, 5, 0], 4));
-        let offsets: Vec<usize> = sizes.iter().scan(0, |acc, &k| {
-            let o = *acc;
-            *acc += k;
-            Some(o)
-        }).collect();
+        let offsets: Vec<usize> = sizes
+            .iter()
+            .scan(0, |acc, &k| {
+                let o = *acc;
+                *acc += k;
+                Some(o)
+            })
+            .collect();
         let mut rows = Vec::new();
         for (vars, m) in layout {
             let ids: Vec<VarId> = vars.iter().map(|&i| if i == usize::MAX { anchor } else { free[i] }).collect();
@@ -185,7 +188,8 @@ fn a_pcg_step_cut_short_by_its_cap_still_lowers_the_cost() {
 fn pcg_refuses_a_variable_that_is_undetermined_on_its_own_and_moves_nothing() {
     let mut problem = LinearProblem::new(4);
     let loose = problem.graph.add_variable(Variable::new(Domain::Euclidean(2), vec![4.0, -4.0], false));
-    let residual = LinearResidual { blocks: vec![DMatrix::from_row_slice(1, 2, &[1.0, 1.0])], b: DVector::from_element(1, 1.0) };
+    let residual =
+        LinearResidual { blocks: vec![DMatrix::from_row_slice(1, 2, &[1.0, 1.0])], b: DVector::from_element(1, 1.0) };
     problem.graph.add_factor(Box::new(AutoDiffFactor::new(residual, vec![loose], Whitener::identity(1))));
     let before: Vec<Vec<f64>> = problem.graph.variables.values().map(|v| v.value.clone()).collect();
     let err = optimize(&mut problem.graph, &options(SolverMethod::Pcg, 5)).unwrap_err();
@@ -322,9 +326,17 @@ fn kernel_costs_and_weights_match_their_closed_forms_and_derivatives() {
         let cauchy = RobustKernel::cauchy(k).unwrap();
         for s in [0.0, 1e-12, 0.01, 0.3, 1.0, k * k * 0.999, k * k, k * k * 1.001, 4.0, 50.0, 1e4, 1e8] {
             let close = |a: f64, b: f64| (a - b).abs() <= 1e-12 * a.abs().max(b.abs()).max(1e-300);
-            assert!(close(huber.rho(s), huber_rho(s, k)), "Huber ρ({s}) k={k}: {} vs {}", huber.rho(s), huber_rho(s, k));
+            assert!(
+                close(huber.rho(s), huber_rho(s, k)),
+                "Huber ρ({s}) k={k}: {} vs {}",
+                huber.rho(s),
+                huber_rho(s, k)
+            );
             assert!(close(huber.weight(s), huber_weight(s, k)), "Huber ρ'({s}) k={k}");
-            assert!(close(cauchy.rho(s), cauchy_rho(s, k)) || (cauchy.rho(s) - cauchy_rho(s, k)).abs() < 1e-15, "Cauchy ρ({s}) k={k}");
+            assert!(
+                close(cauchy.rho(s), cauchy_rho(s, k)) || (cauchy.rho(s) - cauchy_rho(s, k)).abs() < 1e-15,
+                "Cauchy ρ({s}) k={k}"
+            );
             assert!(close(cauchy.weight(s), cauchy_weight(s, k)), "Cauchy ρ'({s}) k={k}");
             // ρ' is the derivative of ρ (central differences, away from Huber's knee)
             if s > 1e-3 && (s - k * k).abs() > 1e-2 * k * k {
@@ -371,11 +383,12 @@ fn the_graph_cost_is_half_the_sum_of_rho_over_robust_factors() {
         let factor = AutoDiffFactor::new(residual, vec![x], whitener);
         let r = factor.residual(&[graph.variable(x)]);
         let s = r.norm_squared();
-        want += 0.5 * match kernel {
-            None => s,
-            Some(k) if k.shape() == roamfree_core::solve::KernelShape::Huber => huber_rho(s, 1.0),
-            Some(_) => cauchy_rho(s, 2.0),
-        };
+        want += 0.5
+            * match kernel {
+                None => s,
+                Some(k) if k.shape() == roamfree_core::solve::KernelShape::Huber => huber_rho(s, 1.0),
+                Some(_) => cauchy_rho(s, 2.0),
+            };
         let id = graph.add_factor(Box::new(factor));
         graph.set_robust_kernel(id, *kernel);
     }
@@ -481,12 +494,17 @@ fn robust_kernels_recover_a_line_fit_with_twenty_percent_gross_outliers() {
 
         // the 40 inliers alone give the intercept to σ ≈ 0.032 (slope 0.011): allow ~4σ, plus
         // for Huber the bounded pull of the outliers (each as one 1.345σ residual)
-        for (kernel, bound) in [(RobustKernel::huber(1.345).unwrap(), 0.15), (RobustKernel::cauchy(2.385).unwrap(), 0.13)] {
+        for (kernel, bound) in
+            [(RobustKernel::huber(1.345).unwrap(), 0.15), (RobustKernel::cauchy(2.385).unwrap(), 0.13)]
+        {
             for method in [SolverMethod::GaussNewton, SolverMethod::LevenbergMarquardt, SolverMethod::Pcg] {
                 let (mut graph, x) = line_fit(seed, Some(kernel));
                 let stats = optimize(&mut graph, &options(method, 200)).unwrap();
                 let error = line_error(&graph, x);
-                eprintln!("seed {seed} {:?} {method:?}: line error {error:.4} (least squares {least_squares:.3})", kernel.shape());
+                eprintln!(
+                    "seed {seed} {:?} {method:?}: line error {error:.4} (least squares {least_squares:.3})",
+                    kernel.shape()
+                );
                 assert!(
                     error < bound,
                     "seed {seed} {kernel:?} {method:?}: error {error} (least squares {least_squares}) {stats:?}"
@@ -547,7 +565,8 @@ fn an_undetermined_variable_has_no_covariance() {
     );
     // a variable seen only through x₀ + x₁: H is singular
     let loose = problem.graph.add_variable(Variable::new(Domain::Euclidean(2), vec![0.0, 0.0], false));
-    let residual = LinearResidual { blocks: vec![DMatrix::from_row_slice(1, 2, &[1.0, 1.0])], b: DVector::from_element(1, 1.0) };
+    let residual =
+        LinearResidual { blocks: vec![DMatrix::from_row_slice(1, 2, &[1.0, 1.0])], b: DVector::from_element(1, 1.0) };
     problem.graph.add_factor(Box::new(AutoDiffFactor::new(residual, vec![loose], Whitener::identity(1))));
     assert_eq!(
         solver.marginal_covariances(&problem.graph, &[problem.free[0]]).unwrap_err(),

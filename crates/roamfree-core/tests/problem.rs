@@ -90,7 +90,8 @@ fn snapshot(p: &FusionProblem) -> Snapshot {
             .parameter_names()
             .into_iter()
             .map(|n| {
-                let (v, f, d) = (p.get_parameter(&n).unwrap(), p.is_parameter_fixed(&n).unwrap(), p.parameter_domain(&n).unwrap());
+                let (v, f, d) =
+                    (p.get_parameter(&n).unwrap(), p.is_parameter_fixed(&n).unwrap(), p.parameter_domain(&n).unwrap());
                 (n, v, f, d)
             })
             .collect(),
@@ -106,7 +107,8 @@ fn snapshot(p: &FusionProblem) -> Snapshot {
 /// and left (−(1 − cos θ)/θ, sin θ/θ) · v_left dt, θ = ω dt.
 fn planar_step(x: f64, y: f64, yaw: f64, v_forward: f64, v_left: f64, w: f64, dt: f64) -> (f64, f64, f64) {
     let theta = w * dt;
-    let (a, b) = if theta.abs() < 1e-9 { (1.0, theta / 2.0) } else { (theta.sin() / theta, (1.0 - theta.cos()) / theta) };
+    let (a, b) =
+        if theta.abs() < 1e-9 { (1.0, theta / 2.0) } else { (theta.sin() / theta, (1.0 - theta.cos()) / theta) };
     let (fx, fy) = ((a * v_forward - b * v_left) * dt, (b * v_forward + a * v_left) * dt);
     let (s, c) = yaw.sin_cos();
     (x + c * fx - s * fy, y + s * fx + c * fy, yaw + theta)
@@ -161,7 +163,10 @@ fn a_master_reading_not_newer_than_the_newest_pose_is_rejected_and_counted() {
     assert!(reason.contains("not newer"), "{reason}");
     assert_eq!(counts.rejected.get(&reason), Some(&3));
     let after = snapshot(&p);
-    assert_eq!((after.trajectory, after.variables, after.factors), (before.trajectory, before.variables, before.factors));
+    assert_eq!(
+        (after.trajectory, after.variables, after.factors),
+        (before.trajectory, before.variables, before.factors)
+    );
 }
 
 // --- other readings attach by their order --------------------------------------------------
@@ -170,7 +175,8 @@ fn a_master_reading_not_newer_than_the_newest_pose_is_rejected_and_counted() {
 fn an_order_0_reading_attaches_to_the_nearest_pose_and_to_the_earlier_on_a_tie() {
     let mut p = robot_with_three_poses();
     let gps = |p: &mut FusionProblem, t: f64| p.add_measurement("gps", t, &[1.0, 2.0, 0.4], &cov(3, 1e-2)).unwrap();
-    for (t, want) in [(0.0, 0.0), (0.1, 0.0), (0.125, 0.0), (0.126, DT), (0.375, DT), (0.4, 2.0 * DT), (0.5, 2.0 * DT)] {
+    for (t, want) in [(0.0, 0.0), (0.1, 0.0), (0.125, 0.0), (0.126, DT), (0.375, DT), (0.4, 2.0 * DT), (0.5, 2.0 * DT)]
+    {
         assert_eq!(attached_times(&gps(&mut p, t)), vec![want], "reading at t = {t}");
     }
     let marker = p.add_measurement("marker", 0.2, &[1.0, 0.0, 0.0], &cov(3, 1e-2)).unwrap();
@@ -181,9 +187,12 @@ fn an_order_0_reading_attaches_to_the_nearest_pose_and_to_the_earlier_on_a_tie()
 #[test]
 fn an_order_1_reading_attaches_to_the_interval_that_contains_it() {
     let mut p = robot_with_three_poses();
-    let vo = |p: &mut FusionProblem, t: f64| p.add_measurement("vo", t, &[0.8, 0.0, 0.0, 0.0, 0.0, 0.4], &cov(6, 1e-2)).unwrap();
+    let vo = |p: &mut FusionProblem, t: f64| {
+        p.add_measurement("vo", t, &[0.8, 0.0, 0.0, 0.0, 0.0, 0.4], &cov(6, 1e-2)).unwrap()
+    };
     // (t_{k−1}, t_k] contains t; at or before the first pose: the first interval
-    for (t, want) in [(0.0, [0.0, DT]), (0.1, [0.0, DT]), (DT, [0.0, DT]), (0.3, [DT, 2.0 * DT]), (0.5, [DT, 2.0 * DT])] {
+    for (t, want) in [(0.0, [0.0, DT]), (0.1, [0.0, DT]), (DT, [0.0, DT]), (0.3, [DT, 2.0 * DT]), (0.5, [DT, 2.0 * DT])]
+    {
         assert_eq!(attached_times(&vo(&mut p, t)), want.to_vec(), "reading at t = {t}");
     }
 }
@@ -281,12 +290,16 @@ fn indefinite_cov() -> DMatrix<f64> {
 fn bad_calls() -> Vec<(&'static str, Call, ExpectedError)> {
     let z3 = vec![1.0, 2.0, 0.4];
     vec![
-        ("z too short", measurement("gps", 0.3, vec![1.0, 2.0], cov(3, 1e-2)), |e| {
-            matches!(e, Error::WrongMeasurementSize { ref expected, got: 2, .. } if expected == &vec![3])
-        }),
-        ("z too long for the master", measurement("odo", 1.0, vec![1.0, 2.0, 3.0], cov(2, 1e-2)), |e| {
-            matches!(e, Error::WrongMeasurementSize { ref expected, got: 3, .. } if expected == &vec![2])
-        }),
+        (
+            "z too short",
+            measurement("gps", 0.3, vec![1.0, 2.0], cov(3, 1e-2)),
+            |e| matches!(e, Error::WrongMeasurementSize { ref expected, got: 2, .. } if expected == &vec![3]),
+        ),
+        (
+            "z too long for the master",
+            measurement("odo", 1.0, vec![1.0, 2.0, 3.0], cov(2, 1e-2)),
+            |e| matches!(e, Error::WrongMeasurementSize { ref expected, got: 3, .. } if expected == &vec![2]),
+        ),
         ("NaN in z", measurement("gps", 0.3, vec![1.0, f64::NAN, 0.4], cov(3, 1e-2)), |e| {
             matches!(e, Error::NonFiniteMeasurement { index: 1, .. })
         }),
@@ -297,7 +310,9 @@ fn bad_calls() -> Vec<(&'static str, Call, ExpectedError)> {
         ("infinite t", measurement("odo", f64::INFINITY, vec![1.0, 1.0], cov(2, 1e-2)), |e| {
             matches!(e, Error::NonFiniteTime { .. })
         }),
-        ("t before t0", measurement("gps", -0.1, z3.clone(), cov(3, 1e-2)), |e| matches!(e, Error::TimeBeforeStart { .. })),
+        ("t before t0", measurement("gps", -0.1, z3.clone(), cov(3, 1e-2)), |e| {
+            matches!(e, Error::TimeBeforeStart { .. })
+        }),
         ("non-symmetric covariance", measurement("gps", 0.3, z3.clone(), asymmetric_cov()), |e| {
             matches!(e, Error::Covariance { source: CovarianceError::NotSymmetric { .. }, .. })
         }),
@@ -319,36 +334,48 @@ fn bad_calls() -> Vec<(&'static str, Call, ExpectedError)> {
         ("NaN in covariance", measurement("gps", 0.3, z3.clone(), nan_cov(3)), |e| {
             matches!(e, Error::Covariance { source: CovarianceError::NotFinite { row: 1, col: 1 }, .. })
         }),
-        ("unknown sensor reading", measurement("lidar", 0.3, z3.clone(), cov(3, 1e-2)), |e| {
-            matches!(e, Error::UnknownSensor(s) if s == "lidar")
-        }),
-        ("missing parameter", measurement("spare", 0.3, vec![1.0, 1.0], cov(2, 1e-2)), |e| {
-            matches!(e, Error::MissingParameter { parameter, .. } if parameter == "spare_r")
-        }),
+        (
+            "unknown sensor reading",
+            measurement("lidar", 0.3, z3.clone(), cov(3, 1e-2)),
+            |e| matches!(e, Error::UnknownSensor(s) if s == "lidar"),
+        ),
+        (
+            "missing parameter",
+            measurement("spare", 0.3, vec![1.0, 1.0], cov(2, 1e-2)),
+            |e| matches!(e, Error::MissingParameter { parameter, .. } if parameter == "spare_r"),
+        ),
         ("unknown sensor placement", Box::new(|p| p.set_sensor_displacement("lidar", &[0.0; 3], true)), |e| {
             matches!(e, Error::UnknownSensor(_))
         }),
         ("unknown sensor to share from", Box::new(|p| p.share_geometric_parameters("marker", "lidar")), |e| {
             matches!(e, Error::UnknownSensor(_))
         }),
-        ("sharing geometry after readings", Box::new(|p| p.share_geometric_parameters("gps", "vo")), |e| {
-            matches!(e, Error::ShareAfterReadings { sensor } if sensor == "gps")
-        }),
-        ("unknown parameter read", Box::new(|p| p.get_parameter("odo_gain").map(|_| ())), |e| {
-            matches!(e, Error::UnknownParameter(n) if n == "odo_gain")
-        }),
+        (
+            "sharing geometry after readings",
+            Box::new(|p| p.share_geometric_parameters("gps", "vo")),
+            |e| matches!(e, Error::ShareAfterReadings { sensor } if sensor == "gps"),
+        ),
+        (
+            "unknown parameter read",
+            Box::new(|p| p.get_parameter("odo_gain").map(|_| ())),
+            |e| matches!(e, Error::UnknownParameter(n) if n == "odo_gain"),
+        ),
         ("unknown parameter set", Box::new(|p| p.set_parameter("odo_gain", &[1.0])), |e| {
             matches!(e, Error::UnknownParameter(_))
         }),
         ("unknown parameter fixed", Box::new(|p| p.set_parameter_fixed("odo_gain", false)), |e| {
             matches!(e, Error::UnknownParameter(_))
         }),
-        ("duplicate sensor", Box::new(|p| p.add_sensor("gps", SensorType::AbsolutePosition, false)), |e| {
-            matches!(e, Error::DuplicateSensor(s) if s == "gps")
-        }),
-        ("duplicate parameter", Box::new(|p| p.add_parameter("odo_r", Domain::Euclidean(1), &[0.2], false)), |e| {
-            matches!(e, Error::DuplicateParameter(n) if n == "odo_r")
-        }),
+        (
+            "duplicate sensor",
+            Box::new(|p| p.add_sensor("gps", SensorType::AbsolutePosition, false)),
+            |e| matches!(e, Error::DuplicateSensor(s) if s == "gps"),
+        ),
+        (
+            "duplicate parameter",
+            Box::new(|p| p.add_parameter("odo_r", Domain::Euclidean(1), &[0.2], false)),
+            |e| matches!(e, Error::DuplicateParameter(n) if n == "odo_r"),
+        ),
         (
             "parameter named like a placement",
             Box::new(|p| p.add_parameter("gps_displacement", Domain::Euclidean(3), &[0.0; 3], false)),
@@ -362,9 +389,11 @@ fn bad_calls() -> Vec<(&'static str, Call, ExpectedError)> {
         ("parameter value of the wrong size", Box::new(|p| p.set_parameter("odo_r", &[0.1, 0.2])), |e| {
             matches!(e, Error::InvalidValue { source: DomainError::WrongSize { expected: 1, got: 2 }, .. })
         }),
-        ("parameter value NaN", Box::new(|p| p.add_parameter("spare_r", Domain::Euclidean(1), &[f64::NAN], false)), |e| {
-            matches!(e, Error::InvalidValue { source: DomainError::NotFinite { .. }, .. })
-        }),
+        (
+            "parameter value NaN",
+            Box::new(|p| p.add_parameter("spare_r", Domain::Euclidean(1), &[f64::NAN], false)),
+            |e| matches!(e, Error::InvalidValue { source: DomainError::NotFinite { .. }, .. }),
+        ),
         ("zero-norm misalignment", Box::new(|p| p.set_sensor_misalignment("gps", &[0.0; 4], false)), |e| {
             matches!(e, Error::InvalidValue { source: DomainError::ZeroNormQuaternion, .. })
         }),
@@ -377,9 +406,11 @@ fn bad_calls() -> Vec<(&'static str, Call, ExpectedError)> {
         ("NaN displacement", Box::new(|p| p.set_sensor_displacement("gps", &[0.0, f64::NAN, 0.0], false)), |e| {
             matches!(e, Error::InvalidValue { source: DomainError::NotFinite { index: 1, .. }, .. })
         }),
-        ("second master", Box::new(|p| p.add_sensor("wheels", SensorType::GenericOdometer, true)), |e| {
-            matches!(e, Error::SecondMaster { sensor, existing } if sensor == "wheels" && existing == "odo")
-        }),
+        (
+            "second master",
+            Box::new(|p| p.add_sensor("wheels", SensorType::GenericOdometer, true)),
+            |e| matches!(e, Error::SecondMaster { sensor, existing } if sensor == "wheels" && existing == "odo"),
+        ),
         ("non-kinematic master", Box::new(|p| p.add_sensor("gnss", SensorType::AbsolutePosition, true)), |e| {
             matches!(e, Error::NotKinematic { .. })
         }),
@@ -436,7 +467,10 @@ fn bad_problem_configurations_are_refused() {
         with(|c| c.x0 = vec![0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0]),
         Err(Error::InvalidValue { source: DomainError::ZeroNormQuaternion, .. })
     ));
-    assert!(matches!(with(|c| c.x0 = vec![0.0; 3]), Err(Error::InvalidValue { source: DomainError::WrongSize { .. }, .. })));
+    assert!(matches!(
+        with(|c| c.x0 = vec![0.0; 3]),
+        Err(Error::InvalidValue { source: DomainError::WrongSize { .. }, .. })
+    ));
     // a near-unit start orientation is normalized
     let p = with(|c| c.x0 = vec![0.0, 0.0, 0.0, 0.7071, 0.0, 0.0, 0.7071]).unwrap();
     let q = &p.trajectory().1[0][3..];
@@ -460,7 +494,10 @@ fn a_master_without_its_parameters_refuses_readings_and_creates_no_pose() {
     p.add_parameter("odo_r", Domain::Euclidean(1), &[RADIUS], true).unwrap();
     let before = snapshot(&p);
     let error = p.add_measurement("odo", DT, &[1.0, 1.0], &cov(2, 1e-4)).unwrap_err();
-    assert!(matches!(&error, Error::MissingParameter { sensor, parameter } if sensor == "odo" && parameter == "odo_L"), "{error:?}");
+    assert!(
+        matches!(&error, Error::MissingParameter { sensor, parameter } if sensor == "odo" && parameter == "odo_L"),
+        "{error:?}"
+    );
     assert!(error.to_string().contains("odo_L"), "{error}");
     assert_eq!(snapshot(&p), before);
 }
@@ -507,7 +544,9 @@ fn simulate_drive(seconds: f64) -> Drive {
         let t = k as f64 * dt;
         let v = 0.6 + 0.3 * (0.7 * t).sin();
         let w = 0.9 * (0.45 * t).sin() + 0.2;
-        drive.wheel_speeds.push([(v - w * TRUE_BASELINE / 2.0) / TRUE_RADIUS, (v + w * TRUE_BASELINE / 2.0) / TRUE_RADIUS]);
+        drive
+            .wheel_speeds
+            .push([(v - w * TRUE_BASELINE / 2.0) / TRUE_RADIUS, (v + w * TRUE_BASELINE / 2.0) / TRUE_RADIUS]);
         (x, y, yaw) = planar_step(x, y, yaw, v, 0.0, w, dt);
         drive.times.push(t);
         drive.poses.push((x, y, yaw));

@@ -70,13 +70,19 @@ fn a_quaternion_reading_has_the_covariance_of_its_rotation_axes() {
     // 7×7 (the length of z) is the wrong shape: the covariance is of the 6-D error
     let error = p.add_measurement("mocap", 0.0, &pose, &cov(7, 1e-4)).unwrap_err();
     assert!(
-        matches!(error, Error::Covariance { source: CovarianceError::WrongShape { expected: 6, rows: 7, cols: 7 }, .. }),
+        matches!(
+            error,
+            Error::Covariance { source: CovarianceError::WrongShape { expected: 6, rows: 7, cols: 7 }, .. }
+        ),
         "{error:?}"
     );
     assert!(matches!(p.add_measurement("mocap", 0.0, &pose, &cov(6, 1e-4)).unwrap(), Outcome::Attached { .. }));
     let error = p.add_measurement("ahrs", 0.0, &[1.0, 0.0, 0.0, 0.0], &cov(4, 1e-4)).unwrap_err();
     assert!(matches!(error, Error::Covariance { source: CovarianceError::WrongShape { expected: 3, .. }, .. }));
-    assert!(matches!(p.add_measurement("ahrs", 0.0, &[1.0, 0.0, 0.0, 0.0], &cov(3, 1e-4)).unwrap(), Outcome::Attached { .. }));
+    assert!(matches!(
+        p.add_measurement("ahrs", 0.0, &[1.0, 0.0, 0.0, 0.0], &cov(3, 1e-4)).unwrap(),
+        Outcome::Attached { .. }
+    ));
 }
 
 #[test]
@@ -121,7 +127,10 @@ fn nominal_parameters_exist_fixed_from_add_sensor_and_add_parameter_enables_them
     let error = p.add_measurement("mag", 0.0, &[20.0, 0.0, -40.0], &cov(3, 0.1)).unwrap_err();
     assert!(matches!(&error, Error::MissingParameter { parameter, .. } if parameter == "mag_h"), "{error:?}");
     p.add_parameter("mag_h", Domain::Euclidean(3), &[20.0, 0.0, -40.0], true).unwrap();
-    assert!(matches!(p.add_measurement("mag", 0.0, &[20.0, 0.0, -40.0], &cov(3, 0.1)).unwrap(), Outcome::Attached { .. }));
+    assert!(matches!(
+        p.add_measurement("mag", 0.0, &[20.0, 0.0, -40.0], &cov(3, 0.1)).unwrap(),
+        Outcome::Attached { .. }
+    ));
 }
 
 #[test]
@@ -130,9 +139,15 @@ fn range_bearing_readings_have_two_or_three_values() {
     p.add_sensor("lidar", SensorType::FixedFeatureRangeBearing, false).unwrap();
     p.add_parameter("lidar_Fposition", Domain::Euclidean(3), &[2.0, 1.0, 0.5], false).unwrap();
     assert!(matches!(p.add_measurement("lidar", 0.0, &[2.2, 0.46], &cov(2, 1e-3)).unwrap(), Outcome::Attached { .. }));
-    assert!(matches!(p.add_measurement("lidar", 0.0, &[2.3, 0.46, 0.2], &cov(3, 1e-3)).unwrap(), Outcome::Attached { .. }));
+    assert!(matches!(
+        p.add_measurement("lidar", 0.0, &[2.3, 0.46, 0.2], &cov(3, 1e-3)).unwrap(),
+        Outcome::Attached { .. }
+    ));
     let error = p.add_measurement("lidar", 0.0, &[2.3], &cov(1, 1e-3)).unwrap_err();
-    assert!(matches!(&error, Error::WrongMeasurementSize { expected, got: 1, .. } if expected == &vec![2, 3]), "{error:?}");
+    assert!(
+        matches!(&error, Error::WrongMeasurementSize { expected, got: 1, .. } if expected == &vec![2, 3]),
+        "{error:?}"
+    );
     assert!(error.to_string().contains("2 or 3"), "{error}");
     // the covariance follows the reading's length
     let error = p.add_measurement("lidar", 0.0, &[2.3, 0.46, 0.2], &cov(2, 1e-3)).unwrap_err();

@@ -49,7 +49,8 @@ fn arc_pose(v: f64, w: f64, psi0: f64, t: f64, tilt: &UnitQuaternion<f64>, shift
 fn twist_between_on_a_circular_arc_is_the_turn_rate_and_the_true_speed() {
     let tilt = UnitQuaternion::from_euler_angles(0.3, -0.2, 1.0);
     let shift = Vector3::new(4.0, -2.0, 1.5);
-    for (v, w, dt, psi0) in [(1.0, 0.5, 0.05, 0.0), (0.7, -1.3, 0.1, 2.0), (2.0, 3.0, 0.02, -1.0), (0.3, 2.5, 0.5, 0.4)] {
+    for (v, w, dt, psi0) in [(1.0, 0.5, 0.05, 0.0), (0.7, -1.3, 0.1, 2.0), (2.0, 3.0, 0.02, -1.0), (0.3, 2.5, 0.5, 0.4)]
+    {
         for (frame, shift) in [(UnitQuaternion::identity(), Vector3::zeros()), (tilt, shift)] {
             let x0 = arc_pose(v, w, psi0, 0.0, &frame, &shift);
             let x1 = arc_pose(v, w, psi0, dt, &frame, &shift);
@@ -406,7 +407,12 @@ fn simulated_reading(sensor_type: SensorType, seed: u64) -> (Scene, Vec<f64>, Ve
             if seed.is_multiple_of(2) {
                 // mecanum, half wheelbase 0.25, half track 0.2: rollers at 45° transmit v_x ± v_y
                 let k = 0.25 + 0.2;
-                let z = vec![(vx - vy - k * turn) / radius, (vx + vy + k * turn) / radius, (vx + vy - k * turn) / radius, (vx - vy + k * turn) / radius];
+                let z = vec![
+                    (vx - vy - k * turn) / radius,
+                    (vx + vy + k * turn) / radius,
+                    (vx + vy - k * turn) / radius,
+                    (vx - vy + k * turn) / radius,
+                ];
                 (scene, z, vec![vec![radius], vec![k]])
             } else {
                 // three omni wheels at 90°, 210°, 330°, 0.3 m out: each reads the rim speed of
@@ -483,7 +489,8 @@ fn bearings_are_compared_on_the_circle() {
     // across the ±π cut: a reading 0.01 rad past π is an error of −0.01, not 2π − 0.01
     let feature = Vector3::new(-2.0, 1e-3, 0.0);
     let sensor_frame = Scene::new(9, Vector3::zeros(), Vector3::zeros());
-    let world = position(sensor_frame.reference()) + sensor_frame.robot_orientation() * sensor_frame.lever_arm
+    let world = position(sensor_frame.reference())
+        + sensor_frame.robot_orientation() * sensor_frame.lever_arm
         + sensor_frame.sensor_orientation() * feature;
     let true_bearing = feature.y.atan2(feature.x); // just below π
     let z = [feature.norm(), true_bearing + 0.01 - 2.0 * PI];
@@ -601,13 +608,15 @@ fn omnidirectional_twist_inverts_both_wheel_layouts() {
         let (vx, vy, turn) = (rng.range(-1.0, 1.0), rng.range(-1.0, 1.0), rng.range(-2.0, 2.0));
         let (r, k) = (0.05, 0.4);
         let params: [&[f64]; 2] = [&[r], &[k]];
-        let mecanum = [(vx - vy - k * turn) / r, (vx + vy + k * turn) / r, (vx + vy - k * turn) / r, (vx - vy + k * turn) / r];
+        let mecanum =
+            [(vx - vy - k * turn) / r, (vx + vy + k * turn) / r, (vx + vy - k * turn) / r, (vx - vy + k * turn) / r];
         // three wheels: the rim speed along each tangential drive direction, by the cross product
         let three: Vec<f64> = [90.0f64, 210.0, 330.0]
             .iter()
             .map(|deg| {
                 let (s, c) = deg.to_radians().sin_cos();
-                let rim = Vector3::new(vx, vy, 0.0) + Vector3::new(0.0, 0.0, turn).cross(&Vector3::new(c * k, s * k, 0.0));
+                let rim =
+                    Vector3::new(vx, vy, 0.0) + Vector3::new(0.0, 0.0, turn).cross(&Vector3::new(c * k, s * k, 0.0));
                 Vector3::new(-s, c, 0.0).dot(&rim) / r
             })
             .collect();

@@ -224,7 +224,10 @@ fn levenberg_marquardt_converges_where_gauss_newton_is_repelled_from_the_minimum
         let (mut graph, x) = large_residual_problem(start);
         let stats = optimize(&mut graph, &options(SolverMethod::GaussNewton, 60)).unwrap();
         let gn = graph.variable(x).value[0];
-        assert!(gn.abs() > 1e-3 && graph.cost() > 1.0 + 1e-6, "Gauss-Newton unexpectedly converged: x = {gn} ({stats:?})");
+        assert!(
+            gn.abs() > 1e-3 && graph.cost() > 1.0 + 1e-6,
+            "Gauss-Newton unexpectedly converged: x = {gn} ({stats:?})"
+        );
 
         let (mut graph, x) = large_residual_problem(start);
         let stats = optimize(&mut graph, &options(SolverMethod::LevenbergMarquardt, 200)).unwrap();
@@ -559,11 +562,8 @@ fn noisy_loop_measurements_give_a_stationary_point_of_the_cost() {
     // a second solve from the optimum stays there
     let x_before = values(&problem.graph);
     optimize(&mut problem.graph, &options(SolverMethod::GaussNewton, 5)).unwrap();
-    let moved = values(&problem.graph)
-        .iter()
-        .zip(&x_before)
-        .map(|(a, b)| common::pose_difference(a, b))
-        .fold(0.0, f64::max);
+    let moved =
+        values(&problem.graph).iter().zip(&x_before).map(|(a, b)| common::pose_difference(a, b)).fold(0.0, f64::max);
     assert!(moved < 1e-9, "the optimum moved by {moved}");
     let _ = random_point(Domain::SE3, &mut SampleRng::new(0));
 }

@@ -103,7 +103,11 @@ fn parameter_factors_pass_the_generic_jacobian_check_on_every_domain() {
             let pair = variables(&[domain, domain], &mut rng);
             let refs: Vec<&Variable> = pair.iter().collect();
             let process = ProcessResidual { domain, gauss_markov };
-            let factor = AutoDiffFactor::new(process, vec![0, 1], Whitener::from_covariance(&rng.spd_matrix(n, 0.1), n).unwrap());
+            let factor = AutoDiffFactor::new(
+                process,
+                vec![0, 1],
+                Whitener::from_covariance(&rng.spd_matrix(n, 0.1), n).unwrap(),
+            );
             check_factor_jacobians(&factor, &refs, 1e-6).unwrap();
         }
     }
@@ -142,14 +146,15 @@ fn a_timed_edge_with_latency_passes_the_generic_jacobian_check() {
     let mut rng = SampleRng::new(21);
     let xa = random_point(Domain::SE3, &mut rng);
     let xb = Domain::SE3.plus(&xa, &rng.normal_vector(6, 0.05));
-    let vars = vec![
+    let vars = [
         Variable::new(Domain::SE3, xa, false),
         Variable::new(Domain::SE3, xb, false),
         Variable::new(Domain::Euclidean(3), rng.normal_vector(3, 0.3), false),
         Variable::new(Domain::SO3, rng.unit_quaternion().to_vec(), false),
         Variable::new(Domain::Euclidean(1), vec![0.013], false),
     ];
-    let inner = SensorEdge { sensor_type: SensorType::AbsolutePosition, z: rng.normal_vector(3, 1.0), pose_times: vec![5.03] };
+    let inner =
+        SensorEdge { sensor_type: SensorType::AbsolutePosition, z: rng.normal_vector(3, 1.0), pose_times: vec![5.03] };
     let edge = TimedEdge { inner, t: 5.03, t_a: 5.0, t_b: 5.02, with_delay: true };
     let factor = AutoDiffFactor::new(edge, (0..5).collect(), Whitener::identity(3));
     let refs: Vec<&Variable> = vars.iter().collect();

@@ -21,6 +21,9 @@ use roamfree_core::sensors::SensorType;
 use roamfree_core::solve::{KernelShape, RobustKernel, SolverMethod, SolverOptions, Termination};
 use roamfree_core::{Error, FusionProblem, ProblemConfig};
 
+/// Timestamps (N,) with one row of values per timestamp (N, k).
+type TimedArrays<'py> = (Bound<'py, PyArray1<f64>>, Bound<'py, PyArray2<f64>>);
+
 create_exception!(_core, SolverError, PyRuntimeError, "The solver could not solve the problem as posed.");
 
 fn to_py(err: Error) -> PyErr {
@@ -232,7 +235,14 @@ impl Problem {
     }
 
     #[pyo3(signature = (name, domain, dim, value, fixed))]
-    fn add_parameter(&self, name: &str, domain: &str, dim: Option<usize>, value: Vec<f64>, fixed: bool) -> PyResult<()> {
+    fn add_parameter(
+        &self,
+        name: &str,
+        domain: &str,
+        dim: Option<usize>,
+        value: Vec<f64>,
+        fixed: bool,
+    ) -> PyResult<()> {
         let d = parse_domain(domain, dim)?;
         self.with(|p| p.add_parameter(name, d, &value, fixed))
     }
@@ -268,10 +278,14 @@ impl Problem {
         let time = match time {
             "LIMITED_BANDWIDTH" => TimeDependency::LimitedBandwidth { bandwidth: rate, a },
             "LINEAR_INTERPOLATION" => TimeDependency::LinearInterpolation { spacing: rate },
-            other => return Err(PyValueError::new_err(format!("parameter '{name}': unknown time dependency '{other}'"))),
+            other => {
+                return Err(PyValueError::new_err(format!("parameter '{name}': unknown time dependency '{other}'")))
+            }
         };
         let cov = process_cov.map(|c| matrix(&c));
-        let need_cov = || cov.clone().ok_or_else(|| PyValueError::new_err(format!("parameter '{name}': {process} needs process_cov")));
+        let need_cov = || {
+            cov.clone().ok_or_else(|| PyValueError::new_err(format!("parameter '{name}': {process} needs process_cov")))
+        };
         let process = match process {
             "NONE" => ProcessModel::None,
             "RANDOM_WALK" => ProcessModel::RandomWalk { q: need_cov()? },
@@ -293,14 +307,20 @@ impl Problem {
         self.with(|p| p.is_time_varying(name))
     }
 
-    fn parameter_samples<'py>(&self, py: Python<'py>, name: &str) -> PyResult<(Bound<'py, PyArray1<f64>>, Bound<'py, PyArray2<f64>>)> {
+    fn parameter_samples<'py>(&self, py: Python<'py>, name: &str) -> PyResult<TimedArrays<'py>> {
         let (t, x) = self.with(|p| p.parameter_samples(name))?;
         let values = PyArray2::from_vec2(py, &x).map_err(|e| PyRuntimeError::new_err(e.to_string()))?;
         Ok((PyArray1::from_vec(py, t), values))
     }
 
     #[pyo3(signature = (name, value, cov, t=None))]
-    fn add_parameter_prior(&self, name: &str, value: Vec<f64>, cov: PyReadonlyArray2<'_, f64>, t: Option<f64>) -> PyResult<()> {
+    fn add_parameter_prior(
+        &self,
+        name: &str,
+        value: Vec<f64>,
+        cov: PyReadonlyArray2<'_, f64>,
+        t: Option<f64>,
+    ) -> PyResult<()> {
         let cov = matrix(&cov);
         self.with(|p| p.add_parameter_prior(name, &value, &cov, t))
     }
@@ -369,7 +389,9 @@ impl Problem {
 
     /// [(sensor, t, disabled, estimate_time)]
     fn consensus_events(&self) -> PyResult<Vec<(String, f64, bool, f64)>> {
-        self.with(|p| Ok(p.consensus_events().iter().map(|e| (e.sensor.clone(), e.t, e.disabled, e.estimate_time)).collect()))
+        self.with(|p| {
+            Ok(p.consensus_events().iter().map(|e| (e.sensor.clone(), e.t, e.disabled, e.estimate_time)).collect())
+        })
     }
 
     fn predict_constant_acceleration<'py>(&self, py: Python<'py>, t: f64) -> PyResult<Bound<'py, PyArray1<f64>>> {
@@ -416,7 +438,7 @@ impl Problem {
         self.with(|p| Ok((p.graph().window_start(), p.graph().marginalizations(), p.graph().pose_count())))
     }
 
-    fn full_trajectory<'py>(&self, py: Python<'py>) -> PyResult<(Bound<'py, PyArray1<f64>>, Bound<'py, PyArray2<f64>>)> {
+    fn full_trajectory<'py>(&self, py: Python<'py>) -> PyResult<TimedArrays<'py>> {
         let (t, x) = self.with(|p| Ok(p.graph().full_trajectory()))?;
         let poses = PyArray2::from_vec2(py, &x).map_err(|e| PyRuntimeError::new_err(e.to_string()))?;
         Ok((PyArray1::from_vec(py, t), poses))
@@ -427,7 +449,7 @@ impl Problem {
         Ok((t, PyArray1::from_vec(py, x)))
     }
 
-    fn trajectory<'py>(&self, py: Python<'py>) -> PyResult<(Bound<'py, PyArray1<f64>>, Bound<'py, PyArray2<f64>>)> {
+    fn trajectory<'py>(&self, py: Python<'py>) -> PyResult<TimedArrays<'py>> {
         let (t, x) = self.with(|p| Ok(p.trajectory()))?;
         let poses = PyArray2::from_vec2(py, &x).map_err(|e| PyRuntimeError::new_err(e.to_string()))?;
         Ok((PyArray1::from_vec(py, t), poses))
@@ -458,7 +480,15 @@ impl Problem {
 fn sensor_types() -> Vec<(&'static str, usize, usize, Vec<&'static str>, bool)> {
     SensorType::ALL
         .iter()
-        .map(|t| (t.name(), t.measurement_dim(), t.order(), t.parameters().iter().map(|p| p.suffix).collect(), t.is_kinematic()))
+        .map(|t| {
+            (
+                t.name(),
+                t.measurement_dim(),
+                t.order(),
+                t.parameters().iter().map(|p| p.suffix).collect(),
+                t.is_kinematic(),
+            )
+        })
         .collect()
 }
 

@@ -34,7 +34,8 @@ use crate::params::{self, Interpolated, PriorResidual, ProcessModel, ProcessResi
 use crate::sensors::timed::TimedEdge;
 use crate::sensors::{frame, SensorEdge, SensorType, DISPLACEMENT_DOMAIN, MISALIGNMENT_DOMAIN};
 use crate::solve::{
-    marginalize, AutoDiffFactor, Factor, FactorGraph, FactorId, Marginalization, RobustKernel, VarId, Variable, Whitener,
+    marginalize, AutoDiffFactor, Factor, FactorGraph, FactorId, Marginalization, RobustKernel, VarId, Variable,
+    Whitener,
 };
 
 pub use controls::SetPoints;
@@ -114,7 +115,10 @@ impl std::fmt::Display for RejectReason {
 #[derive(Clone, Debug, PartialEq)]
 pub enum Outcome {
     /// Attached as a factor over poses at these timestamps.
-    Attached { factor: FactorId, pose_times: Vec<f64> },
+    Attached {
+        factor: FactorId,
+        pose_times: Vec<f64>,
+    },
     /// Kept until the pose it needs exists.
     Waiting,
     Rejected(RejectReason),
@@ -428,7 +432,8 @@ impl PoseGraph {
             return p.initial.clone();
         }
         let total: f64 = present.iter().map(|(_, w)| w).sum();
-        let values: Vec<&[f64]> = present.iter().map(|(k, _)| self.factors.variable(p.samples[k]).value.as_slice()).collect();
+        let values: Vec<&[f64]> =
+            present.iter().map(|(k, _)| self.factors.variable(p.samples[k]).value.as_slice()).collect();
         let weights: Vec<f64> = present.iter().map(|(_, w)| w / total).collect();
         params::combine(p.domain, &values, &weights)
     }
@@ -497,7 +502,8 @@ impl PoseGraph {
             }
         };
         let residual = ProcessResidual { domain: p.domain, gauss_markov };
-        let whitener = Whitener::from_covariance(&cov, p.domain.tangent_dim()).expect("process covariance checked on creation");
+        let whitener =
+            Whitener::from_covariance(&cov, p.domain.tangent_dim()).expect("process covariance checked on creation");
         self.factors.add_factor(Box::new(AutoDiffFactor::new(residual, vec![a, b], whitener)));
         self.time_varying[k_param].linked.insert(k);
     }
@@ -604,8 +610,13 @@ impl PoseGraph {
         if reading.t <= t_newest {
             return Outcome::Rejected(RejectReason::MasterNotNewer);
         }
-        let guess =
-            self.predict_with(reading.sensor, &reading.z, &self.factors.variable(newest).value, t_newest, reading.t - t_newest);
+        let guess = self.predict_with(
+            reading.sensor,
+            &reading.z,
+            &self.factors.variable(newest).value,
+            t_newest,
+            reading.t - t_newest,
+        );
         if guess.iter().any(|v| !v.is_finite()) {
             return Outcome::Rejected(RejectReason::NonFiniteResidual);
         }
@@ -821,11 +832,21 @@ impl PoseGraph {
         let factor: Box<dyn Factor> = match timing {
             Some(delay) => {
                 let inner = SensorEdge { sensor_type, z: reading.z, pose_times: vec![reading.t] };
-                let timed = TimedEdge { inner, t: reading.t, t_a: pose_times[0], t_b: pose_times[1], with_delay: delay.is_some() };
+                let timed = TimedEdge {
+                    inner,
+                    t: reading.t,
+                    t_a: pose_times[0],
+                    t_b: pose_times[1],
+                    with_delay: delay.is_some(),
+                };
                 if single {
                     Box::new(AutoDiffFactor::new(timed, variables, reading.whitener))
                 } else {
-                    Box::new(AutoDiffFactor::new(Interpolated { inner: timed, direct, slots }, variables, reading.whitener))
+                    Box::new(AutoDiffFactor::new(
+                        Interpolated { inner: timed, direct, slots },
+                        variables,
+                        reading.whitener,
+                    ))
                 }
             }
             None => {
@@ -833,7 +854,11 @@ impl PoseGraph {
                 if single {
                     Box::new(AutoDiffFactor::new(edge, variables, reading.whitener))
                 } else {
-                    Box::new(AutoDiffFactor::new(Interpolated { inner: edge, direct, slots }, variables, reading.whitener))
+                    Box::new(AutoDiffFactor::new(
+                        Interpolated { inner: edge, direct, slots },
+                        variables,
+                        reading.whitener,
+                    ))
                 }
             }
         };

@@ -5,9 +5,14 @@
 pub enum TimeDependency {
     Constant,
     /// Samples at 2·`bandwidth` Hz combined by the Lanczos kernel of size `a` (2a samples).
-    LimitedBandwidth { bandwidth: f64, a: usize },
+    LimitedBandwidth {
+        bandwidth: f64,
+        a: usize,
+    },
     /// Samples every `spacing` seconds, linearly interpolated.
-    LinearInterpolation { spacing: f64 },
+    LinearInterpolation {
+        spacing: f64,
+    },
 }
 
 /// `L(u) = sinc(u) sinc(u/a)` for |u| < a, else 0.

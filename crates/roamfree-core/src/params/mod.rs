@@ -46,9 +46,14 @@ pub use residuals::{Interpolated, PriorResidual, ProcessResidual};
 pub enum ProcessModel {
     None,
     /// `Q`: covariance of the increment per second (tangent dimension square).
-    RandomWalk { q: DMatrix<f64> },
+    RandomWalk {
+        q: DMatrix<f64>,
+    },
     /// `tau` (s) and the stationary covariance `sigma`.
-    GaussMarkov { tau: f64, sigma: DMatrix<f64> },
+    GaussMarkov {
+        tau: f64,
+        sigma: DMatrix<f64>,
+    },
 }
 
 /// A parameter whose value changes with time, represented by samples.
@@ -68,7 +73,14 @@ pub struct TimeVaryingParameter {
 }
 
 impl TimeVaryingParameter {
-    pub fn new(domain: Domain, initial: Vec<f64>, fixed: bool, time: TimeDependency, process: ProcessModel, t_ref: f64) -> Self {
+    pub fn new(
+        domain: Domain,
+        initial: Vec<f64>,
+        fixed: bool,
+        time: TimeDependency,
+        process: ProcessModel,
+        t_ref: f64,
+    ) -> Self {
         Self { domain, time, process, fixed, initial, t_ref, samples: BTreeMap::new(), linked: BTreeSet::new() }
     }
 
@@ -100,12 +112,7 @@ pub fn combine<T: Scalar>(domain: Domain, samples: &[&[T]], weights: &[f64]) -> 
     if samples.len() == 1 {
         return samples[0].to_vec();
     }
-    let m = weights
-        .iter()
-        .enumerate()
-        .max_by(|a, b| a.1.total_cmp(b.1))
-        .map(|(i, _)| i)
-        .expect("at least one sample");
+    let m = weights.iter().enumerate().max_by(|a, b| a.1.total_cmp(b.1)).map(|(i, _)| i).expect("at least one sample");
     let mut delta = vec![T::zero(); domain.tangent_dim()];
     for (k, (x, w)) in samples.iter().zip(weights).enumerate() {
         if k == m || *w == 0.0 {

@@ -16,10 +16,7 @@ use super::residual_parts::{bias, gain_bias_error, GAIN};
 use super::{ParameterSpec, SensorState};
 use crate::manifold::Scalar;
 
-pub const PARAMETERS: &[ParameterSpec] = &[
-    GAIN,
-    bias("per-axis offset (rad/s)"),
-];
+pub const PARAMETERS: &[ParameterSpec] = &[GAIN, bias("per-axis offset (rad/s)")];
 
 pub fn error<T: Scalar>(state: &SensorState<T>, params: &[&[T]], z: &[f64]) -> DVector<T> {
     gain_bias_error(&state.angular_velocity, params, z)

@@ -17,7 +17,7 @@ pub const PARAMETERS: &[ParameterSpec] = &[ParameterSpec {
     suffix: "Fposition",
     domain: Domain::Euclidean(3),
     nominal: None,
-        scope: ParameterScope::Sensor,
+    scope: ParameterScope::Sensor,
     doc: "position of the feature in the world frame (m)",
 }];
 

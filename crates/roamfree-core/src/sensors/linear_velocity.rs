@@ -15,10 +15,7 @@ use super::residual_parts::{bias, gain_bias_error, GAIN};
 use super::{ParameterSpec, SensorState};
 use crate::manifold::Scalar;
 
-pub const PARAMETERS: &[ParameterSpec] = &[
-    GAIN,
-    bias("per-axis offset (m/s)"),
-];
+pub const PARAMETERS: &[ParameterSpec] = &[GAIN, bias("per-axis offset (m/s)")];
 
 pub fn error<T: Scalar>(state: &SensorState<T>, params: &[&[T]], z: &[f64]) -> DVector<T> {
     gain_bias_error(&state.velocity, params, z)

@@ -27,7 +27,13 @@ pub const GAIN: ParameterSpec = ParameterSpec {
 
 /// `<sensor>_bias`: per-axis offset, nominal 0; `doc` gives its unit.
 pub const fn bias(doc: &'static str) -> ParameterSpec {
-    ParameterSpec { suffix: "bias", domain: Domain::Euclidean(3), nominal: Some(&[0.0, 0.0, 0.0]), scope: ParameterScope::Sensor, doc }
+    ParameterSpec {
+        suffix: "bias",
+        domain: Domain::Euclidean(3),
+        nominal: Some(&[0.0, 0.0, 0.0]),
+        scope: ParameterScope::Sensor,
+        doc,
+    }
 }
 
 /// `e = gain ⊙ x + bias − z`, with gain and bias the first two parameters.

@@ -97,7 +97,8 @@ pub fn marginalize(graph: &mut FactorGraph, variables: &BTreeSet<VarId>) -> Marg
     for id in &touching {
         let e = &graph.factors[id];
         if e.enabled {
-            blanket.extend(e.factor.variables().iter().filter(|v| !variables.contains(v) && !graph.variable(**v).fixed));
+            blanket
+                .extend(e.factor.variables().iter().filter(|v| !variables.contains(v) && !graph.variable(**v).fixed));
         }
     }
     let mut offsets: BTreeMap<VarId, usize> = BTreeMap::new();
@@ -153,7 +154,9 @@ pub fn marginalize(graph: &mut FactorGraph, variables: &BTreeSet<VarId>) -> Marg
         let keep: Vec<usize> =
             (0..n).filter(|&i| eig.eigenvalues[i] > RELATIVE_EIGENVALUE_FLOOR * largest && largest > 0.0).collect();
         if !keep.is_empty() {
-            let a = DMatrix::from_fn(keep.len(), n, |r, c| eig.eigenvalues[keep[r]].sqrt() * eig.eigenvectors[(c, keep[r])]);
+            let a = DMatrix::from_fn(keep.len(), n, |r, c| {
+                eig.eigenvalues[keep[r]].sqrt() * eig.eigenvectors[(c, keep[r])]
+            });
             let b = DVector::from_fn(keep.len(), |r, _| {
                 let u = eig.eigenvectors.column(keep[r]);
                 u.dot(&g_schur) / eig.eigenvalues[keep[r]].sqrt()

@@ -35,12 +35,8 @@ impl Layout {
     /// factor touches (a landmark not seen yet, a sensor with no readings) has nothing to be
     /// estimated from: it is left where it is rather than made to break the factorization.
     pub fn new(graph: &FactorGraph) -> Self {
-        let touched: BTreeSet<VarId> = graph
-            .factors
-            .values()
-            .filter(|e| e.enabled)
-            .flat_map(|e| e.factor.variables().iter().copied())
-            .collect();
+        let touched: BTreeSet<VarId> =
+            graph.factors.values().filter(|e| e.enabled).flat_map(|e| e.factor.variables().iter().copied()).collect();
         let mut offsets = BTreeMap::new();
         let mut dim = 0;
         for (&id, var) in &graph.variables {

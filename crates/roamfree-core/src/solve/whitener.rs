@@ -50,12 +50,11 @@ impl Whitener {
         }
         let chol = nalgebra::Cholesky::new(cov.clone()).ok_or(CovarianceError::NotPositiveDefinite)?;
         let l = chol.l();
-        if (0..n).any(|i| !(l[(i, i)] > 0.0) || !l[(i, i)].is_finite()) {
+        if (0..n).any(|i| l[(i, i)].partial_cmp(&0.0) != Some(std::cmp::Ordering::Greater) || !l[(i, i)].is_finite()) {
             return Err(CovarianceError::NotPositiveDefinite);
         }
-        let inverse_factor = l
-            .solve_lower_triangular(&DMatrix::identity(n, n))
-            .ok_or(CovarianceError::NotPositiveDefinite)?;
+        let inverse_factor =
+            l.solve_lower_triangular(&DMatrix::identity(n, n)).ok_or(CovarianceError::NotPositiveDefinite)?;
         Ok(Self { inverse_factor })
     }
 
