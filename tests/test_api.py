@@ -427,8 +427,10 @@ def test_reading_newer_than_newest_pose_waits_then_attaches(sensor, z, var):
         assert problem.get_counts(sensor)["waiting"] == 1
 
     problem.add_measurement("Odo", 1.75, WHEELS, WHEEL_VAR)
-    assert problem.get_counts(sensor) == {"attached": 1, "waiting": 0, "rejected": 0, "rejected_reasons": {}}
+    # the pose it needs exists now; the estimate cycle attaches it, not the master's reading
+    assert problem.get_counts(sensor)["waiting"] == 1
     problem.estimate(iterations=10)
+    assert problem.get_counts(sensor) == {"attached": 1, "waiting": 0, "rejected": 0, "rejected_reasons": {}}
     assert problem.stats.edges == 3 + 3 + 1
 
 
@@ -449,9 +451,9 @@ def test_deferred_reading_is_attached_as_if_it_had_come_late(sensor, z, var, dir
             problem.add_measurement("Odo", t, WHEELS, WHEEL_VAR)
     result = direct.add_measurement(sensor, 1.6, z, var)
     assert result.pose_times == direct_poses
-    assert deferred.counts == direct.counts
     deferred.estimate(iterations=20)
     direct.estimate(iterations=20)
+    assert deferred.counts == direct.counts
     np.testing.assert_allclose(deferred.get_trajectory()[1], direct.get_trajectory()[1], atol=1e-12)
 
 

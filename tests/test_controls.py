@@ -198,7 +198,7 @@ def car_problem():
         ("K", 0.2, [1.0, float("nan")], ValueError, r"u\[1\] is not finite"),
         ("K", 0.2, [[1.0, 0.0]], ValueError, "set-point u"),
         ("K", -1.0, [1.0, 0.0], ValueError, "before t0"),
-        ("K", float("inf"), [1.0, 0.0], ValueError, "'K': timestamp inf is not finite"),
+        ("K", float("inf"), [1.0, 0.0], ValueError, "'K': the timestamp t=inf is not finite"),
         ("K", True, [1.0, 0.0], ValueError, "not a number"),
         ("K", "soon", [1.0, 0.0], ValueError, "not a number"),
     ],
@@ -215,7 +215,7 @@ def test_bad_set_points_raise_naming_the_culprit_and_change_nothing(car_problem,
 def test_bad_predictions_raise_naming_the_culprit(car_problem):
     with pytest.raises(ValueError, match="t=-0.5 is before the oldest pose in the window, at 0"):
         car_problem.predict(-0.5)
-    with pytest.raises(ValueError, match="predict: t=NaN is not finite"):
+    with pytest.raises(ValueError, match="predict: the timestamp t=NaN is not finite"):
         car_problem.predict(float("nan"))
     with pytest.raises(ValueError, match="not a number"):
         car_problem.predict(None)

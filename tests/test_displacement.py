@@ -50,7 +50,7 @@ def test_relative_pose_odometry_calibrates_wheel_radius_and_baseline_without_abs
         RF.add_measurement("Odo", t, z, enc.cov)
     times, z, cov = _vo_readings(scenario)
     results = [RF.add_measurement("VO", t, zi, cov) for t, zi in zip(times, z)]
-    assert results[0] == rf.MeasurementStatus.REJECTED and "reference" in results[0].reason
+    assert results[0] == rf.MeasurementStatus.REJECTED and results[0].reason is rf.RejectReason.RELATIVE_REFERENCE
     assert all(r == rf.MeasurementStatus.ATTACHED for r in results[1:])
     # each edge spans the poses nearest to the previous and the current frame
     assert results[1].pose_times == pytest.approx((times[0], times[1]))

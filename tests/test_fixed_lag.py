@@ -80,10 +80,12 @@ def test_readings_older_than_the_window_are_rejected_with_that_reason(scenario):
     RF = _problem(2.0)
     for item in _stream(scenario)[:400]:
         RF.add_measurement(*item)
+    assert RF.window_start == -np.inf, "readings only insert: the estimate cycle slides the window"
+    RF.estimate(iterations=1)
     start = RF.window_start
     assert start > 0
     late = RF.add_measurement("GPS", start - 0.5, [0.0, 0.0, 0.0], [4e-4] * 3)
-    assert late == rf.MeasurementStatus.REJECTED and "window" in late.reason
+    assert late == rf.MeasurementStatus.REJECTED and late.reason is rf.RejectReason.OLDER_THAN_WINDOW
     assert RF.get_counts("GPS")["rejected_reasons"] == {late.reason: 1}
     # inside the window an old GPS fix still attaches to its past pose
     ok = RF.add_measurement("GPS", start + 0.5, [0.0, 0.0, 0.0], [4e-4] * 3)
@@ -153,7 +155,7 @@ def test_four_threads_add_readings_while_a_loop_estimates_and_every_reading_is_a
     assert odo_total == len(odo) and counts["Odo"]["attached"] == len(odo)
     assert gps_total == len(gps)
     # a GPS fix is only lost to the window if its thread fell more than 5 s behind
-    assert all("window" in reason for reason in counts["GPS"]["rejected_reasons"])
+    assert set(counts["GPS"]["rejected_reasons"]) <= {rf.RejectReason.OLDER_THAN_WINDOW}
 
 
 def test_a_disabled_sensor_leaves_the_cost_and_comes_back_when_re_enabled(scenario):

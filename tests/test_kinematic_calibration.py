@@ -193,8 +193,12 @@ def test_omnidirectional_recovers_wheel_radius_and_geometry(layout, geometry):
 def test_the_new_types_are_kinematic_in_the_core_and_named_alike_in_python():
     from roamfree import _core
 
-    core = {name: (dim, order, suffixes, kinematic) for name, dim, order, suffixes, kinematic in _core.sensor_types()}
-    assert {t.value for t in rf.SensorType} == set(core), "api.SensorType and the core's SensorType::ALL differ"
+    order = {"POSE": 0, "VELOCITY": 1, "ACCELERATION": 2, "RELATIVE": 0}
+    core = {
+        d["name"]: (d["reading_dims"][0], order[d["order"]], [p["suffix"] for p in d["parameters"]], d["kinematic"])
+        for d in _core.sensor_types()
+    }
+    assert {t.value for t in rf.SensorType} == set(core), "api.SensorType and the core's sensor registry differ"
     assert core["ACKERMANN_KINEMATIC"] == (2, 1, ["kv", "ks", "delta0", "wheelbase"], True)
     assert core["SKID_STEER_KINEMATIC"] == (2, 1, ["r", "B", "slip"], True)
     assert core["OMNIDIRECTIONAL_KINEMATIC"] == (4, 1, ["r", "geometry"], True)

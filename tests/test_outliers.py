@@ -80,7 +80,7 @@ def test_the_mahalanobis_gate_rejects_a_wild_gps_fix_and_keeps_good_ones():
     results = [RF.add_measurement("GPS", t, z, [0.05**2] * 3) for t, z in zip(gps.t, gps.z)]
     assert all(r == rf.MeasurementStatus.ATTACHED for r in results)
     wild = RF.add_measurement("GPS", 5.0, gps.z[4] + [3.0, 0.0, 0.0], [0.05**2] * 3)
-    assert wild == rf.MeasurementStatus.REJECTED and "gate" in wild.reason
+    assert wild == rf.MeasurementStatus.REJECTED and wild.reason is rf.RejectReason.GATED
     assert RF.get_counts("GPS")["rejected_reasons"] == {wild.reason: 1}
     with pytest.raises(ValueError, match="GPS"):
         RF.set_gate("GPS", -1.0)

@@ -23,7 +23,11 @@ NEW_TYPES = {
 
 
 def test_every_core_sensor_type_is_in_the_python_enum_and_the_new_ones_are_as_specified():
-    core = {name: (dim, order, suffixes) for name, dim, order, suffixes, _ in _core.sensor_types()}
+    order = {"POSE": 0, "VELOCITY": 1, "ACCELERATION": 2, "RELATIVE": 0}
+    core = {
+        d["name"]: (d["reading_dims"][0], order[d["order"]], [p["suffix"] for p in d["parameters"]])
+        for d in _core.sensor_types()
+    }
     assert set(core) == {t.value for t in rf.SensorType}
     for name, spec in NEW_TYPES.items():
         assert core[name] == spec, name

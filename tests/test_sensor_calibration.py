@@ -61,8 +61,9 @@ def diff_drive_problem(scenario, gps=False):
 def solve(problem, streams):
     results = feed(problem, time_ordered(streams))
     assert all(r.status != rf.MeasurementStatus.REJECTED for r in results)
-    assert all(c["waiting"] == 0 for c in problem.counts.values()), problem.counts
     problem.estimate(iterations=60)
+    # waiting readings are attached at the start of the estimate
+    assert all(c["waiting"] == 0 for c in problem.counts.values()), problem.counts
     assert problem.stats.termination in {"cost_converged", "step_converged"}, problem.stats
 
 

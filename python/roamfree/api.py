@@ -28,54 +28,90 @@ from . import _core
 SolverError = _core.SolverError
 
 
-class SensorType(str, enum.Enum):
-    """Logical sensor types. ``z`` is given in the sensor frame unless stated otherwise."""
+@dataclass(frozen=True)
+class ParameterSpec:
+    """A calibration parameter a sensor model reads (from the core's sensor registry)."""
 
-    #: z = sensor position in the world frame [x, y, z] (m); order 0 (e.g. GPS with lever arm).
-    ABSOLUTE_POSITION = "ABSOLUTE_POSITION"
-    #: z = [omega_left, omega_right] wheel speeds (rad/s); parameters <name>_r, <name>_L (m); order 1.
-    DIFF_DRIVE_KINEMATIC = "DIFF_DRIVE_KINEMATIC"
-    #: z = [vx, vy, vz, wx, wy, wz] sensor-frame velocity (m/s, rad/s); order 1.
-    GENERIC_ODOMETER = "GENERIC_ODOMETER"
-    #: z = position of a world-fixed feature in the sensor frame (m); parameter <name>_Fposition; order 0.
-    FIXED_FEATURE_POSITION = "FIXED_FEATURE_POSITION"
-    #: z = [dx dy dz qw qx qy qz] pose of the sensor frame relative to its previous reading
-    #: (visual / LiDAR odometry increments); cov 6x6 on [dp (m), dtheta (rad)].
-    DISPLACEMENT = "DISPLACEMENT"
-    #: z = [speed (m/s), steering angle (rad)], bicycle model about the rear-axle centre:
-    #: v = kv speed, omega = v tan(ks steer + delta0) / wheelbase. Parameters <name>_kv, <name>_ks
-    #: (nominal 1), <name>_delta0 (rad, nominal 0), <name>_wheelbase (m, required); order 1, kinematic.
-    ACKERMANN_KINEMATIC = "ACKERMANN_KINEMATIC"
-    #: z = [omega_left, omega_right] (rad/s): v = slip r/2 (w_r + w_l), omega = r/B (w_r - w_l).
-    #: Parameters <name>_r, <name>_B effective baseline (m, required), <name>_slip (nominal 1); order 1, kinematic.
-    SKID_STEER_KINEMATIC = "SKID_STEER_KINEMATIC"
-    #: z = 4 mecanum wheel speeds [fl, fr, rl, rr] or 3 omni wheel speeds (wheels at 90, 210, 330 deg),
-    #: rad/s. Parameters <name>_r wheel radius, <name>_geometry (lx + ly for mecanum, base radius R
-    #: for three wheels), both m, required; order 1, kinematic.
-    OMNIDIRECTIONAL_KINEMATIC = "OMNIDIRECTIONAL_KINEMATIC"
-    #: z = [x, y, z, qw, qx, qy, qz] sensor pose in the world frame (m, unit quaternion); cov 6x6 over
-    #: [position, rotation vector of z_q^-1 q_WS] (m^2, rad^2); order 0.
-    ABSOLUTE_POSE = "ABSOLUTE_POSE"
-    #: z = [qw, qx, qy, qz] sensor orientation in the world frame (e.g. an AHRS); cov 3x3 (rad^2); order 0.
-    ABSOLUTE_ORIENTATION = "ABSOLUTE_ORIENTATION"
-    #: z = velocity of the sensor in world axes [vx, vy, vz] (m/s, e.g. GNSS Doppler); order 1.
-    ABSOLUTE_VELOCITY = "ABSOLUTE_VELOCITY"
-    #: z = gain * v_S + bias, sensor-frame velocity (m/s); parameters <name>_gain, <name>_bias; order 1.
-    LINEAR_VELOCITY = "LINEAR_VELOCITY"
-    #: gyroscope: z = gain * w_S + bias (rad/s); parameters <name>_gain, <name>_bias; order 1.
-    ANGULAR_VELOCITY = "ANGULAR_VELOCITY"
-    #: accelerometer: z = gain * (a_S - R_WS^T g_W) + bias, specific force (m/s^2, +g up at rest);
-    #: parameters <name>_gain, <name>_bias and the world's ``gravity`` (9.80665); order 2.
-    LINEAR_ACCELERATION = "LINEAR_ACCELERATION"
-    #: magnetometer / gravity direction: z = A R_WS^T h + b (paper eq. 2); parameters <name>_A (MATRIX_3D),
-    #: <name>_b, <name>_h (world field, must be added); order 0.
-    VECTOR_FIELD = "VECTOR_FIELD"
-    #: z = [x, y, z, qw, qx, qy, qz] pose of a world-fixed feature in the sensor frame; cov 6x6 as for
-    #: ABSOLUTE_POSE; parameters <name>_Fposition, <name>_Forientation; order 0.
-    FIXED_FEATURE_POSE = "FIXED_FEATURE_POSE"
-    #: z = [range, bearing] (planar: m, rad) or [range, bearing, elevation] (m, rad, rad) of a
-    #: world-fixed feature; parameter <name>_Fposition; order 0.
-    FIXED_FEATURE_RANGE_BEARING = "FIXED_FEATURE_RANGE_BEARING"
+    #: the parameter is named ``<sensor>_<suffix>`` (or ``<suffix>`` for a world parameter)
+    suffix: str
+    #: ``EUCLIDEAN``, ``QUATERNION`` or ``SE3``
+    domain: str
+    #: number of stored values
+    dim: int
+    #: the value it keeps (fixed) until added; ``None``: it must be added before the readings
+    nominal: tuple[float, ...] | None
+    #: a typical value, for documentation
+    typical: tuple[float, ...]
+    #: shared by every sensor that reads it (e.g. ``gravity``)
+    world: bool
+    doc: str
+
+
+@dataclass(frozen=True)
+class SensorSpec:
+    """What a sensor model is: its reading, order and calibration parameters."""
+
+    name: str
+    summary: str
+    #: what a reading ``z`` holds, with units and frame
+    reading: str
+    #: the lengths ``z`` may have (the first is the usual one)
+    reading_dims: tuple[int, ...]
+    #: ``POSE`` (order 0), ``VELOCITY`` (1), ``ACCELERATION`` (2) or ``RELATIVE``
+    order: str
+    #: whether it predicts motion (and so can be the master)
+    kinematic: bool
+    #: where a unit quaternion (w, x, y, z) starts in ``z``, if it holds one
+    quaternion_at: int | None
+    #: default standard deviations of the kinematic constraints its error adds
+    constraint_std: tuple[float, ...]
+    parameters: tuple[ParameterSpec, ...]
+
+
+def _sensor_specs() -> dict[str, SensorSpec]:
+    specs = {}
+    for d in _core.sensor_types():
+        parameters = tuple(
+            ParameterSpec(
+                p["suffix"],
+                p["domain"],
+                p["dim"],
+                None if p["nominal"] is None else tuple(p["nominal"]),
+                tuple(p["typical"]),
+                p["world"],
+                p["doc"],
+            )
+            for p in d["parameters"]
+        )
+        specs[d["name"]] = SensorSpec(
+            d["name"],
+            d["summary"],
+            d["reading"],
+            tuple(d["reading_dims"]),
+            d["order"],
+            d["kinematic"],
+            d["quaternion_at"],
+            tuple(d["constraint_std"]),
+            parameters,
+        )
+    return specs
+
+
+SENSOR_SPECS: dict[str, SensorSpec] = _sensor_specs()
+
+#: The logical sensor types, one per model in the core's registry (``rf.SensorType.X.spec`` says
+#: what it reads and which parameters it has; docs/sensors.md has the equations).
+SensorType = enum.Enum("SensorType", {name: name for name in SENSOR_SPECS}, type=str, module=__name__)
+SensorType.__doc__ = (
+    "Logical sensor types (from the core's sensor registry). ``z`` is in the sensor frame unless stated."
+)
+SensorType.spec = property(lambda self: SENSOR_SPECS[self.value])  # type: ignore[attr-defined]
+
+#: Why a valid reading was not used (stable names; ``rf.RejectReason.X.explanation`` says more).
+_REASONS = dict(_core.reject_reasons())
+RejectReason = enum.Enum("RejectReason", {name: name for name in _REASONS}, type=str, module=__name__)
+RejectReason.__doc__ = "Why a valid reading was not used; the members are stable names."
+RejectReason.explanation = property(lambda self: _REASONS[self.value])  # type: ignore[attr-defined]
 
 
 class ParameterType(str, enum.Enum):
@@ -166,7 +202,8 @@ class MeasurementResult:
     """
 
     status: MeasurementStatus
-    reason: str | None = None
+    #: why it was rejected (``None`` unless REJECTED)
+    reason: RejectReason | None = None
     #: timestamps of the pose nodes the edge was attached to (empty unless ATTACHED)
     pose_times: tuple[float, ...] = ()
 
@@ -259,6 +296,11 @@ class FusionProblem:
     window are rejected with that reason, and ``keep_history`` says whether the last estimate
     of the poses that left the window is kept (:meth:`get_trajectory` then returns them too)
     or dropped, so that memory does not grow with the length of the log.
+
+    ``max_time_gap`` (s): a reading further than this ahead of the newest pose is rejected
+    (:attr:`RejectReason.TOO_FAR_AHEAD`) — a clock jump must not move the window or make readings
+    wait forever. Default: a minute in batch, three window lengths (at least a minute) with a
+    window; ``math.inf``: no limit.
     """
 
     def __init__(
@@ -269,6 +311,7 @@ class FusionProblem:
         solver: SolverMethod = SolverMethod.GAUSS_NEWTON,
         x0_fixed: bool = True,
         keep_history: bool = True,
+        max_time_gap: float | None = None,
     ):
         self._solver = SolverMethod(solver)
         self._core = _core.Problem(
@@ -278,6 +321,7 @@ class FusionProblem:
             x0_fixed=bool(x0_fixed),
             fixed_lag_length=None if fixed_lag_length is None else float(fixed_lag_length),
             keep_history=bool(keep_history),
+            max_time_gap=None if max_time_gap is None else float(max_time_gap),
         )
         self._sensor_types: dict[str, SensorType] = {}
 
@@ -473,7 +517,9 @@ class FusionProblem:
         except (TypeError, ValueError):
             raise ValueError(f"sensor '{sensor}': timestamp {t!r} is not a number") from None
         status, reason, times = self._core.add_measurement(sensor, t, z, cov)
-        return MeasurementResult(MeasurementStatus(status), reason, tuple(times))
+        return MeasurementResult(
+            MeasurementStatus(status), None if reason is None else RejectReason(reason), tuple(times)
+        )
 
     # --- actuator set-points and prediction ---------------------------------------------
 
@@ -604,7 +650,7 @@ class FusionProblem:
         """Per-sensor totals: ``attached``, ``waiting``, ``rejected`` and ``rejected_reasons``
         (a dict from reason to count)."""
         counts = self._core.counts(sensor)
-        counts["rejected_reasons"] = dict(counts["rejected_reasons"])
+        counts["rejected_reasons"] = {RejectReason(name): n for name, n in counts["rejected_reasons"]}
         return counts
 
     @property

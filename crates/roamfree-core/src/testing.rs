@@ -51,6 +51,8 @@
 // `ensure!(a <= b, …)` tests `!(a <= b)` on purpose: a NaN anywhere must fail a check.
 #![allow(clippy::neg_cmp_op_on_partial_ord)]
 
+pub mod sensors;
+
 use std::f64::consts::PI;
 use std::fmt;
 

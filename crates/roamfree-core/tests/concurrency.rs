@@ -8,19 +8,19 @@ use std::sync::{Arc, Mutex};
 use std::thread;
 
 use nalgebra::DMatrix;
+use roamfree_core::graph::RejectReason;
 use roamfree_core::manifold::Domain;
-use roamfree_core::sensors::SensorType;
 use roamfree_core::{FusionProblem, ProblemConfig};
 
 #[test]
 fn four_threads_add_readings_while_a_loop_estimates_and_nothing_is_lost() {
     let config = ProblemConfig { fixed_lag_length: Some(2.0), keep_history: false, ..Default::default() };
     let mut p = FusionProblem::new(config).unwrap();
-    p.add_sensor("odo", SensorType::GenericOdometer, true).unwrap();
+    p.add_sensor("odo", "GENERIC_ODOMETER", true).unwrap();
     for k in 0..3 {
-        p.add_sensor(&format!("gps{k}"), SensorType::AbsolutePosition, false).unwrap();
+        p.add_sensor(&format!("gps{k}"), "ABSOLUTE_POSITION", false).unwrap();
     }
-    p.add_sensor("marker", SensorType::FixedFeaturePosition, false).unwrap();
+    p.add_sensor("marker", "FIXED_FEATURE_POSITION", false).unwrap();
     p.add_parameter("marker_Fposition", Domain::Euclidean(3), &[5.0, 1.0, 0.0], false).unwrap();
     let problem = Arc::new(Mutex::new(p));
     let dt = 0.02;
@@ -52,7 +52,7 @@ fn four_threads_add_readings_while_a_loop_estimates_and_nothing_is_lost() {
     }
     let mut estimates = 0;
     while handles.iter().any(|h| !h.is_finished()) {
-        let mut job = problem.lock().unwrap().begin_estimate(2);
+        let mut job = problem.lock().unwrap().begin_estimate(2).unwrap();
         let result = job.run(); // no lock held: the adders run meanwhile
         problem.lock().unwrap().finish_estimate(job, result).unwrap();
         estimates += 1;
@@ -60,8 +60,10 @@ fn four_threads_add_readings_while_a_loop_estimates_and_nothing_is_lost() {
     for h in handles {
         h.join().unwrap();
     }
-    let p = problem.lock().unwrap();
+    let mut p = problem.lock().unwrap();
     assert!(estimates > 0);
+    // the estimate cycle owns the window: the last one attaches what waits and slides it
+    p.estimate(2).unwrap();
     let odo = p.counts("odo").unwrap();
     assert_eq!(odo.attached, steps);
     for g in 0..3 {
@@ -69,7 +71,7 @@ fn four_threads_add_readings_while_a_loop_estimates_and_nothing_is_lost() {
         // each reading is attached, waiting, or rejected with a reason (too old for the window
         // if its thread fell 2 s behind the master)
         assert_eq!(c.attached + c.waiting + c.rejected_total(), steps / 10, "gps{g}: {c:?}");
-        assert!(c.rejected.keys().all(|r| r.contains("window")), "{c:?}");
+        assert!(c.rejected.keys().all(|r| *r == RejectReason::OlderThanWindow), "{c:?}");
     }
     // the window is bounded: 2 s of 50 Hz poses
     assert!(p.graph().pose_count() <= 2 * 50 + 2);

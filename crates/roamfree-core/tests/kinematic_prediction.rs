@@ -11,7 +11,6 @@ mod common;
 use common::{planar_pose, pose_difference};
 use nalgebra::DMatrix;
 use roamfree_core::manifold::Domain;
-use roamfree_core::sensors::SensorType;
 use roamfree_core::{Error, FusionProblem, ProblemConfig};
 
 /// Planar state `(x, y, ψ)` after holding the body twist `(vx, vy, ω)` for `dt`: the body
@@ -37,7 +36,7 @@ fn cov(n: usize) -> DMatrix<f64> {
 
 const START: (f64, f64, f64) = (1.0, -2.0, 0.4);
 
-fn problem_with_master(sensor_type: SensorType, params: &[(&str, f64)]) -> FusionProblem {
+fn problem_with_master(sensor_type: &str, params: &[(&str, f64)]) -> FusionProblem {
     let config = ProblemConfig { t0: 0.0, x0: pose_of(START), ..ProblemConfig::default() };
     let mut p = FusionProblem::new(config).unwrap();
     p.add_sensor("kin", sensor_type, true).unwrap();
@@ -49,7 +48,7 @@ fn problem_with_master(sensor_type: SensorType, params: &[(&str, f64)]) -> Fusio
 
 /// A kinematic master, its parameters `(suffix, value)`, a reading and the planar body twist
 /// `(v_x, v_y, ω)` that reading means, by hand.
-type Master = (SensorType, Vec<(&'static str, f64)>, Vec<f64>, (f64, f64, f64));
+type Master = (&'static str, Vec<(&'static str, f64)>, Vec<f64>, (f64, f64, f64));
 
 /// Each new kinematic type as a [`Master`].
 fn masters() -> Vec<Master> {
@@ -60,20 +59,20 @@ fn masters() -> Vec<Master> {
     let (vx, vy, w) = (0.5, -0.3, 0.7);
     vec![
         (
-            SensorType::AckermannKinematic,
+            "ACKERMANN_KINEMATIC",
             vec![("kv", kv), ("ks", ks), ("delta0", delta0), ("wheelbase", l)],
             vec![speed, steer],
             (kv * speed, 0.0, kv * speed * delta.tan() / l),
         ),
         (
             // v = slip r/2 (ω_r + ω_l) = 0.8·0.1/2·10, ω = r/B (ω_r − ω_l) = 0.1/0.7·2
-            SensorType::SkidSteerKinematic,
+            "SKID_STEER_KINEMATIC",
             vec![("r", 0.1), ("B", 0.7), ("slip", 0.8)],
             vec![4.0, 6.0],
             (0.4, 0.0, 0.2 / 0.7),
         ),
         (
-            SensorType::OmnidirectionalKinematic,
+            "OMNIDIRECTIONAL_KINEMATIC",
             vec![("r", mecanum_r), ("geometry", k)],
             vec![
                 (vx - vy - k * w) / mecanum_r,
@@ -96,7 +95,7 @@ fn every_new_kinematic_master_creates_its_poses_on_the_planar_arc() {
             p.add_measurement("kin", t, &z, &cov(z.len())).unwrap();
             want = arc(want, twist, 0.05);
             let got = p.graph().pose_at(t).unwrap();
-            assert!(pose_difference(&got, &pose_of(want)) < 1e-10, "{}: pose at {t}: {got:?}", sensor_type.name());
+            assert!(pose_difference(&got, &pose_of(want)) < 1e-10, "{sensor_type}: pose at {t}: {got:?}");
         }
     }
 }
@@ -105,7 +104,7 @@ fn every_new_kinematic_master_creates_its_poses_on_the_planar_arc() {
 fn prediction_follows_the_set_points_and_falls_back_to_the_last_reading() {
     let (r, baseline) = (0.15, 0.5);
     let wheels = |v: f64, w: f64| [(v - w * baseline / 2.0) / r, (v + w * baseline / 2.0) / r];
-    let mut p = problem_with_master(SensorType::DiffDriveKinematic, &[("r", r), ("L", baseline)]);
+    let mut p = problem_with_master("DIFF_DRIVE_KINEMATIC", &[("r", r), ("L", baseline)]);
     // poses at 0.1 … 0.5 driving (0.8 m/s, 0.4 rad/s)
     let mut truth = START;
     for k in 1..=5 {
@@ -136,7 +135,7 @@ fn prediction_follows_the_set_points_and_falls_back_to_the_last_reading() {
 #[test]
 fn set_points_after_a_gap_in_control_start_from_the_last_reading() {
     let (r, baseline) = (0.15, 0.5);
-    let mut p = problem_with_master(SensorType::DiffDriveKinematic, &[("r", r), ("L", baseline)]);
+    let mut p = problem_with_master("DIFF_DRIVE_KINEMATIC", &[("r", r), ("L", baseline)]);
     p.add_measurement("kin", 0.1, &[4.0, 6.0], &cov(2)).unwrap();
     let after_reading = arc(START, (0.75, 0.0, 0.6), 0.1);
     // the first set-point comes at 0.3: until then the reading's twist holds
@@ -147,7 +146,7 @@ fn set_points_after_a_gap_in_control_start_from_the_last_reading() {
 
 #[test]
 fn set_point_memory_stays_bounded_while_driving() {
-    let mut p = problem_with_master(SensorType::DiffDriveKinematic, &[("r", 0.15), ("L", 0.5)]);
+    let mut p = problem_with_master("DIFF_DRIVE_KINEMATIC", &[("r", 0.15), ("L", 0.5)]);
     for k in 1..=2000 {
         let t = k as f64 * 0.01;
         // a controller at 100 Hz running 0.05 s ahead of the 100 Hz encoders
@@ -167,9 +166,9 @@ fn set_point_memory_stays_bounded_while_driving() {
 
 #[test]
 fn bad_set_points_and_predictions_are_refused_naming_the_culprit() {
-    let mut p = problem_with_master(SensorType::AckermannKinematic, &[("wheelbase", 2.5)]);
-    p.add_sensor("gps", SensorType::AbsolutePosition, false).unwrap();
-    p.add_sensor("spare", SensorType::SkidSteerKinematic, false).unwrap();
+    let mut p = problem_with_master("ACKERMANN_KINEMATIC", &[("wheelbase", 2.5)]);
+    p.add_sensor("gps", "ABSOLUTE_POSITION", false).unwrap();
+    p.add_sensor("spare", "SKID_STEER_KINEMATIC", false).unwrap();
     // nothing to move with yet: no reading, no set-point
     assert_eq!(p.predict_pose(1.0), Err(Error::NothingToPredictWith { sensor: "kin".into(), from: 0.0 }));
     let refused = [
@@ -196,17 +195,17 @@ fn bad_set_points_and_predictions_are_refused_naming_the_culprit() {
     let got = p.predict_pose(0.4).unwrap();
     assert!(got.iter().zip(&want).all(|(a, b)| (a - b).abs() < 1e-12), "{got:?} vs {want:?}");
     assert_eq!(p.predict_pose(0.5).unwrap(), poses[1]);
-    assert!(matches!(p.predict_pose(-0.1), Err(Error::PredictBeforeNewest { .. })));
-    assert!(p.predict_pose(f64::NAN).unwrap_err().to_string().contains("predict: t=NaN"));
+    assert!(matches!(p.predict_pose(-0.1), Err(Error::PredictBeforeWindow { .. })));
+    assert!(p.predict_pose(f64::NAN).unwrap_err().to_string().contains("predict: the timestamp t=NaN"));
     // a master whose required parameter is missing cannot predict
     let mut q = FusionProblem::new(ProblemConfig::default()).unwrap();
-    q.add_sensor("car", SensorType::AckermannKinematic, true).unwrap();
+    q.add_sensor("car", "ACKERMANN_KINEMATIC", true).unwrap();
     q.add_control("car", 0.0, &[1.0, 0.0]).unwrap();
     assert_eq!(
         q.predict_pose(1.0),
         Err(Error::MissingParameter { sensor: "car".into(), parameter: "car_wheelbase".into() })
     );
     let mut r = FusionProblem::new(ProblemConfig::default()).unwrap();
-    r.add_sensor("gps", SensorType::AbsolutePosition, false).unwrap();
+    r.add_sensor("gps", "ABSOLUTE_POSITION", false).unwrap();
     assert_eq!(r.predict_pose(1.0), Err(Error::NoMaster));
 }

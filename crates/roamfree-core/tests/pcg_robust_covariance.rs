@@ -20,7 +20,6 @@ use common::{LinearResidual, PoseBetween, PosePrior};
 use nalgebra::{DMatrix, DVector};
 use roamfree_core::manifold::{Domain, Scalar};
 use roamfree_core::params::{ProcessModel, TimeDependency};
-use roamfree_core::sensors::SensorType;
 use roamfree_core::solve::covariance::CovarianceRecoveryError;
 use roamfree_core::solve::optimizer::Solver;
 use roamfree_core::solve::robust::{cost_term, Reweighted};
@@ -627,10 +626,10 @@ const L: f64 = 0.5;
 fn robot() -> FusionProblem {
     let config = ProblemConfig { solver: options(SolverMethod::LevenbergMarquardt, 50), ..ProblemConfig::default() };
     let mut p = FusionProblem::new(config).unwrap();
-    p.add_sensor("odo", SensorType::DiffDriveKinematic, true).unwrap();
+    p.add_sensor("odo", "DIFF_DRIVE_KINEMATIC", true).unwrap();
     p.add_parameter("odo_r", Domain::Euclidean(1), &[R], false).unwrap();
     p.add_parameter("odo_L", Domain::Euclidean(1), &[L], false).unwrap();
-    p.add_sensor("gps", SensorType::AbsolutePosition, false).unwrap();
+    p.add_sensor("gps", "ABSOLUTE_POSITION", false).unwrap();
     p
 }
 
@@ -659,8 +658,8 @@ fn a_sensor_kernel_reaches_its_existing_and_future_edges_and_no_others() {
     assert_eq!(p.robust_kernel("odo").unwrap(), None);
     let graph = p.graph();
     let (mut gps, mut odo) = (0, 0);
-    for (&id, entry) in &graph.factors.factors {
-        match graph.sensor_of_factor(id).map(|s| graph.sensors[s].name.as_str()) {
+    for (&id, entry) in &graph.factors().factors {
+        match graph.sensor_of_factor(id).map(|s| graph.sensors().get(s).name()) {
             Some("gps") => {
                 gps += 1;
                 assert_eq!(entry.robust, Some(huber));
@@ -674,8 +673,8 @@ fn a_sensor_kernel_reaches_its_existing_and_future_edges_and_no_others() {
     }
     assert_eq!((gps, odo), (4, 16));
     p.set_robust_kernel("gps", None).unwrap();
-    assert!(p.graph().factors.factors.values().all(|e| e.robust.is_none()));
-    assert_eq!(p.set_robust_kernel("nope", Some(huber)).unwrap_err(), Error::UnknownSensor("nope".into()));
+    assert!(p.graph().factors().factors.values().all(|e| e.robust.is_none()));
+    assert_eq!(p.set_robust_kernel("nope", Some(huber)).unwrap_err(), Error::UnknownSensor { sensor: "nope".into() });
 }
 
 #[test]
@@ -695,7 +694,7 @@ fn the_facade_gives_covariances_by_parameter_name_and_pose_time() {
     assert_eq!(p.pose_covariance(-3.0).unwrap(), (0.0, DMatrix::zeros(6, 6)));
     assert_eq!(p.parameter_covariance("gps_displacement").unwrap(), DMatrix::zeros(3, 3));
 
-    assert_eq!(p.parameter_covariance("odo_x").unwrap_err(), Error::UnknownParameter("odo_x".into()));
+    assert_eq!(p.parameter_covariance("odo_x").unwrap_err(), Error::UnknownParameter { parameter: "odo_x".into() });
     assert!(matches!(p.pose_covariance(f64::NAN).unwrap_err(), Error::NonFiniteTime { .. }));
     // a free parameter no reading uses has no finite covariance
     p.add_parameter("lonely", Domain::Euclidean(2), &[0.0, 0.0], false).unwrap();
@@ -709,7 +708,7 @@ fn the_facade_gives_covariances_by_parameter_name_and_pose_time() {
     let time = TimeDependency::LinearInterpolation { spacing: 1.0 };
     p.add_time_varying_parameter("drift", Domain::Euclidean(1), &[0.0], false, time, ProcessModel::None).unwrap();
     match p.parameter_covariance("drift").unwrap_err() {
-        Error::Unsupported(message) => assert!(message.contains("'drift'"), "{message}"),
+        Error::TimeVaryingCovariance { parameter } => assert_eq!(parameter, "drift"),
         other => panic!("{other:?}"),
     }
 }

@@ -13,7 +13,6 @@ use common::{planar_pose, pose_difference};
 use nalgebra::DMatrix;
 use roamfree_core::graph::{Outcome, RejectReason, SensorCounts};
 use roamfree_core::manifold::{Domain, DomainError};
-use roamfree_core::sensors::SensorType;
 use roamfree_core::solve::{CovarianceError, SolverMethod, SolverOptions};
 use roamfree_core::{Error, FusionProblem, ProblemConfig};
 
@@ -36,15 +35,15 @@ fn start_pose() -> Vec<f64> {
 fn robot() -> FusionProblem {
     let config = ProblemConfig { t0: 0.0, x0: start_pose(), x0_fixed: true, ..ProblemConfig::default() };
     let mut p = FusionProblem::new(config).unwrap();
-    p.add_sensor("odo", SensorType::DiffDriveKinematic, true).unwrap();
+    p.add_sensor("odo", "DIFF_DRIVE_KINEMATIC", true).unwrap();
     p.add_parameter("odo_r", Domain::Euclidean(1), &[RADIUS], true).unwrap();
     p.add_parameter("odo_L", Domain::Euclidean(1), &[BASELINE], true).unwrap();
-    p.add_sensor("gps", SensorType::AbsolutePosition, false).unwrap();
+    p.add_sensor("gps", "ABSOLUTE_POSITION", false).unwrap();
     p.set_sensor_displacement("gps", &[0.2, 0.1, 0.4], true).unwrap();
-    p.add_sensor("vo", SensorType::GenericOdometer, false).unwrap();
+    p.add_sensor("vo", "GENERIC_ODOMETER", false).unwrap();
     p.add_parameter("marker_Fposition", Domain::Euclidean(3), &[4.0, 1.0, 0.5], false).unwrap();
-    p.add_sensor("marker", SensorType::FixedFeaturePosition, false).unwrap();
-    p.add_sensor("spare", SensorType::DiffDriveKinematic, false).unwrap();
+    p.add_sensor("marker", "FIXED_FEATURE_POSITION", false).unwrap();
+    p.add_sensor("spare", "DIFF_DRIVE_KINEMATIC", false).unwrap();
     p
 }
 
@@ -95,8 +94,8 @@ fn snapshot(p: &FusionProblem) -> Snapshot {
                 (n, v, f, d)
             })
             .collect(),
-        variables: p.graph().factors.variables.len(),
-        factors: p.graph().factors.factors.len(),
+        variables: p.graph().factors().variables.len(),
+        factors: p.graph().factors().factors.len(),
     }
 }
 
@@ -161,7 +160,7 @@ fn a_master_reading_not_newer_than_the_newest_pose_is_rejected_and_counted() {
     assert_eq!((counts.attached, counts.waiting, counts.rejected_total()), (2, 0, 3));
     let reason = RejectReason::MasterNotNewer.to_string();
     assert!(reason.contains("not newer"), "{reason}");
-    assert_eq!(counts.rejected.get(&reason), Some(&3));
+    assert_eq!(counts.rejected.get(&RejectReason::MasterNotNewer), Some(&3));
     let after = snapshot(&p);
     assert_eq!(
         (after.trajectory, after.variables, after.factors),
@@ -200,7 +199,7 @@ fn an_order_1_reading_attaches_to_the_interval_that_contains_it() {
 /// Timestamps of the poses a factor is attached to (matched by value: poses differ).
 fn factor_pose_times(p: &FusionProblem, factor: usize) -> Vec<f64> {
     let (times, values) = p.trajectory();
-    let graph = &p.graph().factors;
+    let graph = p.graph().factors();
     graph.factors[&factor]
         .factor
         .variables()
@@ -217,22 +216,25 @@ fn readings_newer_than_the_newest_pose_wait_and_attach_when_it_appears() {
     let late = p.add_measurement("gps", 1.1, &[1.0, 2.0, 0.4], &cov(3, 1e-2)).unwrap();
     assert_eq!((gps, vo, late), (Outcome::Waiting, Outcome::Waiting, Outcome::Waiting));
     assert_eq!(p.counts("gps").unwrap().waiting, 2);
-    let factors_before = p.graph().factors.factors.len();
+    let factors_before = p.graph().factors().factors.len();
 
     drive(&mut p, 3.0 * DT);
+    // the estimate cycle attaches what waited
+    assert_eq!(p.counts("gps").unwrap().waiting, 2);
+    p.estimate(1).unwrap();
     // gps at 0.6 → nearest of {0.5, 0.75} is 0.5; vo at 0.7 → (0.5, 0.75]; gps at 1.1 still waits
     let gps_counts = p.counts("gps").unwrap().clone();
     assert_eq!((gps_counts.attached, gps_counts.waiting), (1, 1));
     let vo_counts = p.counts("vo").unwrap().clone();
     assert_eq!((vo_counts.attached, vo_counts.waiting), (1, 0));
-    assert_eq!(p.graph().factors.factors.len(), factors_before + 3);
+    assert_eq!(p.graph().factors().factors.len(), factors_before + 3);
     let mut attached: Vec<(String, Vec<f64>)> = p
         .graph()
-        .factors
+        .factors()
         .factors
         .keys()
         .filter(|id| **id >= factors_before)
-        .map(|id| (p.graph().factors.factors[id].factor.kind().to_string(), factor_pose_times(&p, *id)))
+        .map(|id| (p.graph().factors().factors[id].factor.kind().to_string(), factor_pose_times(&p, *id)))
         .collect();
     attached.sort_by(|a, b| a.0.cmp(&b.0));
     assert_eq!(
@@ -246,6 +248,7 @@ fn readings_newer_than_the_newest_pose_wait_and_attach_when_it_appears() {
 
     drive(&mut p, 4.0 * DT);
     drive(&mut p, 5.0 * DT);
+    p.estimate(1).unwrap();
     let gps_counts = p.counts("gps").unwrap();
     assert_eq!((gps_counts.attached, gps_counts.waiting, gps_counts.rejected_total()), (2, 0, 0));
 }
@@ -256,6 +259,7 @@ fn an_order_1_reading_at_the_start_waits_for_the_second_pose() {
     let outcome = p.add_measurement("vo", 0.0, &[0.8, 0.0, 0.0, 0.0, 0.0, 0.4], &cov(6, 1e-2)).unwrap();
     assert_eq!(outcome, Outcome::Waiting);
     drive(&mut p, DT);
+    p.estimate(1).unwrap();
     let counts = p.counts("vo").unwrap();
     assert_eq!((counts.attached, counts.waiting), (1, 0));
 }
@@ -293,18 +297,18 @@ fn bad_calls() -> Vec<(&'static str, Call, ExpectedError)> {
         (
             "z too short",
             measurement("gps", 0.3, vec![1.0, 2.0], cov(3, 1e-2)),
-            |e| matches!(e, Error::WrongMeasurementSize { ref expected, got: 2, .. } if expected == &vec![3]),
+            |e| matches!(e, Error::WrongReadingSize { ref expected, got: 2, .. } if expected == &vec![3]),
         ),
         (
             "z too long for the master",
             measurement("odo", 1.0, vec![1.0, 2.0, 3.0], cov(2, 1e-2)),
-            |e| matches!(e, Error::WrongMeasurementSize { ref expected, got: 3, .. } if expected == &vec![2]),
+            |e| matches!(e, Error::WrongReadingSize { ref expected, got: 3, .. } if expected == &vec![2]),
         ),
         ("NaN in z", measurement("gps", 0.3, vec![1.0, f64::NAN, 0.4], cov(3, 1e-2)), |e| {
-            matches!(e, Error::NonFiniteMeasurement { index: 1, .. })
+            matches!(e, Error::NonFiniteReading { index: 1, .. })
         }),
         ("inf in z", measurement("odo", 1.0, vec![f64::INFINITY, 0.0], cov(2, 1e-2)), |e| {
-            matches!(e, Error::NonFiniteMeasurement { index: 0, .. })
+            matches!(e, Error::NonFiniteReading { index: 0, .. })
         }),
         ("NaN t", measurement("gps", f64::NAN, z3.clone(), cov(3, 1e-2)), |e| matches!(e, Error::NonFiniteTime { .. })),
         ("infinite t", measurement("odo", f64::INFINITY, vec![1.0, 1.0], cov(2, 1e-2)), |e| {
@@ -314,30 +318,36 @@ fn bad_calls() -> Vec<(&'static str, Call, ExpectedError)> {
             matches!(e, Error::TimeBeforeStart { .. })
         }),
         ("non-symmetric covariance", measurement("gps", 0.3, z3.clone(), asymmetric_cov()), |e| {
-            matches!(e, Error::Covariance { source: CovarianceError::NotSymmetric { .. }, .. })
+            matches!(e, Error::ReadingCovariance { source: CovarianceError::NotSymmetric { .. }, .. })
         }),
         ("indefinite covariance", measurement("gps", 0.3, z3.clone(), indefinite_cov()), |e| {
-            matches!(e, Error::Covariance { source: CovarianceError::NotPositiveDefinite, .. })
+            matches!(e, Error::ReadingCovariance { source: CovarianceError::NotPositiveDefinite, .. })
         }),
         ("zero covariance", measurement("odo", 1.0, vec![1.0, 1.0], cov(2, 0.0)), |e| {
-            matches!(e, Error::Covariance { source: CovarianceError::NotPositiveDefinite, .. })
+            matches!(e, Error::ReadingCovariance { source: CovarianceError::NotPositiveDefinite, .. })
         }),
         ("wrong covariance shape", measurement("gps", 0.3, z3.clone(), cov(2, 1e-2)), |e| {
-            matches!(e, Error::Covariance { source: CovarianceError::WrongShape { expected: 3, rows: 2, cols: 2 }, .. })
+            matches!(
+                e,
+                Error::ReadingCovariance { source: CovarianceError::WrongShape { expected: 3, rows: 2, cols: 2 }, .. }
+            )
         }),
         ("wrong covariance shape for the master", measurement("odo", 1.0, vec![1.0, 1.0], cov(3, 1e-2)), |e| {
-            matches!(e, Error::Covariance { source: CovarianceError::WrongShape { expected: 2, rows: 3, cols: 3 }, .. })
+            matches!(
+                e,
+                Error::ReadingCovariance { source: CovarianceError::WrongShape { expected: 2, rows: 3, cols: 3 }, .. }
+            )
         }),
         ("NaN in the master's covariance", measurement("odo", 1.0, vec![1.0, 1.0], nan_cov(2)), |e| {
-            matches!(e, Error::Covariance { source: CovarianceError::NotFinite { row: 1, col: 1 }, .. })
+            matches!(e, Error::ReadingCovariance { source: CovarianceError::NotFinite { row: 1, col: 1 }, .. })
         }),
         ("NaN in covariance", measurement("gps", 0.3, z3.clone(), nan_cov(3)), |e| {
-            matches!(e, Error::Covariance { source: CovarianceError::NotFinite { row: 1, col: 1 }, .. })
+            matches!(e, Error::ReadingCovariance { source: CovarianceError::NotFinite { row: 1, col: 1 }, .. })
         }),
         (
             "unknown sensor reading",
             measurement("lidar", 0.3, z3.clone(), cov(3, 1e-2)),
-            |e| matches!(e, Error::UnknownSensor(s) if s == "lidar"),
+            |e| matches!(e, Error::UnknownSensor { sensor: s } if s == "lidar"),
         ),
         (
             "missing parameter",
@@ -345,10 +355,10 @@ fn bad_calls() -> Vec<(&'static str, Call, ExpectedError)> {
             |e| matches!(e, Error::MissingParameter { parameter, .. } if parameter == "spare_r"),
         ),
         ("unknown sensor placement", Box::new(|p| p.set_sensor_displacement("lidar", &[0.0; 3], true)), |e| {
-            matches!(e, Error::UnknownSensor(_))
+            matches!(e, Error::UnknownSensor { sensor: _ })
         }),
         ("unknown sensor to share from", Box::new(|p| p.share_geometric_parameters("marker", "lidar")), |e| {
-            matches!(e, Error::UnknownSensor(_))
+            matches!(e, Error::UnknownSensor { sensor: _ })
         }),
         (
             "sharing geometry after readings",
@@ -358,28 +368,28 @@ fn bad_calls() -> Vec<(&'static str, Call, ExpectedError)> {
         (
             "unknown parameter read",
             Box::new(|p| p.get_parameter("odo_gain").map(|_| ())),
-            |e| matches!(e, Error::UnknownParameter(n) if n == "odo_gain"),
+            |e| matches!(e, Error::UnknownParameter { parameter: n } if n == "odo_gain"),
         ),
         ("unknown parameter set", Box::new(|p| p.set_parameter("odo_gain", &[1.0])), |e| {
-            matches!(e, Error::UnknownParameter(_))
+            matches!(e, Error::UnknownParameter { parameter: _ })
         }),
         ("unknown parameter fixed", Box::new(|p| p.set_parameter_fixed("odo_gain", false)), |e| {
-            matches!(e, Error::UnknownParameter(_))
+            matches!(e, Error::UnknownParameter { parameter: _ })
         }),
         (
             "duplicate sensor",
-            Box::new(|p| p.add_sensor("gps", SensorType::AbsolutePosition, false)),
-            |e| matches!(e, Error::DuplicateSensor(s) if s == "gps"),
+            Box::new(|p| p.add_sensor("gps", "ABSOLUTE_POSITION", false)),
+            |e| matches!(e, Error::DuplicateSensor { sensor: s } if s == "gps"),
         ),
         (
             "duplicate parameter",
             Box::new(|p| p.add_parameter("odo_r", Domain::Euclidean(1), &[0.2], false)),
-            |e| matches!(e, Error::DuplicateParameter(n) if n == "odo_r"),
+            |e| matches!(e, Error::DuplicateParameter { parameter: n } if n == "odo_r"),
         ),
         (
             "parameter named like a placement",
             Box::new(|p| p.add_parameter("gps_displacement", Domain::Euclidean(3), &[0.0; 3], false)),
-            |e| matches!(e, Error::DuplicateParameter(_)),
+            |e| matches!(e, Error::DuplicateParameter { parameter: _ }),
         ),
         (
             "parameter of the wrong domain for its sensor",
@@ -408,17 +418,17 @@ fn bad_calls() -> Vec<(&'static str, Call, ExpectedError)> {
         }),
         (
             "second master",
-            Box::new(|p| p.add_sensor("wheels", SensorType::GenericOdometer, true)),
+            Box::new(|p| p.add_sensor("wheels", "GENERIC_ODOMETER", true)),
             |e| matches!(e, Error::SecondMaster { sensor, existing } if sensor == "wheels" && existing == "odo"),
         ),
-        ("non-kinematic master", Box::new(|p| p.add_sensor("gnss", SensorType::AbsolutePosition, true)), |e| {
+        ("non-kinematic master", Box::new(|p| p.add_sensor("gnss", "ABSOLUTE_POSITION", true)), |e| {
             matches!(e, Error::NotKinematic { .. })
         }),
         ("constraint std of the wrong length", Box::new(|p| p.set_constraint_std("odo", &[0.1, 0.1])), |e| {
-            matches!(e, Error::InvalidValue { .. })
+            matches!(e, Error::InvalidConstraintStd { expected: 4, .. })
         }),
         ("negative constraint std", Box::new(|p| p.set_constraint_std("odo", &[0.1, -0.1, 0.1, 0.1])), |e| {
-            matches!(e, Error::InvalidValue { .. })
+            matches!(e, Error::InvalidConstraintStd { expected: 4, .. })
         }),
     ]
 }
@@ -435,8 +445,10 @@ fn every_bad_input_gives_its_error_and_leaves_the_problem_unchanged_and_solvable
         assert!(!error.to_string().is_empty());
         assert_eq!(snapshot(&p), before, "{what}: the problem changed");
         p.estimate(5).unwrap_or_else(|e| panic!("{what}: no longer solvable: {e}"));
-        // and it goes on working: the waiting reading attaches with the next pose
+        // and it goes on working: the waiting reading attaches with the next pose, at the
+        // next estimate
         drive(&mut p, 3.0 * DT);
+        p.estimate(1).unwrap();
         assert_eq!(p.counts("gps").unwrap().waiting, 0, "{what}");
     }
 }
@@ -462,7 +474,7 @@ fn bad_problem_configurations_are_refused() {
         f(&mut c);
         FusionProblem::new(c)
     };
-    assert!(matches!(with(|c| c.t0 = f64::NAN), Err(Error::NonFiniteTime { .. })));
+    assert!(matches!(with(|c| c.t0 = f64::NAN), Err(Error::InvalidStartTime { .. })));
     assert!(matches!(
         with(|c| c.x0 = vec![0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0]),
         Err(Error::InvalidValue { source: DomainError::ZeroNormQuaternion, .. })
@@ -482,7 +494,7 @@ fn a_sensor_geometry_parameter_added_before_its_sensor_must_have_the_right_domai
     let mut p = robot();
     p.add_parameter("cam_Fposition", Domain::Euclidean(1), &[1.0], false).unwrap();
     let before = snapshot(&p);
-    let error = p.add_sensor("cam", SensorType::FixedFeaturePosition, false).unwrap_err();
+    let error = p.add_sensor("cam", "FIXED_FEATURE_POSITION", false).unwrap_err();
     assert!(matches!(error, Error::ParameterDomain { .. }), "{error:?}");
     assert_eq!(snapshot(&p), before);
 }
@@ -490,7 +502,7 @@ fn a_sensor_geometry_parameter_added_before_its_sensor_must_have_the_right_domai
 #[test]
 fn a_master_without_its_parameters_refuses_readings_and_creates_no_pose() {
     let mut p = FusionProblem::new(ProblemConfig::default()).unwrap();
-    p.add_sensor("odo", SensorType::DiffDriveKinematic, true).unwrap();
+    p.add_sensor("odo", "DIFF_DRIVE_KINEMATIC", true).unwrap();
     p.add_parameter("odo_r", Domain::Euclidean(1), &[RADIUS], true).unwrap();
     let before = snapshot(&p);
     let error = p.add_measurement("odo", DT, &[1.0, 1.0], &cov(2, 1e-4)).unwrap_err();
@@ -567,10 +579,10 @@ fn batch_calibration_recovers_wheel_radius_baseline_and_lever_arm_from_noise_fre
         ..ProblemConfig::default()
     };
     let mut p = FusionProblem::new(config).unwrap();
-    p.add_sensor("odo", SensorType::DiffDriveKinematic, true).unwrap();
+    p.add_sensor("odo", "DIFF_DRIVE_KINEMATIC", true).unwrap();
     p.add_parameter("odo_r", Domain::Euclidean(1), &[0.12], false).unwrap(); // 20 % off
     p.add_parameter("odo_L", Domain::Euclidean(1), &[0.6], false).unwrap(); // 20 % off
-    p.add_sensor("gps", SensorType::AbsolutePosition, false).unwrap();
+    p.add_sensor("gps", "ABSOLUTE_POSITION", false).unwrap();
     p.set_sensor_displacement("gps", &[0.0, 0.0, 0.0], false).unwrap();
     // GPS readings arrive before the poses they need: they wait, then attach
     for (t, z) in &drive.gps {
@@ -579,10 +591,9 @@ fn batch_calibration_recovers_wheel_radius_baseline_and_lever_arm_from_noise_fre
     for (t, z) in drive.times[1..].iter().zip(&drive.wheel_speeds) {
         assert!(matches!(p.add_measurement("odo", *t, z, &cov(2, 1e-4)).unwrap(), Outcome::Attached { .. }));
     }
+    p.estimate(100).unwrap();
     let gps_counts = p.counts("gps").unwrap();
     assert_eq!((gps_counts.attached, gps_counts.waiting), (drive.gps.len(), 0));
-
-    p.estimate(100).unwrap();
     let stats = p.last_stats().unwrap().clone();
     let radius = p.get_parameter("odo_r").unwrap()[0];
     let baseline = p.get_parameter("odo_L").unwrap()[0];

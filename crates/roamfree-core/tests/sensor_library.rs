@@ -14,7 +14,6 @@ mod common;
 use nalgebra::DMatrix;
 use roamfree_core::graph::Outcome;
 use roamfree_core::manifold::{Domain, DomainError};
-use roamfree_core::sensors::SensorType;
 use roamfree_core::solve::CovarianceError;
 use roamfree_core::{Error, FusionProblem, ProblemConfig};
 
@@ -24,9 +23,9 @@ fn cov(n: usize, variance: f64) -> DMatrix<f64> {
 
 fn problem() -> FusionProblem {
     let mut p = FusionProblem::new(ProblemConfig::default()).unwrap();
-    p.add_sensor("mocap", SensorType::AbsolutePose, false).unwrap();
-    p.add_sensor("ahrs", SensorType::AbsoluteOrientation, false).unwrap();
-    p.add_sensor("tag", SensorType::FixedFeaturePose, false).unwrap();
+    p.add_sensor("mocap", "ABSOLUTE_POSE", false).unwrap();
+    p.add_sensor("ahrs", "ABSOLUTE_ORIENTATION", false).unwrap();
+    p.add_sensor("tag", "FIXED_FEATURE_POSE", false).unwrap();
     p.add_parameter("tag_Fposition", Domain::Euclidean(3), &[1.0, 0.0, 0.0], false).unwrap();
     p.add_parameter("tag_Forientation", Domain::SO3, &[1.0, 0.0, 0.0, 0.0], false).unwrap();
     p
@@ -56,7 +55,7 @@ fn quaternion_readings_of_zero_or_wrong_norm_are_refused_naming_sensor_and_time(
     assert!(matches!(error, Error::InvalidQuaternionReading { source: DomainError::NonUnitQuaternion { .. }, .. }));
     // nothing was attached or counted
     assert_eq!(p.counts("mocap").unwrap().attached + p.counts("ahrs").unwrap().attached, 0);
-    assert_eq!(p.graph().factors.factors.len(), 0);
+    assert_eq!(p.graph().factors().factors.len(), 0);
     // a typed-in (0.7071, 0, 0, 0.7071) is fine: normalized, not refused
     far[3..].copy_from_slice(&[0.7071, 0.0, 0.0, 0.7071]);
     let outcome = p.add_measurement("mocap", 0.0, &far, &cov(6, 1e-4)).unwrap();
@@ -72,13 +71,13 @@ fn a_quaternion_reading_has_the_covariance_of_its_rotation_axes() {
     assert!(
         matches!(
             error,
-            Error::Covariance { source: CovarianceError::WrongShape { expected: 6, rows: 7, cols: 7 }, .. }
+            Error::ReadingCovariance { source: CovarianceError::WrongShape { expected: 6, rows: 7, cols: 7 }, .. }
         ),
         "{error:?}"
     );
     assert!(matches!(p.add_measurement("mocap", 0.0, &pose, &cov(6, 1e-4)).unwrap(), Outcome::Attached { .. }));
     let error = p.add_measurement("ahrs", 0.0, &[1.0, 0.0, 0.0, 0.0], &cov(4, 1e-4)).unwrap_err();
-    assert!(matches!(error, Error::Covariance { source: CovarianceError::WrongShape { expected: 3, .. }, .. }));
+    assert!(matches!(error, Error::ReadingCovariance { source: CovarianceError::WrongShape { expected: 3, .. }, .. }));
     assert!(matches!(
         p.add_measurement("ahrs", 0.0, &[1.0, 0.0, 0.0, 0.0], &cov(3, 1e-4)).unwrap(),
         Outcome::Attached { .. }
@@ -88,11 +87,11 @@ fn a_quaternion_reading_has_the_covariance_of_its_rotation_axes() {
 #[test]
 fn nominal_parameters_exist_fixed_from_add_sensor_and_add_parameter_enables_them() {
     let mut p = FusionProblem::new(ProblemConfig::default()).unwrap();
-    p.add_sensor("gyro", SensorType::AngularVelocity, false).unwrap();
-    p.add_sensor("accel", SensorType::LinearAcceleration, false).unwrap();
-    p.add_sensor("accel2", SensorType::LinearAcceleration, false).unwrap();
-    p.add_sensor("mag", SensorType::VectorField, false).unwrap();
-    p.add_sensor("dvl", SensorType::LinearVelocity, false).unwrap();
+    p.add_sensor("gyro", "ANGULAR_VELOCITY", false).unwrap();
+    p.add_sensor("accel", "LINEAR_ACCELERATION", false).unwrap();
+    p.add_sensor("accel2", "LINEAR_ACCELERATION", false).unwrap();
+    p.add_sensor("mag", "VECTOR_FIELD", false).unwrap();
+    p.add_sensor("dvl", "LINEAR_VELOCITY", false).unwrap();
     for (name, value) in [
         ("gyro_gain", vec![1.0; 3]),
         ("gyro_bias", vec![0.0; 3]),
@@ -116,7 +115,7 @@ fn nominal_parameters_exist_fixed_from_add_sensor_and_add_parameter_enables_them
     assert!(!p.is_parameter_fixed("gyro_bias").unwrap());
     assert!(matches!(
         p.add_parameter("gyro_bias", Domain::Euclidean(3), &[0.0; 3], false),
-        Err(Error::DuplicateParameter(_))
+        Err(Error::DuplicateParameter { parameter: _ })
     ));
     p.add_parameter("gravity", Domain::Euclidean(1), &[9.81], false).unwrap();
     assert!(matches!(
@@ -136,7 +135,7 @@ fn nominal_parameters_exist_fixed_from_add_sensor_and_add_parameter_enables_them
 #[test]
 fn range_bearing_readings_have_two_or_three_values() {
     let mut p = FusionProblem::new(ProblemConfig::default()).unwrap();
-    p.add_sensor("lidar", SensorType::FixedFeatureRangeBearing, false).unwrap();
+    p.add_sensor("lidar", "FIXED_FEATURE_RANGE_BEARING", false).unwrap();
     p.add_parameter("lidar_Fposition", Domain::Euclidean(3), &[2.0, 1.0, 0.5], false).unwrap();
     assert!(matches!(p.add_measurement("lidar", 0.0, &[2.2, 0.46], &cov(2, 1e-3)).unwrap(), Outcome::Attached { .. }));
     assert!(matches!(
@@ -144,12 +143,9 @@ fn range_bearing_readings_have_two_or_three_values() {
         Outcome::Attached { .. }
     ));
     let error = p.add_measurement("lidar", 0.0, &[2.3], &cov(1, 1e-3)).unwrap_err();
-    assert!(
-        matches!(&error, Error::WrongMeasurementSize { expected, got: 1, .. } if expected == &vec![2, 3]),
-        "{error:?}"
-    );
+    assert!(matches!(&error, Error::WrongReadingSize { expected, got: 1, .. } if expected == &vec![2, 3]), "{error:?}");
     assert!(error.to_string().contains("2 or 3"), "{error}");
     // the covariance follows the reading's length
     let error = p.add_measurement("lidar", 0.0, &[2.3, 0.46, 0.2], &cov(2, 1e-3)).unwrap_err();
-    assert!(matches!(error, Error::Covariance { source: CovarianceError::WrongShape { expected: 3, .. }, .. }));
+    assert!(matches!(error, Error::ReadingCovariance { source: CovarianceError::WrongShape { expected: 3, .. }, .. }));
 }

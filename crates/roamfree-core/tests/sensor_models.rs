@@ -18,9 +18,13 @@ use common::{pose, position, unit};
 use nalgebra::{UnitQuaternion, Vector3};
 use roamfree_core::manifold::{Domain, Scalar};
 use roamfree_core::sensors::frame::{integrate_twist, robot_twist_from_sensor, twist_between};
-use roamfree_core::sensors::{diff_drive, predict_sensor_state, SensorEdge, SensorType};
-use roamfree_core::solve::Residual;
+use roamfree_core::sensors::{predict_sensor_state, registry, Order, SensorKindRef};
+use roamfree_core::testing::sensors::error;
 use roamfree_core::testing::{random_point, SampleRng};
+
+fn kind(name: &str) -> SensorKindRef {
+    registry::find(name).unwrap()
+}
 
 const EXACT: f64 = 1e-12;
 
@@ -186,19 +190,18 @@ impl Scene {
     }
 
     /// The error of `sensor_type` for reading `z` and parameters `params` in this scene.
-    fn error(&self, sensor_type: SensorType, z: &[f64], params: &[Vec<f64>]) -> Vec<f64> {
+    fn error(&self, sensor_type: &str, z: &[f64], params: &[Vec<f64>]) -> Vec<f64> {
         let n = self.poses.len();
-        let (poses, pose_times) = match if sensor_type.is_relative() { 1 } else { sensor_type.order() } {
+        let kind = kind(sensor_type);
+        let order = kind.spec().order;
+        let (poses, pose_times) = match if order == Order::Relative { 1 } else { order.derivatives() } {
             0 => (self.poses[n - 1..].to_vec(), self.times[n - 1..].to_vec()),
             1 => (self.poses[n - 2..].to_vec(), self.times[n - 2..].to_vec()),
             _ => (self.poses.clone(), self.times.clone()),
         };
-        let mut x = poses;
-        x.push(self.lever_arm.as_slice().to_vec());
-        x.push(common::wxyz(&self.q_os).to_vec());
-        x.extend(params.iter().cloned());
-        let edge = SensorEdge { sensor_type, z: z.to_vec(), pose_times };
-        edge.evaluate::<f64>(&x).as_slice().to_vec()
+        let mut values = vec![self.lever_arm.as_slice().to_vec(), common::wxyz(&self.q_os).to_vec()];
+        values.extend(params.iter().cloned());
+        error(kind.as_ref(), z, &pose_times, &poses, &values).as_slice().to_vec()
     }
 
     /// A scene in which the *sensor frame* moves with the twist `(v_s, ω_s)` in its own axes;
@@ -263,22 +266,22 @@ fn gain_and_bias() -> (Vector3<f64>, Vector3<f64>) {
 }
 
 /// Reading and parameters of `sensor_type` simulated by hand from a scene.
-fn simulated_reading(sensor_type: SensorType, seed: u64) -> (Scene, Vec<f64>, Vec<Vec<f64>>) {
+fn simulated_reading(sensor_type: &str, seed: u64) -> (Scene, Vec<f64>, Vec<Vec<f64>>) {
     let values = |v: &Vector3<f64>| v.as_slice().to_vec();
     match sensor_type {
-        SensorType::AbsolutePosition => {
+        "ABSOLUTE_POSITION" => {
             let scene = moving(seed);
             let z = scene.sensor_position();
             (scene, values(&z), vec![])
         }
-        SensorType::GenericOdometer => {
+        "GENERIC_ODOMETER" => {
             let scene = moving(seed);
             let r_so = scene.q_os.inverse();
             let v_s = r_so * scene.point_velocity();
             let w_s = r_so * scene.w;
             (scene, vec![v_s.x, v_s.y, v_s.z, w_s.x, w_s.y, w_s.z], vec![])
         }
-        SensorType::DiffDriveKinematic => {
+        "DIFF_DRIVE_KINEMATIC" => {
             // the sensor (kinematic centre) moves forward at v_x turning at ω_z in its own axes;
             // the robot frame's twist follows from the placement
             let (speed, turn, radius, baseline) = (0.8, 0.6, 0.15, 0.5);
@@ -291,42 +294,42 @@ fn simulated_reading(sensor_type: SensorType, seed: u64) -> (Scene, Vec<f64>, Ve
             let right = (speed + turn * baseline / 2.0) / radius;
             (scene, vec![left, right], vec![vec![radius], vec![baseline]])
         }
-        SensorType::FixedFeaturePosition => {
+        "FIXED_FEATURE_POSITION" => {
             let scene = moving(seed);
             let feature = Vector3::new(3.0, -1.0, 2.0);
             let z = scene.in_sensor_frame(&feature);
             (scene, values(&z), vec![values(&feature)])
         }
-        SensorType::AbsolutePose => {
+        "ABSOLUTE_POSE" => {
             let scene = moving(seed);
             let mut z = values(&scene.sensor_position());
             z.extend(quaternion_values(&scene.sensor_orientation()));
             (scene, z, vec![])
         }
-        SensorType::AbsoluteOrientation => {
+        "ABSOLUTE_ORIENTATION" => {
             let scene = moving(seed);
             let z = quaternion_values(&scene.sensor_orientation());
             (scene, z, vec![])
         }
-        SensorType::AbsoluteVelocity => {
+        "ABSOLUTE_VELOCITY" => {
             // world velocity of the antenna at the later pose of the interval
             let scene = moving(seed);
             let z = scene.robot_orientation() * scene.point_velocity();
             (scene, values(&z), vec![])
         }
-        SensorType::LinearVelocity => {
+        "LINEAR_VELOCITY" => {
             let scene = moving(seed);
             let (gain, bias) = gain_and_bias();
             let z = gain.component_mul(&(scene.q_os.inverse() * scene.point_velocity())) + bias;
             (scene, values(&z), vec![values(&gain), values(&bias)])
         }
-        SensorType::AngularVelocity => {
+        "ANGULAR_VELOCITY" => {
             let scene = moving(seed);
             let (gain, bias) = gain_and_bias();
             let z = gain.component_mul(&(scene.q_os.inverse() * scene.w)) + bias;
             (scene, values(&z), vec![values(&gain), values(&bias)])
         }
-        SensorType::LinearAcceleration => {
+        "LINEAR_ACCELERATION" => {
             // the point S of a body turning at ω (body axes) with angular acceleration α moves
             // with a + α × S + ω × (ω × S); an accelerometer reads that minus gravity (so +g
             // upwards at rest), in its own axes
@@ -342,7 +345,7 @@ fn simulated_reading(sensor_type: SensorType, seed: u64) -> (Scene, Vec<f64>, Ve
             let z = gain.component_mul(&(scene.q_os.inverse() * specific_force)) + bias;
             (scene, values(&z), vec![values(&gain), values(&bias), vec![gravity]])
         }
-        SensorType::VectorField => {
+        "VECTOR_FIELD" => {
             let scene = moving(seed);
             let a = nalgebra::Matrix3::new(1.1, 0.05, -0.02, 0.03, 0.95, 0.04, -0.01, 0.02, 1.02);
             let (b, h) = (Vector3::new(3.0, -2.0, 1.0), Vector3::new(21.0, 1.5, -42.0));
@@ -350,7 +353,7 @@ fn simulated_reading(sensor_type: SensorType, seed: u64) -> (Scene, Vec<f64>, Ve
             let row_major: Vec<f64> = (0..9).map(|k| a[(k / 3, k % 3)]).collect();
             (scene, values(&z), vec![row_major, values(&b), values(&h)])
         }
-        SensorType::FixedFeaturePose => {
+        "FIXED_FEATURE_POSE" => {
             let scene = moving(seed);
             let feature = Vector3::new(3.0, -1.0, 2.0);
             let feature_orientation = UnitQuaternion::from_euler_angles(0.4, -1.1, 2.5);
@@ -358,7 +361,7 @@ fn simulated_reading(sensor_type: SensorType, seed: u64) -> (Scene, Vec<f64>, Ve
             z.extend(quaternion_values(&(scene.sensor_orientation().inverse() * feature_orientation)));
             (scene, z, vec![values(&feature), quaternion_values(&feature_orientation)])
         }
-        SensorType::FixedFeatureRangeBearing => {
+        "FIXED_FEATURE_RANGE_BEARING" => {
             // even seeds: planar [ρ, β] of where the scan plane cuts the landmark's vertical
             // axis; odd seeds: spherical [ρ, β, ε] of the feature itself
             let scene = moving(seed);
@@ -372,7 +375,7 @@ fn simulated_reading(sensor_type: SensorType, seed: u64) -> (Scene, Vec<f64>, Ve
             };
             (scene, z, vec![values(&feature)])
         }
-        SensorType::Displacement => {
+        "DISPLACEMENT" => {
             // the sensor frame's pose at both ends, composed by hand with nalgebra
             let scene = Scene::new(seed, Vector3::new(1.0, 0.2, -0.1), Vector3::new(0.3, -0.2, 0.9));
             let (x0, x1) = (&scene.poses[0], &scene.poses[1]);
@@ -382,7 +385,7 @@ fn simulated_reading(sensor_type: SensorType, seed: u64) -> (Scene, Vec<f64>, Ve
             let dq = q0.inverse() * q1;
             (scene, vec![dp.x, dp.y, dp.z, dq.w, dq.i, dq.j, dq.k], vec![])
         }
-        SensorType::AckermannKinematic => {
+        "ACKERMANN_KINEMATIC" => {
             // the rear-axle centre drives at v turning with the front wheels at δ: ω = v tan δ / l;
             // forwards on even seeds, in reverse on odd ones
             let (kv, ks, delta0, wheelbase) = (1.08, 0.93, 0.02, 2.7);
@@ -393,7 +396,7 @@ fn simulated_reading(sensor_type: SensorType, seed: u64) -> (Scene, Vec<f64>, Ve
             let z = vec![v / kv, (delta - delta0) / ks];
             (scene, z, vec![vec![kv], vec![ks], vec![delta0], vec![wheelbase]])
         }
-        SensorType::SkidSteerKinematic => {
+        "SKID_STEER_KINEMATIC" => {
             let (speed, turn, radius, baseline, slip) = (0.9, -0.7, 0.12, 0.75, 0.85);
             let scene = Scene::with_sensor_twist(seed, Vector3::new(speed, 0.0, 0.0), Vector3::new(0.0, 0.0, turn));
             // the wheels roll faster than the robot goes (speed/slip), and B stands in for L
@@ -401,7 +404,7 @@ fn simulated_reading(sensor_type: SensorType, seed: u64) -> (Scene, Vec<f64>, Ve
             let z = vec![(rolling - turn * baseline / 2.0) / radius, (rolling + turn * baseline / 2.0) / radius];
             (scene, z, vec![vec![radius], vec![baseline], vec![slip]])
         }
-        SensorType::OmnidirectionalKinematic => {
+        "OMNIDIRECTIONAL_KINEMATIC" => {
             let (vx, vy, turn, radius) = (0.6, -0.4, 0.8, 0.05);
             let scene = Scene::with_sensor_twist(seed, Vector3::new(vx, vy, 0.0), Vector3::new(0.0, 0.0, turn));
             if seed.is_multiple_of(2) {
@@ -430,14 +433,15 @@ fn simulated_reading(sensor_type: SensorType, seed: u64) -> (Scene, Vec<f64>, Ve
                 (scene, z, vec![vec![radius], vec![base_radius]])
             }
         }
+        other => panic!("no hand-simulated reading of {other} here: add one for every registered model"),
     }
 }
 
 /// `z` moved by `step` along axis `k` of its tangent space: Euclidean components are added to,
 /// a quaternion z_q becomes z_q ⊗ exp(step e_j) (nalgebra's exponential).
-fn perturbed(sensor_type: SensorType, z: &[f64], k: usize, step: f64) -> Vec<f64> {
+fn perturbed(sensor_type: &str, z: &[f64], k: usize, step: f64) -> Vec<f64> {
     let mut out = z.to_vec();
-    match sensor_type.quaternion_in_reading() {
+    match kind(sensor_type).spec().quaternion_at {
         Some(at) if k >= at => {
             let mut axis = Vector3::zeros();
             axis[k - at] = step;
@@ -451,23 +455,24 @@ fn perturbed(sensor_type: SensorType, z: &[f64], k: usize, step: f64) -> Vec<f64
 
 #[test]
 fn every_sensor_type_gives_zero_error_for_a_hand_simulated_reading() {
-    for sensor_type in SensorType::ALL {
+    for kind in registry::builtin() {
+        let sensor_type: &str = &kind.spec().name;
         for seed in 0..6 {
             let (scene, z, params) = simulated_reading(sensor_type, seed);
             let e = scene.error(sensor_type, &z, &params);
-            assert_eq!(e.len(), sensor_type.error_dim_for(z.len()));
+            assert_eq!(e.len(), kind.spec().error_dim(z.len()));
             let worst = e.iter().fold(0.0f64, |m, v| m.max(v.abs()));
-            assert!(worst < 1e-10, "{} (seed {seed}): error {e:?} for a consistent reading", sensor_type.name());
+            assert!(worst < 1e-10, "{} (seed {seed}): error {e:?} for a consistent reading", sensor_type);
             // e = ẑ − z: moving z by +0.01 along its tangent axis k moves e[k] by −0.01 and leaves
             // the rest
-            for k in 0..sensor_type.covariance_dim(z.len()) {
+            for k in 0..kind.spec().covariance_dim(z.len()) {
                 let eb = scene.error(sensor_type, &perturbed(sensor_type, &z, k, 0.01), &params);
                 for (i, value) in eb.iter().enumerate() {
                     let want = if i == k { -0.01 } else { 0.0 };
                     assert!(
                         (value - want).abs() < 1e-10,
                         "{}: e[{i}] = {value} after z moves by 0.01 along axis {k}",
-                        sensor_type.name()
+                        sensor_type
                     );
                 }
             }
@@ -477,13 +482,13 @@ fn every_sensor_type_gives_zero_error_for_a_hand_simulated_reading() {
 
 #[test]
 fn bearings_are_compared_on_the_circle() {
-    let (scene, z, params) = simulated_reading(SensorType::FixedFeatureRangeBearing, 1);
+    let (scene, z, params) = simulated_reading("FIXED_FEATURE_RANGE_BEARING", 1);
     for turns in [-2.0, -1.0, 1.0, 3.0] {
         // the same direction written with another multiple of 2π is the same reading
         let mut shifted = z.clone();
         shifted[1] += turns * 2.0 * PI;
         shifted[2] += turns * 2.0 * PI;
-        let e = scene.error(SensorType::FixedFeatureRangeBearing, &shifted, &params);
+        let e = scene.error("FIXED_FEATURE_RANGE_BEARING", &shifted, &params);
         assert!(e.iter().all(|v| v.abs() < 1e-9), "{turns} turns: {e:?}");
     }
     // across the ±π cut: a reading 0.01 rad past π is an error of −0.01, not 2π − 0.01
@@ -494,25 +499,25 @@ fn bearings_are_compared_on_the_circle() {
         + sensor_frame.sensor_orientation() * feature;
     let true_bearing = feature.y.atan2(feature.x); // just below π
     let z = [feature.norm(), true_bearing + 0.01 - 2.0 * PI];
-    let e = sensor_frame.error(SensorType::FixedFeatureRangeBearing, &z, &[world.as_slice().to_vec()]);
+    let e = sensor_frame.error("FIXED_FEATURE_RANGE_BEARING", &z, &[world.as_slice().to_vec()]);
     assert!((e[0]).abs() < 1e-9 && (e[1] + 0.01).abs() < 1e-9, "{e:?}");
 }
 
 #[test]
 fn a_planar_range_bearing_reading_does_not_see_the_landmark_height() {
     for seed in [0, 2, 4] {
-        let (scene, z, params) = simulated_reading(SensorType::FixedFeatureRangeBearing, seed);
+        let (scene, z, params) = simulated_reading("FIXED_FEATURE_RANGE_BEARING", seed);
         assert_eq!(z.len(), 2);
         let mut taller = params[0].clone();
         taller[2] += 1.5;
-        let e = scene.error(SensorType::FixedFeatureRangeBearing, &z, &[taller]);
+        let e = scene.error("FIXED_FEATURE_RANGE_BEARING", &z, &[taller]);
         assert!(e.iter().all(|v| v.abs() < 1e-10), "{e:?}");
         // while a spatial reading does
         let f = scene.in_sensor_frame(&vector(&params[0]));
         let spatial = [f.norm(), f.y.atan2(f.x), f.z.atan2(f.x.hypot(f.y))];
         let mut taller = params[0].clone();
         taller[2] += 0.1;
-        let e = scene.error(SensorType::FixedFeatureRangeBearing, &spatial, &[taller]);
+        let e = scene.error("FIXED_FEATURE_RANGE_BEARING", &spatial, &[taller]);
         assert!(e.iter().any(|v| v.abs() > 1e-3), "{e:?}");
     }
 }
@@ -522,10 +527,11 @@ fn accelerometer_at_rest_reads_gravity_upwards() {
     // standing still and level: f = −g_W = [0, 0, +g] in the robot axes, through a tilted mount
     let x = Domain::SE3.identity();
     let q_os = UnitQuaternion::from_euler_angles(0.3, -0.2, 0.1);
-    let state = predict_sensor_state(&[&x, &x, &x], &[0.0, 0.1, 0.2], &[0.2, 0.0, 0.1], &common::wxyz(&q_os));
     let g = roamfree_core::sensors::linear_acceleration::STANDARD_GRAVITY;
     let z = q_os.inverse() * Vector3::new(0.0, 0.0, g);
-    let e = roamfree_core::sensors::linear_acceleration::error(&state, &[&[1.0; 3], &[0.0; 3], &[g]], z.as_slice());
+    let values = [vec![0.2, 0.0, 0.1], common::wxyz(&q_os).to_vec(), vec![1.0; 3], vec![0.0; 3], vec![g]];
+    let poses = [x.clone(), x.clone(), x];
+    let e = error(kind("LINEAR_ACCELERATION").as_ref(), z.as_slice(), &[0.0, 0.1, 0.2], &poses, &values);
     assert!(e.amax() < 1e-12, "{e}");
 }
 
@@ -534,25 +540,25 @@ fn diff_drive_twist_is_equation_3_and_its_constraints_see_slip() {
     let (radius, baseline) = (0.15, 0.5);
     let (left, right) = (4.0, 6.0);
     let params: [&[f64]; 2] = [&[radius], &[baseline]];
-    let (v, w) = diff_drive::sensor_twist(&params, &[left, right]);
+    let (v, w) = kind("DIFF_DRIVE_KINEMATIC").sensor_twist(&params, &[left, right]).unwrap();
     // v = r/2 (ω_r + ω_l) = 0.75, ω = r/L (ω_r − ω_l) = 0.6
     assert_close(&v, &Vector3::new(0.75, 0.0, 0.0), EXACT, "v");
     assert_close(&w, &Vector3::new(0.0, 0.0, 0.6), EXACT, "ω");
-    assert_eq!(SensorType::DiffDriveKinematic.sensor_twist(&params, &[left, right]), Some((v, w)));
+    assert_eq!(kind("DIFF_DRIVE_KINEMATIC").sensor_twist(&params, &[left, right]), Some((v, w)));
     // side slip, vertical speed, roll and pitch rates appear as-is in the constraint components
     let x0 = Domain::SE3.identity();
     let slip = Vector3::new(0.75, 0.2, -0.05);
     let tumble = Vector3::new(0.03, -0.04, 0.6);
     let x1 = constant_twist_step(&x0, &slip, &tumble, 0.05);
-    let state = predict_sensor_state(&[&x0, &x1], &[0.0, 0.05], &[0.0; 3], &[1.0, 0.0, 0.0, 0.0]);
-    let e = diff_drive::error(&state, &[&[radius], &[baseline]], &[left, right]);
+    let values = [vec![0.0; 3], vec![1.0, 0.0, 0.0, 0.0], vec![radius], vec![baseline]];
+    let e = error(kind("DIFF_DRIVE_KINEMATIC").as_ref(), &[left, right], &[0.0, 0.05], &[x0, x1], &values);
     let want = [0.0, 0.0, 0.2, -0.05, 0.03, -0.04];
     for k in 0..6 {
         assert!((e[k] - want[k]).abs() < 1e-10, "e = {e}, want {want:?}");
     }
     // the error covariance: the reading's for the wheels, σ² of the constraints elsewhere
     let reading_cov = nalgebra::DMatrix::from_row_slice(2, 2, &[0.04, 0.01, 0.01, 0.09]);
-    let cov = SensorType::DiffDriveKinematic.error_covariance(&reading_cov, &[0.1, 0.2, 0.3, 0.4]);
+    let cov = kind("DIFF_DRIVE_KINEMATIC").spec().error_covariance(&reading_cov, &[0.1, 0.2, 0.3, 0.4]);
     assert_eq!(cov.view((0, 0), (2, 2)), reading_cov.view((0, 0), (2, 2)));
     for (k, s) in [0.1f64, 0.2, 0.3, 0.4].iter().enumerate() {
         assert!((cov[(k + 2, k + 2)] - s * s).abs() < 1e-17);
@@ -568,7 +574,7 @@ fn ackermann_twist_is_the_bicycle_model() {
     let params: [&[f64]; 4] = [&[kv], &[ks], &[delta0], &[wheelbase]];
     let (speed, steer) = (4.0, 0.25);
     // v = 1.05·4 = 4.2; δ = 0.9·0.25 − 0.03 = 0.195; ω = 4.2 tan(0.195)/2.5
-    let (v, w) = SensorType::AckermannKinematic.sensor_twist(&params, &[speed, steer]).unwrap();
+    let (v, w) = kind("ACKERMANN_KINEMATIC").sensor_twist(&params, &[speed, steer]).unwrap();
     assert_close(&v, &Vector3::new(4.2, 0.0, 0.0), EXACT, "v");
     assert_close(&w, &Vector3::new(0.0, 0.0, 4.2 * 0.195f64.tan() / 2.5), EXACT, "ω");
 }
@@ -581,11 +587,11 @@ fn ackermann_at_rest_keeps_the_yaw_rate_at_zero_and_ignores_the_steering() {
     let params = [vec![1.0], vec![ks], vec![0.0], vec![wheelbase]];
     let at_rest = Scene::with_sensor_twist(3, Vector3::zeros(), Vector3::zeros());
     for steer in [-0.5, 0.0, 0.4] {
-        let e = at_rest.error(SensorType::AckermannKinematic, &[0.0, steer], &params);
+        let e = at_rest.error("ACKERMANN_KINEMATIC", &[0.0, steer], &params);
         assert!(e.iter().all(|v| v.abs() < 1e-10), "at rest, steer {steer}: {e:?}");
     }
     let spinning = Scene::with_sensor_twist(3, Vector3::zeros(), Vector3::new(0.0, 0.0, 0.02));
-    let e = spinning.error(SensorType::AckermannKinematic, &[0.0, 0.3], &params);
+    let e = spinning.error("ACKERMANN_KINEMATIC", &[0.0, 0.3], &params);
     let delta: f64 = ks * 0.3;
     let want = wheelbase * 0.02 * delta.cos().powi(2) / (ks * roamfree_core::sensors::ackermann::STEER_MIN_SPEED);
     assert!((e[1] - want).abs() < 1e-10, "e = {e:?}, want e[1] = {want}");
@@ -596,7 +602,7 @@ fn skid_steer_twist_scales_the_speed_by_the_slip_and_the_turn_by_the_baseline() 
     let (r, baseline, slip) = (0.1, 0.8, 0.9);
     let params: [&[f64]; 3] = [&[r], &[baseline], &[slip]];
     // v = 0.9 · 0.1/2 · (5 + 3) = 0.36, ω = 0.1/0.8 · (5 − 3) = 0.25
-    let (v, w) = SensorType::SkidSteerKinematic.sensor_twist(&params, &[3.0, 5.0]).unwrap();
+    let (v, w) = kind("SKID_STEER_KINEMATIC").sensor_twist(&params, &[3.0, 5.0]).unwrap();
     assert_close(&v, &Vector3::new(0.36, 0.0, 0.0), EXACT, "v");
     assert_close(&w, &Vector3::new(0.0, 0.0, 0.25), EXACT, "ω");
 }
@@ -621,7 +627,7 @@ fn omnidirectional_twist_inverts_both_wheel_layouts() {
             })
             .collect();
         for z in [mecanum.to_vec(), three] {
-            let (v, w) = SensorType::OmnidirectionalKinematic.sensor_twist(&params, &z).unwrap();
+            let (v, w) = kind("OMNIDIRECTIONAL_KINEMATIC").sensor_twist(&params, &z).unwrap();
             assert_close(&v, &Vector3::new(vx, vy, 0.0), 1e-12, "v");
             assert_close(&w, &Vector3::new(0.0, 0.0, turn), 1e-12, "ω");
         }
@@ -629,7 +635,7 @@ fn omnidirectional_twist_inverts_both_wheel_layouts() {
     // an inconsistent mecanum reading (one wheel off by 1 rad/s) gets the least-squares twist:
     // the error over the four wheels is ±1/4 each, not 1 on one wheel
     let params: [&[f64]; 2] = [&[0.05], &[0.4]];
-    let (v, w) = SensorType::OmnidirectionalKinematic.sensor_twist(&params, &[1.0, 0.0, 0.0, 0.0]).unwrap();
+    let (v, w) = kind("OMNIDIRECTIONAL_KINEMATIC").sensor_twist(&params, &[1.0, 0.0, 0.0, 0.0]).unwrap();
     // v_x = r/4 Σ, v_y = r/4 (−fl + fr + rl − rr), ω = r/(4k) (−fl + fr − rl + rr)
     assert_close(&v, &Vector3::new(0.0125, -0.0125, 0.0), 1e-12, "v");
     assert_close(&w, &Vector3::new(0.0, 0.0, -0.05 / 1.6), 1e-12, "ω");
@@ -743,13 +749,13 @@ fn sensor_state_of_order_0_evaluates_with_dual_numbers_too() {
 
 #[test]
 fn displacement_error_is_the_rotation_vector_of_a_perturbed_relative_rotation() {
-    let (scene, z, params) = simulated_reading(SensorType::Displacement, 3);
+    let (scene, z, params) = simulated_reading("DISPLACEMENT", 3);
     // the reported relative rotation is off by a known small rotation ε (z_q = Δq ⊗ exp(−ε))
     let eps = Vector3::new(0.01, -0.02, 0.015);
     let zq = unit(&z[3..]) * UnitQuaternion::from_scaled_axis(-eps);
     let mut bumped = z.clone();
     bumped[3..].copy_from_slice(&common::wxyz(&zq));
-    let e = scene.error(SensorType::Displacement, &bumped, &params);
+    let e = scene.error("DISPLACEMENT", &bumped, &params);
     // e_rot = log(z_q⁻¹ Δq̂) = ε
     assert_close(&Vector3::new(e[3], e[4], e[5]), &eps, 1e-12, "rotation error");
     assert!(e[..3].iter().all(|v| v.abs() < 1e-12));

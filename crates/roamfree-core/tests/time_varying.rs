@@ -5,10 +5,10 @@
 
 use std::f64::consts::PI;
 
-use nalgebra::{DMatrix, UnitQuaternion, Vector3};
+use nalgebra::{UnitQuaternion, Vector3};
 use roamfree_core::manifold::Domain;
-use roamfree_core::params::{combine, lanczos, Interpolated, PriorResidual, ProcessResidual, TimeDependency};
-use roamfree_core::sensors::{SensorEdge, SensorType};
+use roamfree_core::params::{combine, lanczos, PriorResidual, ProcessResidual, TimeDependency};
+use roamfree_core::sensors::{registry, EdgeLayout, PoseInputs, Slot};
 use roamfree_core::solve::{AutoDiffFactor, Variable, Whitener};
 use roamfree_core::testing::{check_factor_jacobians, random_point, SampleRng};
 
@@ -127,22 +127,17 @@ fn a_sensor_edge_over_interpolated_placement_passes_the_generic_jacobian_check()
     let mut all = pose_vars;
     all.extend(variables(&vec![Domain::Euclidean(3); lin.len()], &mut rng));
     all.extend(variables(&vec![Domain::SO3; lb.len()], &mut rng));
-    let edge = SensorEdge {
-        sensor_type: SensorType::GenericOdometer,
-        z: rng.normal_vector(6, 0.5),
-        pose_times: vec![10.0, 10.05],
-    };
-    let slots = vec![(Domain::Euclidean(3), lin), (Domain::SO3, lb)];
-    let residual = Interpolated { inner: edge, direct: 2, slots };
+    let slots = vec![Slot { domain: Domain::Euclidean(3), weights: lin }, Slot { domain: Domain::SO3, weights: lb }];
+    let layout = EdgeLayout { poses: PoseInputs::Nodes(vec![10.0, 10.05]), slots };
+    let odometer = registry::find("GENERIC_ODOMETER").unwrap();
     let ids: Vec<usize> = (0..all.len()).collect();
-    let factor = AutoDiffFactor::new(residual, ids, Whitener::from_covariance(&DMatrix::identity(6, 6), 6).unwrap());
+    let factor = odometer.factor(rng.normal_vector(6, 0.5), layout, ids, Whitener::identity(6));
     let refs: Vec<&Variable> = all.iter().collect();
-    check_factor_jacobians(&factor, &refs, 1e-6).unwrap();
+    check_factor_jacobians(factor.as_ref(), &refs, 1e-6).unwrap();
 }
 
 #[test]
 fn a_timed_edge_with_latency_passes_the_generic_jacobian_check() {
-    use roamfree_core::sensors::timed::TimedEdge;
     let mut rng = SampleRng::new(21);
     let xa = random_point(Domain::SE3, &mut rng);
     let xb = Domain::SE3.plus(&xa, &rng.normal_vector(6, 0.05));
@@ -153,10 +148,14 @@ fn a_timed_edge_with_latency_passes_the_generic_jacobian_check() {
         Variable::new(Domain::SO3, rng.unit_quaternion().to_vec(), false),
         Variable::new(Domain::Euclidean(1), vec![0.013], false),
     ];
-    let inner =
-        SensorEdge { sensor_type: SensorType::AbsolutePosition, z: rng.normal_vector(3, 1.0), pose_times: vec![5.03] };
-    let edge = TimedEdge { inner, t: 5.03, t_a: 5.0, t_b: 5.02, with_delay: true };
-    let factor = AutoDiffFactor::new(edge, (0..5).collect(), Whitener::identity(3));
+    let slots = [Domain::Euclidean(3), Domain::SO3, Domain::Euclidean(1)]
+        .into_iter()
+        .map(|domain| Slot { domain, weights: vec![1.0] })
+        .collect();
+    let layout =
+        EdgeLayout { poses: PoseInputs::Interpolated { t: 5.03, t_a: 5.0, t_b: 5.02, with_delay: true }, slots };
+    let gps = registry::find("ABSOLUTE_POSITION").unwrap();
+    let factor = gps.factor(rng.normal_vector(3, 1.0), layout, (0..5).collect(), Whitener::identity(3));
     let refs: Vec<&Variable> = vars.iter().collect();
-    check_factor_jacobians(&factor, &refs, 1e-6).unwrap();
+    check_factor_jacobians(factor.as_ref(), &refs, 1e-6).unwrap();
 }

@@ -13,11 +13,11 @@ use pyo3::exceptions::{PyKeyError, PyNotImplementedError, PyRuntimeError, PyValu
 use pyo3::prelude::*;
 use pyo3::types::PyDict;
 
-use roamfree_core::graph::Outcome;
+use roamfree_core::graph::{Outcome, RejectReason};
 use roamfree_core::manifold::Domain;
 use roamfree_core::nalgebra::DMatrix;
 use roamfree_core::params::{ProcessModel, TimeDependency};
-use roamfree_core::sensors::SensorType;
+use roamfree_core::sensors::{registry, Order, ParameterScope};
 use roamfree_core::solve::{KernelShape, RobustKernel, SolverMethod, SolverOptions, Termination};
 use roamfree_core::{Error, FusionProblem, ProblemConfig};
 
@@ -29,9 +29,9 @@ create_exception!(_core, SolverError, PyRuntimeError, "The solver could not solv
 fn to_py(err: Error) -> PyErr {
     let msg = err.to_string();
     match err {
-        Error::UnknownSensor(_) | Error::UnknownParameter(_) => PyKeyError::new_err(msg),
+        Error::UnknownSensor { .. } | Error::UnknownParameter { .. } => PyKeyError::new_err(msg),
         Error::Solve(_) | Error::CovarianceUnavailable { .. } => SolverError::new_err(msg),
-        Error::Unsupported(_) => PyNotImplementedError::new_err(msg),
+        Error::TimeVaryingCovariance { .. } => PyNotImplementedError::new_err(msg),
         _ => PyValueError::new_err(msg),
     }
 }
@@ -103,6 +103,9 @@ fn matrix(a: &PyReadonlyArray2<'_, f64>) -> DMatrix<f64> {
 #[pyclass(module = "roamfree._core")]
 struct Problem {
     inner: Mutex<FusionProblem>,
+    /// Held for a whole estimate: one solve at a time (the solver and its caches move into the
+    /// job), while readings keep coming in under `inner`.
+    estimating: Mutex<()>,
 }
 
 impl Problem {
@@ -128,7 +131,8 @@ impl Problem {
 #[pymethods]
 impl Problem {
     #[new]
-    #[pyo3(signature = (t0, x0, solver, x0_fixed=true, fixed_lag_length=None, keep_history=true))]
+    #[pyo3(signature = (t0, x0, solver, x0_fixed=true, fixed_lag_length=None, keep_history=true, max_time_gap=None))]
+    #[allow(clippy::too_many_arguments)]
     fn new(
         t0: f64,
         x0: Vec<f64>,
@@ -136,6 +140,7 @@ impl Problem {
         x0_fixed: bool,
         fixed_lag_length: Option<f64>,
         keep_history: bool,
+        max_time_gap: Option<f64>,
     ) -> PyResult<Self> {
         let config = ProblemConfig {
             t0,
@@ -143,9 +148,10 @@ impl Problem {
             x0_fixed,
             fixed_lag_length,
             keep_history,
+            max_time_gap,
             solver: SolverOptions { method: parse_method(solver)?, ..SolverOptions::default() },
         };
-        Ok(Self { inner: Mutex::new(FusionProblem::new(config).map_err(to_py)?) })
+        Ok(Self { inner: Mutex::new(FusionProblem::new(config).map_err(to_py)?), estimating: Mutex::new(()) })
     }
 
     fn set_solver(&self, solver: &str) -> PyResult<()> {
@@ -209,9 +215,7 @@ impl Problem {
     }
 
     fn add_sensor(&self, name: &str, sensor_type: &str, master: bool) -> PyResult<()> {
-        let t = SensorType::from_name(sensor_type)
-            .ok_or_else(|| PyValueError::new_err(format!("sensor '{name}': unknown type '{sensor_type}'")))?;
-        self.with(|p| p.add_sensor(name, t, master))
+        self.with(|p| p.add_sensor(name, sensor_type, master))
     }
 
     fn sensor_names(&self) -> PyResult<Vec<String>> {
@@ -350,7 +354,8 @@ impl Problem {
         self.with(|p| Ok(p.parameter_names()))
     }
 
-    /// Returns (status, reason, pose_times): status is "ATTACHED", "WAITING" or "REJECTED".
+    /// Returns (status, reason, pose_times): status is "ATTACHED", "WAITING" or "REJECTED", and
+    /// reason the stable name of a rejection's reason.
     fn add_measurement(
         &self,
         sensor: &str,
@@ -364,7 +369,7 @@ impl Problem {
         Ok(match outcome {
             Outcome::Attached { pose_times, .. } => ("ATTACHED", None, pose_times),
             Outcome::Waiting => ("WAITING", None, Vec::new()),
-            Outcome::Rejected(reason) => ("REJECTED", Some(reason.to_string()), Vec::new()),
+            Outcome::Rejected(reason) => ("REJECTED", Some(reason.name().to_string()), Vec::new()),
         })
     }
 
@@ -418,19 +423,21 @@ impl Problem {
         d.set_item("attached", c.attached)?;
         d.set_item("waiting", c.waiting)?;
         d.set_item("rejected", c.rejected_total())?;
-        d.set_item("rejected_reasons", c.rejected.into_iter().collect::<Vec<_>>())?;
+        d.set_item("rejected_reasons", c.rejected.into_iter().map(|(r, n)| (r.name(), n)).collect::<Vec<_>>())?;
         Ok(d)
     }
 
     /// Solve on a snapshot of the graph with the GIL and the problem's lock released, so that
     /// other threads keep adding readings meanwhile; returns the newest pose.
     fn estimate<'py>(&self, py: Python<'py>, iterations: usize) -> PyResult<Bound<'py, PyArray1<f64>>> {
-        let mut job = self.with(|p| Ok(p.begin_estimate(iterations)))?;
-        let result = py.detach(|| {
-            std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| job.run()))
-                .map_err(|_| PyRuntimeError::new_err("internal error in roamfree-core's solver (please report)"))
+        let pose = py.detach(|| {
+            // one estimate at a time; readings keep coming in meanwhile under `inner`
+            let _turn = self.estimating.lock().unwrap_or_else(|poisoned| poisoned.into_inner());
+            let mut job = self.with(|p| p.begin_estimate(iterations))?;
+            let result = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| job.run()))
+                .map_err(|_| PyRuntimeError::new_err("internal error in roamfree-core's solver (please report)"))?;
+            self.with(|p| p.finish_estimate(job, result))
         })?;
-        let pose = self.with(|p| p.finish_estimate(job, result))?;
         Ok(PyArray1::from_vec(py, pose))
     }
 
@@ -475,31 +482,75 @@ impl Problem {
     }
 }
 
-/// Sensor type names with their reading size, order and parameter suffixes.
+/// The sensor models: for each, a dict with its name, summary, reading, reading sizes, order,
+/// whether it is kinematic, where a quaternion sits in the reading, its constraints' default
+/// standard deviations and its parameters (suffix, domain, dimension, nominal, scope, doc).
 #[pyfunction]
-fn sensor_types() -> Vec<(&'static str, usize, usize, Vec<&'static str>, bool)> {
-    SensorType::ALL
+fn sensor_types(py: Python<'_>) -> PyResult<Vec<Bound<'_, PyDict>>> {
+    registry::builtin()
         .iter()
-        .map(|t| {
-            (
-                t.name(),
-                t.measurement_dim(),
-                t.order(),
-                t.parameters().iter().map(|p| p.suffix).collect(),
-                t.is_kinematic(),
-            )
+        .map(|kind| {
+            let spec = kind.spec();
+            let d = PyDict::new(py);
+            d.set_item("name", spec.name.as_ref())?;
+            d.set_item("summary", spec.summary.as_ref())?;
+            d.set_item("reading", spec.reading.as_ref())?;
+            d.set_item("reading_dims", spec.reading_dims.to_vec())?;
+            d.set_item(
+                "order",
+                match spec.order {
+                    Order::Pose => "POSE",
+                    Order::Velocity => "VELOCITY",
+                    Order::Acceleration => "ACCELERATION",
+                    Order::Relative => "RELATIVE",
+                },
+            )?;
+            d.set_item("kinematic", spec.kinematic)?;
+            d.set_item("quaternion_at", spec.quaternion_at)?;
+            d.set_item("constraint_std", spec.constraint_std.to_vec())?;
+            let parameters = spec
+                .parameters
+                .iter()
+                .map(|p| {
+                    let pd = PyDict::new(py);
+                    pd.set_item("suffix", p.suffix.as_ref())?;
+                    pd.set_item("domain", domain_name(p.domain))?;
+                    pd.set_item("dim", p.domain.ambient_dim())?;
+                    pd.set_item("nominal", p.nominal.as_ref().map(|v| v.to_vec()))?;
+                    pd.set_item("typical", p.typical.to_vec())?;
+                    pd.set_item("world", p.scope == ParameterScope::World)?;
+                    pd.set_item("doc", p.doc.as_ref())?;
+                    Ok(pd)
+                })
+                .collect::<PyResult<Vec<_>>>()?;
+            d.set_item("parameters", parameters)?;
+            Ok(d)
         })
         .collect()
+}
+
+fn domain_name(domain: Domain) -> &'static str {
+    match domain {
+        Domain::Euclidean(_) => "EUCLIDEAN",
+        Domain::SO3 => "QUATERNION",
+        Domain::SE3 => "SE3",
+    }
+}
+
+/// The stable names of the reasons a reading can be rejected for, with what each means.
+#[pyfunction]
+fn reject_reasons() -> Vec<(&'static str, String)> {
+    RejectReason::ALL.iter().map(|r| (r.name(), r.to_string())).collect()
 }
 
 /// Size of the covariance of a reading of `z_len` values of `sensor_type` (a quaternion in
 /// the reading counts for its 3 rotation axes).
 #[pyfunction]
 fn covariance_dim(sensor_type: &str, z_len: usize) -> PyResult<usize> {
-    let t = SensorType::from_name(sensor_type)
+    let kind = registry::find(sensor_type)
         .ok_or_else(|| PyValueError::new_err(format!("unknown sensor type '{sensor_type}'")))?;
     // a reading too short to hold its quaternion is refused by the core with its size error
-    Ok(t.covariance_dim(z_len))
+    Ok(kind.spec().covariance_dim(z_len))
 }
 
 #[pymodule]
@@ -507,6 +558,7 @@ fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_class::<Problem>()?;
     m.add_function(wrap_pyfunction!(sensor_types, m)?)?;
     m.add_function(wrap_pyfunction!(covariance_dim, m)?)?;
+    m.add_function(wrap_pyfunction!(reject_reasons, m)?)?;
     m.add("SolverError", m.py().get_type::<SolverError>())?;
     Ok(())
 }

@@ -39,7 +39,7 @@ use crate::manifold::{Domain, Scalar};
 use crate::solve::VarId;
 
 pub use kernel::{lanczos, TimeDependency};
-pub use residuals::{Interpolated, PriorResidual, ProcessResidual};
+pub use residuals::{PriorResidual, ProcessResidual};
 
 /// How consecutive samples are tied together.
 #[derive(Clone, Debug, PartialEq)]

@@ -65,35 +65,3 @@ impl Residual for ProcessResidual {
         }
     }
 }
-
-/// A residual whose trailing inputs are time-varying parameters: each such input is given as
-/// the samples around the reading's time and combined (see [`combine`]) before the inner
-/// residual sees it. The first `direct` inputs (the poses) pass through unchanged.
-#[derive(Clone, Debug)]
-pub struct Interpolated<R: Residual> {
-    pub inner: R,
-    pub direct: usize,
-    /// Per trailing input: its domain and the weights of its samples.
-    pub slots: Vec<(Domain, Vec<f64>)>,
-}
-
-impl<R: Residual> Residual for Interpolated<R> {
-    fn dim(&self) -> usize {
-        self.inner.dim()
-    }
-
-    fn evaluate<T: Scalar>(&self, x: &[Vec<T>]) -> DVector<T> {
-        let mut inputs: Vec<Vec<T>> = x[..self.direct].to_vec();
-        let mut next = self.direct;
-        for (domain, weights) in &self.slots {
-            let samples: Vec<&[T]> = x[next..next + weights.len()].iter().map(|v| v.as_slice()).collect();
-            inputs.push(combine(*domain, &samples, weights));
-            next += weights.len();
-        }
-        self.inner.evaluate(&inputs)
-    }
-
-    fn name(&self) -> &'static str {
-        self.inner.name()
-    }
-}

@@ -11,13 +11,29 @@
 
 use nalgebra::DVector;
 
-use super::residual_parts::{orientation_error, reading_quaternion};
-use super::SensorState;
+use super::model::{Evaluation, Order, SensorModel, SensorSpec};
+use super::residual_parts::orientation_error;
 use crate::manifold::Scalar;
 
-pub const ERROR_DIM: usize = 3;
+#[derive(Clone, Copy, Debug, Default)]
+pub struct AbsoluteOrientation;
 
-pub fn error<T: Scalar>(state: &SensorState<T>, z: &[f64]) -> DVector<T> {
-    let rotation = orientation_error(&state.orientation, &reading_quaternion(z, 0));
-    DVector::from_column_slice(rotation.as_slice())
+static SPEC: SensorSpec = SensorSpec::new(
+    "ABSOLUTE_ORIENTATION",
+    "orientation of the sensor in the world frame (AHRS)",
+    "[qw, qx, qy, qz] sensor orientation in W; covariance 3×3 on the rotation vector (rad²)",
+    &[4],
+    Order::Pose,
+)
+.with_quaternion_at(0);
+
+impl SensorModel for AbsoluteOrientation {
+    fn spec(&self) -> &SensorSpec {
+        &SPEC
+    }
+
+    fn error<T: Scalar>(&self, r: &Evaluation<'_, T>) -> DVector<T> {
+        let rotation = orientation_error(&r.state.orientation, &r.z_quaternion(0));
+        DVector::from_column_slice(rotation.as_slice())
+    }
 }

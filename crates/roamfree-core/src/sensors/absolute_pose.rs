@@ -13,16 +13,30 @@
 
 use nalgebra::DVector;
 
-use super::residual_parts::{orientation_error, reading3, reading_quaternion};
-use super::SensorState;
+use super::model::{Evaluation, Order, SensorModel, SensorSpec};
+use super::residual_parts::orientation_error;
 use crate::manifold::Scalar;
 
-pub const ERROR_DIM: usize = 6;
-/// Where the quaternion starts in `z`.
-pub const QUATERNION_AT: usize = 3;
+#[derive(Clone, Copy, Debug, Default)]
+pub struct AbsolutePose;
 
-pub fn error<T: Scalar>(state: &SensorState<T>, z: &[f64]) -> DVector<T> {
-    let position = state.position - reading3::<T>(z, 0);
-    let rotation = orientation_error(&state.orientation, &reading_quaternion(z, QUATERNION_AT));
-    DVector::from_iterator(ERROR_DIM, position.iter().chain(rotation.iter()).copied())
+static SPEC: SensorSpec = SensorSpec::new(
+    "ABSOLUTE_POSE",
+    "pose of the sensor in the world frame (motion capture, localization against a map)",
+    "[x, y, z, qw, qx, qy, qz] sensor pose in W; covariance 6×6 on [position (m), rotation vector (rad)]",
+    &[7],
+    Order::Pose,
+)
+.with_quaternion_at(3);
+
+impl SensorModel for AbsolutePose {
+    fn spec(&self) -> &SensorSpec {
+        &SPEC
+    }
+
+    fn error<T: Scalar>(&self, r: &Evaluation<'_, T>) -> DVector<T> {
+        let position = r.state.position - r.z3(0);
+        let rotation = orientation_error(&r.state.orientation, &r.z_quaternion(3));
+        DVector::from_iterator(6, position.iter().chain(rotation.iter()).copied())
+    }
 }

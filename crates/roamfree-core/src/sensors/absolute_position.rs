@@ -9,9 +9,26 @@
 
 use nalgebra::DVector;
 
-use super::SensorState;
+use super::model::{Evaluation, Order, SensorModel, SensorSpec};
 use crate::manifold::Scalar;
 
-pub fn error<T: Scalar>(state: &SensorState<T>, z: &[f64]) -> DVector<T> {
-    DVector::from_fn(3, |i, _| state.position[i] - T::cst(z[i]))
+#[derive(Clone, Copy, Debug, Default)]
+pub struct AbsolutePosition;
+
+static SPEC: SensorSpec = SensorSpec::new(
+    "ABSOLUTE_POSITION",
+    "position of the sensor in the world frame (GPS/GNSS in local ENU, motion capture)",
+    "[x, y, z] sensor position in W (m)",
+    &[3],
+    Order::Pose,
+);
+
+impl SensorModel for AbsolutePosition {
+    fn spec(&self) -> &SensorSpec {
+        &SPEC
+    }
+
+    fn error<T: Scalar>(&self, r: &Evaluation<'_, T>) -> DVector<T> {
+        DVector::from_fn(3, |i, _| r.state.position[i] - r.z(i))
+    }
 }

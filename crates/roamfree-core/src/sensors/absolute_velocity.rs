@@ -13,10 +13,27 @@
 
 use nalgebra::DVector;
 
-use super::SensorState;
+use super::model::{Evaluation, Order, SensorModel, SensorSpec};
 use crate::manifold::{so3, Scalar};
 
-pub fn error<T: Scalar>(state: &SensorState<T>, z: &[f64]) -> DVector<T> {
-    let world = so3::rotate(&state.orientation, &state.velocity);
-    DVector::from_fn(3, |i, _| world[i] - T::cst(z[i]))
+#[derive(Clone, Copy, Debug, Default)]
+pub struct AbsoluteVelocity;
+
+static SPEC: SensorSpec = SensorSpec::new(
+    "ABSOLUTE_VELOCITY",
+    "velocity of the sensor in world axes (GNSS Doppler)",
+    "[vx, vy, vz] sensor velocity in W axes (m/s)",
+    &[3],
+    Order::Velocity,
+);
+
+impl SensorModel for AbsoluteVelocity {
+    fn spec(&self) -> &SensorSpec {
+        &SPEC
+    }
+
+    fn error<T: Scalar>(&self, r: &Evaluation<'_, T>) -> DVector<T> {
+        let world = so3::rotate(&r.state.orientation, &r.state.velocity);
+        DVector::from_fn(3, |i, _| world[i] - r.z(i))
+    }
 }

@@ -7,7 +7,7 @@
 //!   v_x = kv·speed                       ω_z = v_x tan(δ) / l
 //! ```
 //!
-//! Parameters, in this order: `<sensor>_kv` speed gain (nominal 1), `<sensor>_ks` steering gain
+//! Parameters: `<sensor>_kv` speed gain (nominal 1), `<sensor>_ks` steering gain
 //! (nominal 1), `<sensor>_delta0` steering offset (rad, nominal 0), `<sensor>_wheelbase` `l`
 //! (m, no nominal: the user adds it). The sensor frame is the centre of the rear axle, x forward,
 //! z up: there a car moves without side slip; its displacement and misalignment place it in the
@@ -45,65 +45,60 @@
 
 use nalgebra::{DVector, Vector3};
 
-use super::{ParameterScope, ParameterSpec, SensorState};
+use super::model::{Evaluation, Order, ParameterSpec, ParameterValues, SensorModel, SensorSpec, Twist};
 use crate::manifold::{Domain, Scalar};
-
-pub const ERROR_DIM: usize = 6;
 
 /// Below this measured speed (m/s) the steering component switches to its low-speed form.
 pub const STEER_MIN_SPEED: f64 = 0.1;
 
-pub const PARAMETERS: &[ParameterSpec] = &[
-    ParameterSpec {
-        suffix: "kv",
-        domain: Domain::Euclidean(1),
-        nominal: Some(&[1.0]),
-        scope: ParameterScope::Sensor,
-        doc: "speed gain: v_x = kv·speed",
-    },
-    ParameterSpec {
-        suffix: "ks",
-        domain: Domain::Euclidean(1),
-        nominal: Some(&[1.0]),
-        scope: ParameterScope::Sensor,
-        doc: "steering gain: δ = ks·steer + δ0",
-    },
-    ParameterSpec {
-        suffix: "delta0",
-        domain: Domain::Euclidean(1),
-        nominal: Some(&[0.0]),
-        scope: ParameterScope::Sensor,
-        doc: "steering offset δ0 (rad)",
-    },
-    ParameterSpec {
-        suffix: "wheelbase",
-        domain: Domain::Euclidean(1),
-        nominal: None,
-        scope: ParameterScope::Sensor,
-        doc: "wheelbase: rear axle to front axle (m)",
-    },
+#[derive(Clone, Copy, Debug, Default)]
+pub struct Ackermann;
+
+const PARAMETERS: &[ParameterSpec] = &[
+    ParameterSpec::with_nominal("kv", Domain::Euclidean(1), &[1.0], "speed gain: v_x = kv·speed"),
+    ParameterSpec::with_nominal("ks", Domain::Euclidean(1), &[1.0], "steering gain: δ = ks·steer + δ0"),
+    ParameterSpec::with_nominal("delta0", Domain::Euclidean(1), &[0.0], "steering offset δ0 (rad)"),
+    ParameterSpec::required("wheelbase", Domain::Euclidean(1), &[2.8], "wheelbase: rear axle to front axle (m)"),
 ];
 
 /// σ of v_y, v_z (m/s) and ω_x, ω_y (rad/s), as for the differential drive.
 pub const DEFAULT_CONSTRAINT_STD: &[f64] = &[0.01, 0.01, 0.01, 0.01];
 
-pub fn error<T: Scalar>(state: &SensorState<T>, params: &[&[T]], z: &[f64]) -> DVector<T> {
-    let (kv, ks, delta0, wheelbase) = (params[0][0], params[1][0], params[2][0], params[3][0]);
-    let (v, w) = (&state.velocity, &state.angular_velocity);
-    let (speed, steer) = (z[0], z[1]);
-    let steer_error = if speed.abs() >= STEER_MIN_SPEED {
-        let wheel_angle = (wheelbase * w.z / v.x).atan();
-        (wheel_angle - delta0) / ks - T::cst(steer)
-    } else {
-        let delta = ks * T::cst(steer) + delta0;
-        let cos = delta.cos();
-        (wheelbase * w.z - v.x * delta.tan()) * cos * cos / (ks * T::cst(STEER_MIN_SPEED))
-    };
-    DVector::from_vec(vec![v.x / kv - T::cst(speed), steer_error, v.y, v.z, w.x, w.y])
-}
+static SPEC: SensorSpec = SensorSpec::new(
+    "ACKERMANN_KINEMATIC",
+    "speed and steering angle of a car-like vehicle (bicycle model about the rear axle)",
+    "[speed (m/s), steer (rad)], e.g. rear-axle wheel odometry and the steering encoder",
+    &[2],
+    Order::Velocity,
+)
+.kinematic()
+.with_parameters(PARAMETERS)
+.with_constraints(DEFAULT_CONSTRAINT_STD);
 
-pub fn sensor_twist(params: &[&[f64]], z: &[f64]) -> (Vector3<f64>, Vector3<f64>) {
-    let (kv, ks, delta0, wheelbase) = (params[0][0], params[1][0], params[2][0], params[3][0]);
-    let v = kv * z[0];
-    (Vector3::new(v, 0.0, 0.0), Vector3::new(0.0, 0.0, v * (ks * z[1] + delta0).tan() / wheelbase))
+impl SensorModel for Ackermann {
+    fn spec(&self) -> &SensorSpec {
+        &SPEC
+    }
+
+    fn error<T: Scalar>(&self, r: &Evaluation<'_, T>) -> DVector<T> {
+        let p = &r.parameters;
+        let (kv, ks, delta0, wheelbase) = (p.scalar("kv"), p.scalar("ks"), p.scalar("delta0"), p.scalar("wheelbase"));
+        let (v, w) = (&r.state.velocity, &r.state.angular_velocity);
+        let (speed, steer) = (r.z[0], r.z[1]);
+        let steer_error = if speed.abs() >= STEER_MIN_SPEED {
+            let wheel_angle = (wheelbase * w.z / v.x).atan();
+            (wheel_angle - delta0) / ks - T::cst(steer)
+        } else {
+            let delta = ks * T::cst(steer) + delta0;
+            let cos = delta.cos();
+            (wheelbase * w.z - v.x * delta.tan()) * cos * cos / (ks * T::cst(STEER_MIN_SPEED))
+        };
+        DVector::from_vec(vec![v.x / kv - T::cst(speed), steer_error, v.y, v.z, w.x, w.y])
+    }
+
+    fn sensor_twist(&self, p: &ParameterValues<'_, f64>, z: &[f64]) -> Option<Twist> {
+        let (kv, ks, delta0, wheelbase) = (p.scalar("kv"), p.scalar("ks"), p.scalar("delta0"), p.scalar("wheelbase"));
+        let v = kv * z[0];
+        Some((Vector3::new(v, 0.0, 0.0), Vector3::new(0.0, 0.0, v * (ks * z[1] + delta0).tan() / wheelbase)))
+    }
 }

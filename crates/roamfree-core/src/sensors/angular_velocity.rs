@@ -12,12 +12,30 @@
 
 use nalgebra::DVector;
 
+use super::model::{Evaluation, Order, ParameterSpec, SensorModel, SensorSpec};
 use super::residual_parts::{bias, gain_bias_error, GAIN};
-use super::{ParameterSpec, SensorState};
 use crate::manifold::Scalar;
 
-pub const PARAMETERS: &[ParameterSpec] = &[GAIN, bias("per-axis offset (rad/s)")];
+#[derive(Clone, Copy, Debug, Default)]
+pub struct AngularVelocity;
 
-pub fn error<T: Scalar>(state: &SensorState<T>, params: &[&[T]], z: &[f64]) -> DVector<T> {
-    gain_bias_error(&state.angular_velocity, params, z)
+const PARAMETERS: &[ParameterSpec] = &[GAIN, bias("per-axis offset (rad/s)")];
+
+static SPEC: SensorSpec = SensorSpec::new(
+    "ANGULAR_VELOCITY",
+    "gyroscope: sensor-frame angular velocity with per-axis gain and bias",
+    "[ωx, ωy, ωz] = gain ⊙ ω_S + bias (rad/s, sensor frame)",
+    &[3],
+    Order::Velocity,
+)
+.with_parameters(PARAMETERS);
+
+impl SensorModel for AngularVelocity {
+    fn spec(&self) -> &SensorSpec {
+        &SPEC
+    }
+
+    fn error<T: Scalar>(&self, r: &Evaluation<'_, T>) -> DVector<T> {
+        gain_bias_error(&r.state.angular_velocity, r)
+    }
 }

@@ -22,48 +22,57 @@
 
 use nalgebra::{DVector, Vector3};
 
-use super::{ParameterScope, ParameterSpec, SensorState};
+use super::model::{Evaluation, Order, ParameterSpec, ParameterValues, SensorModel, SensorSpec, Twist};
 use crate::manifold::{Domain, Scalar};
 
-pub const ERROR_DIM: usize = 6;
+#[derive(Clone, Copy, Debug, Default)]
+pub struct DiffDrive;
 
-pub const PARAMETERS: &[ParameterSpec] = &[
-    ParameterSpec {
-        suffix: "r",
-        domain: Domain::Euclidean(1),
-        nominal: None,
-        scope: ParameterScope::Sensor,
-        doc: "wheel radius (m)",
-    },
-    ParameterSpec {
-        suffix: "L",
-        domain: Domain::Euclidean(1),
-        nominal: None,
-        scope: ParameterScope::Sensor,
-        doc: "baseline: distance between the wheels (m)",
-    },
+const PARAMETERS: &[ParameterSpec] = &[
+    ParameterSpec::required("r", Domain::Euclidean(1), &[0.15], "wheel radius (m)"),
+    ParameterSpec::required("L", Domain::Euclidean(1), &[0.5], "baseline: distance between the wheels (m)"),
 ];
 
 /// σ of v_y, v_z (m/s) and ω_x, ω_y (rad/s): tight, since the model says they are zero, but
 /// not so tight that a bump or a little side slip dominates the fit.
 pub const DEFAULT_CONSTRAINT_STD: &[f64] = &[0.01, 0.01, 0.01, 0.01];
 
-pub fn error<T: Scalar>(state: &SensorState<T>, params: &[&[T]], z: &[f64]) -> DVector<T> {
-    let (r, l) = (params[0][0], params[1][0]);
-    let (v, w) = (&state.velocity, &state.angular_velocity);
-    let half_turn = w.z * l * T::cst(0.5);
-    DVector::from_vec(vec![
-        (v.x - half_turn) / r - T::cst(z[0]),
-        (v.x + half_turn) / r - T::cst(z[1]),
-        v.y,
-        v.z,
-        w.x,
-        w.y,
-    ])
-}
+static SPEC: SensorSpec = SensorSpec::new(
+    "DIFF_DRIVE_KINEMATIC",
+    "wheel speeds of a differential-drive robot (the paper's eq. 3)",
+    "[ω_left, ω_right] wheel angular speeds (rad/s)",
+    &[2],
+    Order::Velocity,
+)
+.kinematic()
+.with_parameters(PARAMETERS)
+.with_constraints(DEFAULT_CONSTRAINT_STD);
 
-pub fn sensor_twist(params: &[&[f64]], z: &[f64]) -> (Vector3<f64>, Vector3<f64>) {
-    let (r, l) = (params[0][0], params[1][0]);
-    let (left, right) = (z[0], z[1]);
-    (Vector3::new(0.5 * r * (right + left), 0.0, 0.0), Vector3::new(0.0, 0.0, r / l * (right - left)))
+impl SensorModel for DiffDrive {
+    fn spec(&self) -> &SensorSpec {
+        &SPEC
+    }
+
+    fn error<T: Scalar>(&self, r: &Evaluation<'_, T>) -> DVector<T> {
+        let (radius, baseline) = (r.parameters.scalar("r"), r.parameters.scalar("L"));
+        let (v, w) = (&r.state.velocity, &r.state.angular_velocity);
+        let half_turn = w.z * baseline * T::cst(0.5);
+        DVector::from_vec(vec![
+            (v.x - half_turn) / radius - r.z(0),
+            (v.x + half_turn) / radius - r.z(1),
+            v.y,
+            v.z,
+            w.x,
+            w.y,
+        ])
+    }
+
+    fn sensor_twist(&self, p: &ParameterValues<'_, f64>, z: &[f64]) -> Option<Twist> {
+        let (radius, baseline) = (p.scalar("r"), p.scalar("L"));
+        let (left, right) = (z[0], z[1]);
+        Some((
+            Vector3::new(0.5 * radius * (right + left), 0.0, 0.0),
+            Vector3::new(0.0, 0.0, radius / baseline * (right - left)),
+        ))
+    }
 }

@@ -10,18 +10,35 @@
 //! Each end is a pose node chosen like an order-0 reading (the nearest to the reading's time):
 //! the first reading of the sensor only sets the reference; readings must arrive in order.
 
-use nalgebra::{DVector, Vector3};
+use nalgebra::DVector;
 
-use super::SensorState;
+use super::model::{Evaluation, Order, SensorModel, SensorSpec};
 use crate::manifold::{so3, Scalar};
 
-pub const ERROR_DIM: usize = 6;
+#[derive(Clone, Copy, Debug, Default)]
+pub struct Displacement;
 
-pub fn error<T: Scalar>(previous: &SensorState<T>, current: &SensorState<T>, z: &[f64]) -> DVector<T> {
-    let dp = so3::rotate_inverse(&previous.orientation, &(current.position - previous.position));
-    let dq = previous.orientation.conjugate() * current.orientation;
-    let zq = so3::from_slice(&[T::cst(z[3]), T::cst(z[4]), T::cst(z[5]), T::cst(z[6])]);
-    let rotation_error = so3::minus(&dq, &zq);
-    let position_error = dp - Vector3::new(T::cst(z[0]), T::cst(z[1]), T::cst(z[2]));
-    DVector::from_fn(ERROR_DIM, |i, _| if i < 3 { position_error[i] } else { rotation_error[i - 3] })
+static SPEC: SensorSpec = SensorSpec::new(
+    "DISPLACEMENT",
+    "pose of the sensor relative to its previous reading (visual / LiDAR odometry increments)",
+    "[dx, dy, dz, qw, qx, qy, qz] sensor pose in the frame of its previous reading; covariance 6×6 on [dp (m), dθ (rad)]",
+    &[7],
+    Order::Relative,
+)
+.with_quaternion_at(3);
+
+impl SensorModel for Displacement {
+    fn spec(&self) -> &SensorSpec {
+        &SPEC
+    }
+
+    fn error<T: Scalar>(&self, r: &Evaluation<'_, T>) -> DVector<T> {
+        let previous = r.previous.as_ref().expect("a relative reading is evaluated with its previous state");
+        let current = &r.state;
+        let dp = so3::rotate_inverse(&previous.orientation, &(current.position - previous.position));
+        let dq = previous.orientation.conjugate() * current.orientation;
+        let rotation_error = so3::minus(&dq, &r.z_quaternion(3));
+        let position_error = dp - r.z3(0);
+        DVector::from_iterator(6, position_error.iter().chain(rotation_error.iter()).copied())
+    }
 }

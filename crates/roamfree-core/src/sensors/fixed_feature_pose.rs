@@ -15,35 +15,49 @@
 
 use nalgebra::DVector;
 
-use super::residual_parts::{orientation_error, quaternion, reading3, reading_quaternion, vector3};
-use super::{ParameterScope, ParameterSpec, SensorState};
+use super::model::{Evaluation, Order, ParameterSpec, SensorModel, SensorSpec};
+use super::residual_parts::orientation_error;
 use crate::manifold::{so3, Domain, Scalar};
 
-pub const ERROR_DIM: usize = 6;
-/// Where the quaternion starts in `z`.
-pub const QUATERNION_AT: usize = 3;
+#[derive(Clone, Copy, Debug, Default)]
+pub struct FixedFeaturePose;
 
-pub const PARAMETERS: &[ParameterSpec] = &[
-    ParameterSpec {
-        suffix: "Fposition",
-        domain: Domain::Euclidean(3),
-        nominal: None,
-        scope: ParameterScope::Sensor,
-        doc: "position of the feature in the world frame (m)",
-    },
-    ParameterSpec {
-        suffix: "Forientation",
-        domain: Domain::SO3,
-        nominal: None,
-        scope: ParameterScope::Sensor,
-        doc: "orientation of the feature in the world frame (w, x, y, z)",
-    },
+const PARAMETERS: &[ParameterSpec] = &[
+    ParameterSpec::required(
+        "Fposition",
+        Domain::Euclidean(3),
+        &[2.0, 1.0, 0.0],
+        "position of the feature in the world frame (m)",
+    ),
+    ParameterSpec::required(
+        "Forientation",
+        Domain::SO3,
+        &[1.0, 0.0, 0.0, 0.0],
+        "orientation of the feature in the world frame (w, x, y, z)",
+    ),
 ];
 
-pub fn error<T: Scalar>(state: &SensorState<T>, params: &[&[T]], z: &[f64]) -> DVector<T> {
-    let (feature_position, feature_orientation) = (vector3(params[0]), quaternion(params[1]));
-    let position = so3::rotate_inverse(&state.orientation, &(feature_position - state.position)) - reading3::<T>(z, 0);
-    let predicted = state.orientation.conjugate() * feature_orientation;
-    let rotation = orientation_error(&predicted, &reading_quaternion(z, QUATERNION_AT));
-    DVector::from_iterator(ERROR_DIM, position.iter().chain(rotation.iter()).copied())
+static SPEC: SensorSpec = SensorSpec::new(
+    "FIXED_FEATURE_POSE",
+    "pose of a world-fixed feature in the sensor frame (fiducial marker with orientation)",
+    "[x, y, z, qw, qx, qy, qz] feature pose in the sensor frame; covariance 6×6 as ABSOLUTE_POSE",
+    &[7],
+    Order::Pose,
+)
+.with_parameters(PARAMETERS)
+.with_quaternion_at(3);
+
+impl SensorModel for FixedFeaturePose {
+    fn spec(&self) -> &SensorSpec {
+        &SPEC
+    }
+
+    fn error<T: Scalar>(&self, r: &Evaluation<'_, T>) -> DVector<T> {
+        let (feature_position, feature_orientation) =
+            (r.parameters.vector3("Fposition"), r.parameters.quaternion("Forientation"));
+        let position = so3::rotate_inverse(&r.state.orientation, &(feature_position - r.state.position)) - r.z3(0);
+        let predicted = r.state.orientation.conjugate() * feature_orientation;
+        let rotation = orientation_error(&predicted, &r.z_quaternion(3));
+        DVector::from_iterator(6, position.iter().chain(rotation.iter()).copied())
+    }
 }

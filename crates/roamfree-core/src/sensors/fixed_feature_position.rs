@@ -8,21 +8,38 @@
 //! Parameter `<sensor>_Fposition`: the feature's position F in the world frame (no default:
 //! the user gives a guess, e.g. from the first sighting).
 
-use nalgebra::{DVector, Vector3};
+use nalgebra::DVector;
 
-use super::{ParameterScope, ParameterSpec, SensorState};
+use super::model::{Evaluation, Order, ParameterSpec, SensorModel, SensorSpec};
 use crate::manifold::{so3, Domain, Scalar};
 
-pub const PARAMETERS: &[ParameterSpec] = &[ParameterSpec {
-    suffix: "Fposition",
-    domain: Domain::Euclidean(3),
-    nominal: None,
-    scope: ParameterScope::Sensor,
-    doc: "position of the feature in the world frame (m)",
-}];
+#[derive(Clone, Copy, Debug, Default)]
+pub struct FixedFeaturePosition;
 
-pub fn error<T: Scalar>(state: &SensorState<T>, params: &[&[T]], z: &[f64]) -> DVector<T> {
-    let f = Vector3::new(params[0][0], params[0][1], params[0][2]);
-    let predicted = so3::rotate_inverse(&state.orientation, &(f - state.position));
-    DVector::from_fn(3, |i, _| predicted[i] - T::cst(z[i]))
+const PARAMETERS: &[ParameterSpec] = &[ParameterSpec::required(
+    "Fposition",
+    Domain::Euclidean(3),
+    &[2.0, 1.0, 0.0],
+    "position of the feature in the world frame (m)",
+)];
+
+static SPEC: SensorSpec = SensorSpec::new(
+    "FIXED_FEATURE_POSITION",
+    "position of a world-fixed feature in the sensor frame (fiducial marker, stereo landmark)",
+    "[x, y, z] feature position in the sensor frame (m)",
+    &[3],
+    Order::Pose,
+)
+.with_parameters(PARAMETERS);
+
+impl SensorModel for FixedFeaturePosition {
+    fn spec(&self) -> &SensorSpec {
+        &SPEC
+    }
+
+    fn error<T: Scalar>(&self, r: &Evaluation<'_, T>) -> DVector<T> {
+        let f = r.parameters.vector3("Fposition");
+        let predicted = so3::rotate_inverse(&r.state.orientation, &(f - r.state.position));
+        DVector::from_fn(3, |i, _| predicted[i] - r.z(i))
+    }
 }

@@ -34,34 +34,52 @@
 
 use nalgebra::{DVector, Vector3};
 
-use super::residual_parts::{vector3, wrap_angle};
-use super::{ParameterScope, ParameterSpec, SensorState};
+use super::model::{Evaluation, Order, ParameterSpec, SensorModel, SensorSpec};
+use super::residual_parts::wrap_angle;
 use crate::manifold::{so3, Domain, Scalar};
 
 pub const PLANAR_DIM: usize = 2;
 pub const SPATIAL_DIM: usize = 3;
 
-pub const PARAMETERS: &[ParameterSpec] = &[ParameterSpec {
-    suffix: "Fposition",
-    domain: Domain::Euclidean(3),
-    nominal: None,
-    scope: ParameterScope::Sensor,
-    doc: "position of the feature in the world frame (m)",
-}];
+#[derive(Clone, Copy, Debug, Default)]
+pub struct FixedFeatureRangeBearing;
 
-pub fn error<T: Scalar>(state: &SensorState<T>, params: &[&[T]], z: &[f64]) -> DVector<T> {
-    let to_feature = vector3(params[0]) - state.position;
-    if z.len() == PLANAR_DIM {
-        let normal = so3::rotate(&state.orientation, &Vector3::z());
-        let height = -(normal.x * to_feature.x + normal.y * to_feature.y) / normal.z;
-        let hit = so3::rotate_inverse(&state.orientation, &Vector3::new(to_feature.x, to_feature.y, height));
-        let range = (hit.x * hit.x + hit.y * hit.y).sqrt();
-        let bearing = wrap_angle(hit.y.atan2(hit.x) - T::cst(z[1]));
-        return DVector::from_vec(vec![range - T::cst(z[0]), bearing]);
+const PARAMETERS: &[ParameterSpec] = &[ParameterSpec::required(
+    "Fposition",
+    Domain::Euclidean(3),
+    &[2.0, 1.0, 0.0],
+    "position of the feature in the world frame (m)",
+)];
+
+static SPEC: SensorSpec = SensorSpec::new(
+    "FIXED_FEATURE_RANGE_BEARING",
+    "range and direction of a world-fixed feature (laser pole detections, radar, UWB with bearing)",
+    "[range, bearing] (planar scanner, vertical landmark: m, rad) or [range, bearing, elevation] (m, rad, rad)",
+    &[PLANAR_DIM, SPATIAL_DIM],
+    Order::Pose,
+)
+.with_parameters(PARAMETERS);
+
+impl SensorModel for FixedFeatureRangeBearing {
+    fn spec(&self) -> &SensorSpec {
+        &SPEC
     }
-    let f = so3::rotate_inverse(&state.orientation, &to_feature);
-    let across = (f.x * f.x + f.y * f.y).sqrt();
-    let bearing = wrap_angle(f.y.atan2(f.x) - T::cst(z[1]));
-    let elevation = wrap_angle(f.z.atan2(across) - T::cst(z[2]));
-    DVector::from_vec(vec![f.norm() - T::cst(z[0]), bearing, elevation])
+
+    fn error<T: Scalar>(&self, r: &Evaluation<'_, T>) -> DVector<T> {
+        let state = &r.state;
+        let to_feature = r.parameters.vector3("Fposition") - state.position;
+        if r.z.len() == PLANAR_DIM {
+            let normal = so3::rotate(&state.orientation, &Vector3::z());
+            let height = -(normal.x * to_feature.x + normal.y * to_feature.y) / normal.z;
+            let hit = so3::rotate_inverse(&state.orientation, &Vector3::new(to_feature.x, to_feature.y, height));
+            let range = (hit.x * hit.x + hit.y * hit.y).sqrt();
+            let bearing = wrap_angle(hit.y.atan2(hit.x) - r.z(1));
+            return DVector::from_vec(vec![range - r.z(0), bearing]);
+        }
+        let f = so3::rotate_inverse(&state.orientation, &to_feature);
+        let across = (f.x * f.x + f.y * f.y).sqrt();
+        let bearing = wrap_angle(f.y.atan2(f.x) - r.z(1));
+        let elevation = wrap_angle(f.z.atan2(across) - r.z(2));
+        DVector::from_vec(vec![f.norm() - r.z(0), bearing, elevation])
+    }
 }

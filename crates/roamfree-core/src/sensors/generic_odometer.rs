@@ -11,16 +11,32 @@
 
 use nalgebra::{DVector, Vector3};
 
-use super::SensorState;
+use super::model::{Evaluation, Order, ParameterValues, SensorModel, SensorSpec, Twist};
 use crate::manifold::Scalar;
 
-pub fn error<T: Scalar>(state: &SensorState<T>, z: &[f64]) -> DVector<T> {
-    DVector::from_fn(6, |i, _| {
-        let predicted = if i < 3 { state.velocity[i] } else { state.angular_velocity[i - 3] };
-        predicted - T::cst(z[i])
-    })
-}
+#[derive(Clone, Copy, Debug, Default)]
+pub struct GenericOdometer;
 
-pub fn sensor_twist(z: &[f64]) -> (Vector3<f64>, Vector3<f64>) {
-    (Vector3::new(z[0], z[1], z[2]), Vector3::new(z[3], z[4], z[5]))
+static SPEC: SensorSpec = SensorSpec::new(
+    "GENERIC_ODOMETER",
+    "sensor-frame linear and angular velocity (visual/laser odometry, scan matching)",
+    "[vx, vy, vz, ωx, ωy, ωz] sensor-frame velocity (m/s, rad/s)",
+    &[6],
+    Order::Velocity,
+)
+.kinematic();
+
+impl SensorModel for GenericOdometer {
+    fn spec(&self) -> &SensorSpec {
+        &SPEC
+    }
+
+    fn error<T: Scalar>(&self, r: &Evaluation<'_, T>) -> DVector<T> {
+        let (v, w) = (&r.state.velocity, &r.state.angular_velocity);
+        DVector::from_fn(6, |i, _| if i < 3 { v[i] } else { w[i - 3] } - r.z(i))
+    }
+
+    fn sensor_twist(&self, _: &ParameterValues<'_, f64>, z: &[f64]) -> Option<Twist> {
+        Some((Vector3::new(z[0], z[1], z[2]), Vector3::new(z[3], z[4], z[5])))
+    }
 }

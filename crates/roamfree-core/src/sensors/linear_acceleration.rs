@@ -15,27 +15,45 @@
 
 use nalgebra::{DVector, Vector3};
 
+use super::model::{Evaluation, Order, ParameterSpec, SensorModel, SensorSpec};
 use super::residual_parts::{bias, gain_bias_error, GAIN};
-use super::{ParameterScope, ParameterSpec, SensorState};
 use crate::manifold::{so3, Domain, Scalar};
 
 /// Standard gravity (m/s²), the nominal value of the world parameter `gravity`.
 pub const STANDARD_GRAVITY: f64 = 9.80665;
 
-pub const PARAMETERS: &[ParameterSpec] = &[
+#[derive(Clone, Copy, Debug, Default)]
+pub struct LinearAcceleration;
+
+const PARAMETERS: &[ParameterSpec] = &[
     GAIN,
     bias("per-axis offset (m/s²)"),
-    ParameterSpec {
-        suffix: "gravity",
-        domain: Domain::Euclidean(1),
-        nominal: Some(&[STANDARD_GRAVITY]),
-        scope: ParameterScope::World,
-        doc: "magnitude of gravity (m/s²), pointing along −z of the world frame",
-    },
+    ParameterSpec::with_nominal(
+        "gravity",
+        Domain::Euclidean(1),
+        &[STANDARD_GRAVITY],
+        "magnitude of gravity (m/s²), pointing along −z of the world frame",
+    )
+    .world(),
 ];
 
-pub fn error<T: Scalar>(state: &SensorState<T>, params: &[&[T]], z: &[f64]) -> DVector<T> {
-    let gravity_world = Vector3::new(T::zero(), T::zero(), -params[2][0]);
-    let specific_force = state.acceleration - so3::rotate_inverse(&state.orientation, &gravity_world);
-    gain_bias_error(&specific_force, params, z)
+static SPEC: SensorSpec = SensorSpec::new(
+    "LINEAR_ACCELERATION",
+    "accelerometer: specific force in the sensor frame (+g up at rest), with gain and bias",
+    "[ax, ay, az] = gain ⊙ (a_S − R_WSᵀ g_W) + bias (m/s², sensor frame)",
+    &[3],
+    Order::Acceleration,
+)
+.with_parameters(PARAMETERS);
+
+impl SensorModel for LinearAcceleration {
+    fn spec(&self) -> &SensorSpec {
+        &SPEC
+    }
+
+    fn error<T: Scalar>(&self, r: &Evaluation<'_, T>) -> DVector<T> {
+        let gravity_world = Vector3::new(T::zero(), T::zero(), -r.parameters.scalar("gravity"));
+        let specific_force = r.state.acceleration - so3::rotate_inverse(&r.state.orientation, &gravity_world);
+        gain_bias_error(&specific_force, r)
+    }
 }

@@ -11,12 +11,30 @@
 
 use nalgebra::DVector;
 
+use super::model::{Evaluation, Order, ParameterSpec, SensorModel, SensorSpec};
 use super::residual_parts::{bias, gain_bias_error, GAIN};
-use super::{ParameterSpec, SensorState};
 use crate::manifold::Scalar;
 
-pub const PARAMETERS: &[ParameterSpec] = &[GAIN, bias("per-axis offset (m/s)")];
+#[derive(Clone, Copy, Debug, Default)]
+pub struct LinearVelocity;
 
-pub fn error<T: Scalar>(state: &SensorState<T>, params: &[&[T]], z: &[f64]) -> DVector<T> {
-    gain_bias_error(&state.velocity, params, z)
+const PARAMETERS: &[ParameterSpec] = &[GAIN, bias("per-axis offset (m/s)")];
+
+static SPEC: SensorSpec = SensorSpec::new(
+    "LINEAR_VELOCITY",
+    "sensor-frame linear velocity with per-axis gain and bias (Doppler velocity log, optical flow)",
+    "[vx, vy, vz] = gain ⊙ v_S + bias (m/s, sensor frame)",
+    &[3],
+    Order::Velocity,
+)
+.with_parameters(PARAMETERS);
+
+impl SensorModel for LinearVelocity {
+    fn spec(&self) -> &SensorSpec {
+        &SPEC
+    }
+
+    fn error<T: Scalar>(&self, r: &Evaluation<'_, T>) -> DVector<T> {
+        gain_bias_error(&r.state.velocity, r)
+    }
 }

@@ -15,7 +15,7 @@
 //!     ω_i = (−sin θ_i v_x + cos θ_i v_y + R ω_z)/r                           g = R
 //! ```
 //!
-//! Parameters, in this order: `<sensor>_r` wheel radius (m, no nominal) and `<sensor>_geometry`
+//! Parameters: `<sensor>_r` wheel radius (m, no nominal) and `<sensor>_geometry`
 //! `g` (m, no nominal): the lever arm of the yaw rate on the wheels, `lx + ly` (half wheelbase
 //! plus half track) for mecanum, the base radius `R` for three wheels. One parameter rather
 //! than `lx` and `ly` because the mecanum wheels see only their sum: two would be a singular
@@ -37,34 +37,35 @@
 
 use nalgebra::{DVector, Matrix3, Vector3};
 
-use super::{ParameterScope, ParameterSpec, SensorState};
+use super::model::{Evaluation, Order, ParameterSpec, ParameterValues, SensorModel, SensorSpec, Twist};
 use crate::manifold::{Domain, Scalar};
 
-/// The reading lengths: mecanum first (the default of `measurement_dim`), then three wheels.
-pub const MEASUREMENT_DIMS: &[usize] = &[4, 3];
+#[derive(Clone, Copy, Debug, Default)]
+pub struct Omnidirectional;
 
-/// Planar constraints: v_z, ω_x, ω_y.
-pub const CONSTRAINT_DIM: usize = 3;
-
-pub const PARAMETERS: &[ParameterSpec] = &[
-    ParameterSpec {
-        suffix: "r",
-        domain: Domain::Euclidean(1),
-        nominal: None,
-        scope: ParameterScope::Sensor,
-        doc: "wheel radius (m)",
-    },
-    ParameterSpec {
-        suffix: "geometry",
-        domain: Domain::Euclidean(1),
-        nominal: None,
-        scope: ParameterScope::Sensor,
-        doc: "yaw lever arm (m): lx + ly for mecanum, base radius R for three wheels",
-    },
+const PARAMETERS: &[ParameterSpec] = &[
+    ParameterSpec::required("r", Domain::Euclidean(1), &[0.05], "wheel radius (m)"),
+    ParameterSpec::required(
+        "geometry",
+        Domain::Euclidean(1),
+        &[0.4],
+        "yaw lever arm (m): lx + ly for mecanum, base radius R for three wheels",
+    ),
 ];
 
 /// σ of v_z (m/s) and ω_x, ω_y (rad/s).
 pub const DEFAULT_CONSTRAINT_STD: &[f64] = &[0.01, 0.01, 0.01];
+
+static SPEC: SensorSpec = SensorSpec::new(
+    "OMNIDIRECTIONAL_KINEMATIC",
+    "wheel speeds of an omnidirectional base: four mecanum wheels or three omni wheels",
+    "[fl, fr, rl, rr] mecanum wheel speeds or [w1, w2, w3] omni wheel speeds (wheels at 90°, 210°, 330°), rad/s",
+    &[4, 3],
+    Order::Velocity,
+)
+.kinematic()
+.with_parameters(PARAMETERS)
+.with_constraints(DEFAULT_CONSTRAINT_STD);
 
 /// Rows `[a_i, b_i, c_i]` of the wheel Jacobian for a reading of `n` wheels.
 pub fn wheel_jacobian(n: usize) -> Vec<[f64; 3]> {
@@ -81,36 +82,38 @@ pub fn wheel_jacobian(n: usize) -> Vec<[f64; 3]> {
     }
 }
 
-pub fn error_dim_for(z_len: usize) -> usize {
-    z_len + CONSTRAINT_DIM
-}
-
-pub fn error<T: Scalar>(state: &SensorState<T>, params: &[&[T]], z: &[f64]) -> DVector<T> {
-    let (r, geometry) = (params[0][0], params[1][0]);
-    let (v, w) = (&state.velocity, &state.angular_velocity);
-    let turn = geometry * w.z;
-    let mut e: Vec<T> = wheel_jacobian(z.len())
-        .iter()
-        .zip(z)
-        .map(|(row, &measured)| {
-            (v.x * T::cst(row[0]) + v.y * T::cst(row[1]) + turn * T::cst(row[2])) / r - T::cst(measured)
-        })
-        .collect();
-    e.extend([v.z, w.x, w.y]);
-    DVector::from_vec(e)
-}
-
-pub fn sensor_twist(params: &[&[f64]], z: &[f64]) -> (Vector3<f64>, Vector3<f64>) {
-    let (r, geometry) = (params[0][0], params[1][0]);
-    let rows = wheel_jacobian(z.len());
-    let mut normal = Matrix3::zeros();
-    let mut rhs = Vector3::zeros();
-    for (row, &speed) in rows.iter().zip(z) {
-        let a = Vector3::new(row[0], row[1], row[2]);
-        normal += a * a.transpose();
-        rhs += a * speed;
+impl SensorModel for Omnidirectional {
+    fn spec(&self) -> &SensorSpec {
+        &SPEC
     }
-    // AᵀA is diagonal and well conditioned for both layouts (see wheel_jacobian)
-    let solution = normal.try_inverse().expect("the wheel Jacobians have full column rank") * rhs * r;
-    (Vector3::new(solution.x, solution.y, 0.0), Vector3::new(0.0, 0.0, solution.z / geometry))
+
+    fn error<T: Scalar>(&self, r: &Evaluation<'_, T>) -> DVector<T> {
+        let (radius, geometry) = (r.parameters.scalar("r"), r.parameters.scalar("geometry"));
+        let (v, w) = (&r.state.velocity, &r.state.angular_velocity);
+        let turn = geometry * w.z;
+        let mut e: Vec<T> = wheel_jacobian(r.z.len())
+            .iter()
+            .zip(r.z)
+            .map(|(row, &measured)| {
+                (v.x * T::cst(row[0]) + v.y * T::cst(row[1]) + turn * T::cst(row[2])) / radius - T::cst(measured)
+            })
+            .collect();
+        e.extend([v.z, w.x, w.y]);
+        DVector::from_vec(e)
+    }
+
+    fn sensor_twist(&self, p: &ParameterValues<'_, f64>, z: &[f64]) -> Option<Twist> {
+        let (radius, geometry) = (p.scalar("r"), p.scalar("geometry"));
+        let rows = wheel_jacobian(z.len());
+        let mut normal = Matrix3::zeros();
+        let mut rhs = Vector3::zeros();
+        for (row, &speed) in rows.iter().zip(z) {
+            let a = Vector3::new(row[0], row[1], row[2]);
+            normal += a * a.transpose();
+            rhs += a * speed;
+        }
+        // AᵀA is diagonal and well conditioned for both layouts (see wheel_jacobian)
+        let solution = normal.try_inverse().expect("the wheel Jacobians have full column rank") * rhs * radius;
+        Some((Vector3::new(solution.x, solution.y, 0.0), Vector3::new(0.0, 0.0, solution.z / geometry)))
+    }
 }

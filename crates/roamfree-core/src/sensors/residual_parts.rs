@@ -7,57 +7,32 @@
 //! * [`wrap_angle`]: an angle difference brought to (−π, π], so that a bearing of 3.1 rad read
 //!   as −3.1 rad is an error of −0.083 rad, not 6.2 rad. The multiple of 2π is chosen on the
 //!   real part, so derivatives pass through unchanged.
-//! * [`vector3`], [`quaternion`]: parameter slices as nalgebra values.
 //! * [`GAIN`], [`bias`], [`gain_bias_error`]: the per-axis scale and offset of the sensors that
 //!   read `z = gain ⊙ x + bias` (velocity, angular rate, specific force).
 
 use nalgebra::{DVector, Quaternion, Vector3};
 
-use super::{ParameterScope, ParameterSpec};
+use super::model::{Evaluation, ParameterSpec};
 use crate::manifold::{so3, Domain, Scalar};
 
 /// `<sensor>_gain`: per-axis scale factor, nominal 1.
-pub const GAIN: ParameterSpec = ParameterSpec {
-    suffix: "gain",
-    domain: Domain::Euclidean(3),
-    nominal: Some(&[1.0, 1.0, 1.0]),
-    scope: ParameterScope::Sensor,
-    doc: "per-axis scale factor (dimensionless)",
-};
+pub const GAIN: ParameterSpec = ParameterSpec::with_nominal(
+    "gain",
+    Domain::Euclidean(3),
+    &[1.0, 1.0, 1.0],
+    "per-axis scale factor (dimensionless)",
+);
 
 /// `<sensor>_bias`: per-axis offset, nominal 0; `doc` gives its unit.
 pub const fn bias(doc: &'static str) -> ParameterSpec {
-    ParameterSpec {
-        suffix: "bias",
-        domain: Domain::Euclidean(3),
-        nominal: Some(&[0.0, 0.0, 0.0]),
-        scope: ParameterScope::Sensor,
-        doc,
-    }
+    ParameterSpec::with_nominal("bias", Domain::Euclidean(3), &[0.0, 0.0, 0.0], doc)
 }
 
-/// `e = gain ⊙ x + bias − z`, with gain and bias the first two parameters.
-pub fn gain_bias_error<T: Scalar>(x: &Vector3<T>, params: &[&[T]], z: &[f64]) -> DVector<T> {
-    let predicted = vector3(params[0]).component_mul(x) + vector3(params[1]);
-    DVector::from_fn(3, |i, _| predicted[i] - T::cst(z[i]))
-}
-
-pub fn vector3<T: Scalar>(v: &[T]) -> Vector3<T> {
-    Vector3::new(v[0], v[1], v[2])
-}
-
-pub fn quaternion<T: Scalar>(q: &[T]) -> Quaternion<T> {
-    so3::from_slice(q)
-}
-
-/// A reading slice `z[from..from + 3]` as constants.
-pub fn reading3<T: Scalar>(z: &[f64], from: usize) -> Vector3<T> {
-    Vector3::new(T::cst(z[from]), T::cst(z[from + 1]), T::cst(z[from + 2]))
-}
-
-/// A reading quaternion `z[from..from + 4]` (w, x, y, z) as a constant.
-pub fn reading_quaternion<T: Scalar>(z: &[f64], from: usize) -> Quaternion<T> {
-    Quaternion::new(T::cst(z[from]), T::cst(z[from + 1]), T::cst(z[from + 2]), T::cst(z[from + 3]))
+/// `e = gain ⊙ x + bias − z`.
+pub fn gain_bias_error<T: Scalar>(x: &Vector3<T>, reading: &Evaluation<'_, T>) -> DVector<T> {
+    let p = &reading.parameters;
+    let predicted = p.vector3("gain").component_mul(x) + p.vector3("bias");
+    DVector::from_fn(3, |i, _| predicted[i] - reading.z(i))
 }
 
 /// `log(z_q⁻¹ ⊗ predicted)`.

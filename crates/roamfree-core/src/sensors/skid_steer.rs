@@ -34,56 +34,65 @@
 
 use nalgebra::{DVector, Vector3};
 
-use super::{ParameterScope, ParameterSpec, SensorState};
+use super::model::{Evaluation, Order, ParameterSpec, ParameterValues, SensorModel, SensorSpec, Twist};
 use crate::manifold::{Domain, Scalar};
 
-pub const ERROR_DIM: usize = 6;
+#[derive(Clone, Copy, Debug, Default)]
+pub struct SkidSteer;
 
-pub const PARAMETERS: &[ParameterSpec] = &[
-    ParameterSpec {
-        suffix: "r",
-        domain: Domain::Euclidean(1),
-        nominal: None,
-        scope: ParameterScope::Sensor,
-        doc: "wheel (sprocket) radius (m)",
-    },
-    ParameterSpec {
-        suffix: "B",
-        domain: Domain::Euclidean(1),
-        nominal: None,
-        scope: ParameterScope::Sensor,
-        doc: "effective baseline (m): ω_z = r/B (ω_r − ω_l)",
-    },
-    ParameterSpec {
-        suffix: "slip",
-        domain: Domain::Euclidean(1),
-        nominal: Some(&[1.0]),
-        scope: ParameterScope::Sensor,
-        doc: "longitudinal slip factor: v_x = slip·r/2 (ω_r + ω_l)",
-    },
+const PARAMETERS: &[ParameterSpec] = &[
+    ParameterSpec::required("r", Domain::Euclidean(1), &[0.165], "wheel (sprocket) radius (m)"),
+    ParameterSpec::required("B", Domain::Euclidean(1), &[0.8], "effective baseline (m): ω_z = r/B (ω_r − ω_l)"),
+    ParameterSpec::with_nominal(
+        "slip",
+        Domain::Euclidean(1),
+        &[1.0],
+        "longitudinal slip factor: v_x = slip·r/2 (ω_r + ω_l)",
+    ),
 ];
 
 /// σ of v_y, v_z (m/s) and ω_x, ω_y (rad/s). Looser sideways than a differential drive's: a
 /// skid-steer's no-side-slip point wanders a little with the load and the ground.
 pub const DEFAULT_CONSTRAINT_STD: &[f64] = &[0.02, 0.01, 0.01, 0.01];
 
-pub fn error<T: Scalar>(state: &SensorState<T>, params: &[&[T]], z: &[f64]) -> DVector<T> {
-    let (r, baseline, slip) = (params[0][0], params[1][0], params[2][0]);
-    let (v, w) = (&state.velocity, &state.angular_velocity);
-    let rolling = v.x / slip;
-    let half_turn = w.z * baseline * T::cst(0.5);
-    DVector::from_vec(vec![
-        (rolling - half_turn) / r - T::cst(z[0]),
-        (rolling + half_turn) / r - T::cst(z[1]),
-        v.y,
-        v.z,
-        w.x,
-        w.y,
-    ])
-}
+static SPEC: SensorSpec = SensorSpec::new(
+    "SKID_STEER_KINEMATIC",
+    "wheel (track) speeds of a skid-steered robot, with an effective baseline and a slip factor",
+    "[ω_left, ω_right] wheel angular speeds (rad/s)",
+    &[2],
+    Order::Velocity,
+)
+.kinematic()
+.with_parameters(PARAMETERS)
+.with_constraints(DEFAULT_CONSTRAINT_STD);
 
-pub fn sensor_twist(params: &[&[f64]], z: &[f64]) -> (Vector3<f64>, Vector3<f64>) {
-    let (r, baseline, slip) = (params[0][0], params[1][0], params[2][0]);
-    let (left, right) = (z[0], z[1]);
-    (Vector3::new(slip * 0.5 * r * (right + left), 0.0, 0.0), Vector3::new(0.0, 0.0, r / baseline * (right - left)))
+impl SensorModel for SkidSteer {
+    fn spec(&self) -> &SensorSpec {
+        &SPEC
+    }
+
+    fn error<T: Scalar>(&self, r: &Evaluation<'_, T>) -> DVector<T> {
+        let (radius, baseline, slip) =
+            (r.parameters.scalar("r"), r.parameters.scalar("B"), r.parameters.scalar("slip"));
+        let (v, w) = (&r.state.velocity, &r.state.angular_velocity);
+        let rolling = v.x / slip;
+        let half_turn = w.z * baseline * T::cst(0.5);
+        DVector::from_vec(vec![
+            (rolling - half_turn) / radius - r.z(0),
+            (rolling + half_turn) / radius - r.z(1),
+            v.y,
+            v.z,
+            w.x,
+            w.y,
+        ])
+    }
+
+    fn sensor_twist(&self, p: &ParameterValues<'_, f64>, z: &[f64]) -> Option<Twist> {
+        let (radius, baseline, slip) = (p.scalar("r"), p.scalar("B"), p.scalar("slip"));
+        let (left, right) = (z[0], z[1]);
+        Some((
+            Vector3::new(slip * 0.5 * radius * (right + left), 0.0, 0.0),
+            Vector3::new(0.0, 0.0, radius / baseline * (right - left)),
+        ))
+    }
 }

@@ -13,37 +13,46 @@
 
 use nalgebra::{DVector, Matrix3};
 
-use super::residual_parts::vector3;
-use super::{ParameterScope, ParameterSpec, SensorState};
+use super::model::{Evaluation, Order, ParameterSpec, SensorModel, SensorSpec};
 use crate::manifold::{so3, Domain, Scalar};
 
-pub const PARAMETERS: &[ParameterSpec] = &[
-    ParameterSpec {
-        suffix: "A",
-        domain: Domain::Euclidean(9),
-        nominal: Some(&[1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0]),
-        scope: ParameterScope::Sensor,
-        doc: "distortion matrix (soft iron, scale, non-orthogonality), 3×3 row-major",
-    },
-    ParameterSpec {
-        suffix: "b",
-        domain: Domain::Euclidean(3),
-        nominal: Some(&[0.0, 0.0, 0.0]),
-        scope: ParameterScope::Sensor,
-        doc: "bias (hard iron), in the field's units",
-    },
-    ParameterSpec {
-        suffix: "h",
-        domain: Domain::Euclidean(3),
-        nominal: None,
-        scope: ParameterScope::Sensor,
-        doc: "the field in the world frame, in its units",
-    },
+#[derive(Clone, Copy, Debug, Default)]
+pub struct VectorField;
+
+const PARAMETERS: &[ParameterSpec] = &[
+    ParameterSpec::with_nominal(
+        "A",
+        Domain::Euclidean(9),
+        &[1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0],
+        "distortion matrix (soft iron, scale, non-orthogonality), 3×3 row-major",
+    ),
+    ParameterSpec::with_nominal("b", Domain::Euclidean(3), &[0.0, 0.0, 0.0], "bias (hard iron), in the field's units"),
+    ParameterSpec::required(
+        "h",
+        Domain::Euclidean(3),
+        &[0.22, 0.0, -0.42],
+        "the field in the world frame, in its units",
+    ),
 ];
 
-pub fn error<T: Scalar>(state: &SensorState<T>, params: &[&[T]], z: &[f64]) -> DVector<T> {
-    let a = Matrix3::from_row_slice(&params[0][..9]);
-    let (b, h) = (vector3(params[1]), vector3(params[2]));
-    let predicted = a * so3::rotate_inverse(&state.orientation, &h) + b;
-    DVector::from_fn(3, |i, _| predicted[i] - T::cst(z[i]))
+static SPEC: SensorSpec = SensorSpec::new(
+    "VECTOR_FIELD",
+    "a world-fixed vector field seen in the sensor frame: magnetometer, gravity direction (the paper's eq. 2)",
+    "[x, y, z] = A R_WSᵀ h + b, in the field's units (sensor frame)",
+    &[3],
+    Order::Pose,
+)
+.with_parameters(PARAMETERS);
+
+impl SensorModel for VectorField {
+    fn spec(&self) -> &SensorSpec {
+        &SPEC
+    }
+
+    fn error<T: Scalar>(&self, r: &Evaluation<'_, T>) -> DVector<T> {
+        let a = Matrix3::from_row_slice(&r.parameters.get("A")[..9]);
+        let (b, h) = (r.parameters.vector3("b"), r.parameters.vector3("h"));
+        let predicted = a * so3::rotate_inverse(&r.state.orientation, &h) + b;
+        DVector::from_fn(3, |i, _| predicted[i] - r.z(i))
+    }
 }

@@ -7,7 +7,7 @@
 //! solver sees its linearization reweighted by `√ρ'` ([`FactorEntry::linearize`]); the factor
 //! itself stays a plain least-squares factor (see [`super::robust`]).
 
-use std::collections::BTreeMap;
+use std::collections::{BTreeMap, BTreeSet};
 use std::sync::Arc;
 
 use crate::manifold::Domain;
@@ -109,15 +109,27 @@ impl FactorGraph {
         factor.variables().iter().map(|id| &self.variables[id]).collect()
     }
 
-    /// Copy the values of `other`'s variables into the ones of this graph that still exist and
-    /// are still free (the user may have fixed or removed some meanwhile).
-    pub fn update_values_from(&mut self, other: &FactorGraph) {
+    /// Copy the values of `other`'s variables into the ones of this graph that still exist, are
+    /// still free (the user may have fixed or removed some meanwhile) and are not in `skip`.
+    pub fn update_values_from(&mut self, other: &FactorGraph, skip: &BTreeSet<VarId>) {
         for (id, var) in &other.variables {
             if let Some(mine) = self.variables.get_mut(id) {
-                if !mine.fixed && !var.fixed {
+                if !mine.fixed && !var.fixed && !skip.contains(id) {
                     mine.value.clone_from(&var.value);
                 }
             }
+        }
+    }
+
+    /// Take a variable out; no factor may name it any more.
+    pub fn remove_variable(&mut self, id: VarId) -> Option<Variable> {
+        self.variables.remove(&id)
+    }
+
+    /// Whether a factor enters the cost.
+    pub fn set_enabled(&mut self, id: FactorId, enabled: bool) {
+        if let Some(entry) = self.factors.get_mut(&id) {
+            entry.enabled = enabled;
         }
     }
 

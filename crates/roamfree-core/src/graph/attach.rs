@@ -1,0 +1,200 @@
+//! From a validated reading to a factor: route it (master, attach, wait), find the poses its
+//! order needs, lay out its variables (poses, placement, calibration parameters, latency) and
+//! build its factor through the sensor's model; gate it on its residual at the current
+//! estimate.
+//!
+//! A reading newer than the newest pose, or needing a pose that does not exist yet, waits; the
+//! waiting readings are attached at the start of the next estimate ([`PoseGraph::prepare_estimate`]),
+//! so that inserting a reading is constant work.
+
+use super::outcome::{Outcome, RejectReason};
+use super::sensors::SensorId;
+use super::timeline::Node;
+use super::PoseGraph;
+use crate::manifold::Domain;
+use crate::sensors::{EdgeLayout, Order, PoseInputs};
+use crate::solve::{VarId, Variable, Whitener};
+
+/// A validated reading, ready to become a factor.
+#[derive(Clone, Debug)]
+pub struct Reading {
+    pub sensor: SensorId,
+    pub t: f64,
+    pub z: Vec<f64>,
+    /// Whitener of the reading's error covariance.
+    pub whitener: Whitener,
+    /// For a relative sensor: the time of its previous reading (set by the graph).
+    previous_t: Option<f64>,
+}
+
+impl Reading {
+    pub fn new(sensor: SensorId, t: f64, z: Vec<f64>, whitener: Whitener) -> Self {
+        Self { sensor, t, z, whitener, previous_t: None }
+    }
+
+    /// For a relative sensor: the time of its previous reading.
+    pub fn previous_t(&self) -> Option<f64> {
+        self.previous_t
+    }
+}
+
+impl PoseGraph {
+    /// Route a validated reading: create a pose (master), attach, or keep it waiting.
+    pub fn add_reading(&mut self, mut reading: Reading) -> Outcome {
+        let sensor = reading.sensor;
+        let relative = self.sensors.get(sensor).spec().order == Order::Relative;
+        let outcome = if self.too_far_ahead(reading.t) {
+            Outcome::Rejected(RejectReason::TooFarAhead)
+        } else {
+            if relative {
+                reading.previous_t = self.sensors.get_mut(sensor).last_relative_time.replace(reading.t);
+            }
+            if self.outside_window(&reading) {
+                Outcome::Rejected(RejectReason::OlderThanWindow)
+            } else if relative && reading.previous_t.is_none() {
+                Outcome::Rejected(RejectReason::RelativeReference)
+            } else if self.sensors.get(sensor).master {
+                self.add_master_reading(reading)
+            } else {
+                self.attach_or_wait(reading)
+            }
+        };
+        self.sensors.get_mut(sensor).counts.record(&outcome);
+        outcome
+    }
+
+    /// Whether `t` is further ahead of the newest pose than the maximum time gap.
+    fn too_far_ahead(&self, t: f64) -> bool {
+        self.max_time_gap.is_some_and(|gap| t - self.newest().0 > gap)
+    }
+
+    fn add_master_reading(&mut self, reading: Reading) -> Outcome {
+        let (t_newest, newest) = self.newest();
+        if reading.t <= t_newest {
+            return Outcome::Rejected(RejectReason::MasterNotNewer);
+        }
+        let from = self.factors.variable(newest).value.clone();
+        let guess = self.predict_with(reading.sensor, &reading.z, &from, t_newest, reading.t - t_newest);
+        if guess.iter().any(|v| !v.is_finite()) {
+            return Outcome::Rejected(RejectReason::NonFiniteResidual);
+        }
+        let pose = self.factors.add_variable(Variable::new(Domain::SE3, guess, false));
+        self.timeline.insert(reading.t, pose);
+        let (t, z) = (reading.t, reading.z.clone());
+        let outcome = self.attach(reading, vec![(t_newest, newest), (t, pose)]);
+        if let Outcome::Rejected(_) = outcome {
+            // the pose exists only for this reading: take it back
+            self.timeline.remove(t);
+            self.factors.remove_variable(pose);
+        } else {
+            self.last_master_reading = Some(z);
+            for id in 0..self.sensors.len() {
+                self.sensors.get_mut(id).set_points.forget_before(t);
+            }
+        }
+        outcome
+    }
+
+    fn attach_or_wait(&mut self, reading: Reading) -> Outcome {
+        match self.poses_for_reading(&reading) {
+            Some(poses) => self.attach(reading, poses),
+            None => {
+                self.pending.push(reading);
+                Outcome::Waiting
+            }
+        }
+    }
+
+    /// Attach the waiting readings whose poses now exist.
+    pub(super) fn attach_pending(&mut self) {
+        let pending = std::mem::take(&mut self.pending);
+        for reading in pending {
+            match self.poses_for_reading(&reading) {
+                Some(poses) => {
+                    let sensor = reading.sensor;
+                    let outcome = self.attach(reading, poses);
+                    self.sensors.get_mut(sensor).counts.resolve_waiting(&outcome);
+                }
+                None => self.pending.push(reading),
+            }
+        }
+    }
+
+    /// How many readings wait for poses.
+    pub fn pending_count(&self) -> usize {
+        self.pending.len()
+    }
+
+    /// Whether the sensor's latency parameter exists, and so its readings are timed exactly.
+    fn exact_timing(&self, sensor: SensorId) -> Option<Option<String>> {
+        let s = self.sensors.get(sensor);
+        s.exact_timing(self.parameters.contains(&format!("{}_delay", s.name)))
+    }
+
+    /// The poses a reading needs, if they exist: by its order; the bracketing pair for exact
+    /// timing; for a relative sensor, the nearest to its previous reading and the nearest to it.
+    fn poses_for_reading(&self, reading: &Reading) -> Option<Vec<Node>> {
+        let order = self.sensors.get(reading.sensor).spec().order;
+        if let Some(delay) = self.exact_timing(reading.sensor) {
+            let d = delay.map_or(0.0, |name| self.value_at(&name, reading.t)[0]);
+            return self.timeline.nodes_for(1, reading.t - d);
+        }
+        match (order, reading.previous_t) {
+            (Order::Relative, Some(previous)) => {
+                let mut ends = self.timeline.nodes_for(0, previous)?;
+                ends.extend(self.timeline.nodes_for(0, reading.t)?);
+                Some(ends)
+            }
+            _ => self.timeline.nodes_for(order.derivatives(), reading.t),
+        }
+    }
+
+    fn attach(&mut self, reading: Reading, poses: Vec<Node>) -> Outcome {
+        let sensor = self.sensors.get(reading.sensor);
+        if sensor.spec().order == Order::Relative && poses[0].1 == poses[1].1 {
+            return Outcome::Rejected(RejectReason::RelativeSamePose);
+        }
+        let kind = sensor.kind.clone();
+        let mut names = vec![sensor.displacement.clone(), sensor.misalignment.clone()];
+        names.extend(sensor.parameter_names());
+        let timing = self.exact_timing(reading.sensor);
+        if let Some(Some(delay)) = &timing {
+            names.push(delay.clone());
+        }
+        let mut variables: Vec<VarId> = poses.iter().map(|p| p.1).collect();
+        let mut slots = Vec::with_capacity(names.len());
+        for name in &names {
+            let (slot, ids) =
+                self.parameters.slot(name, reading.t, &mut self.factors).expect("a sensor's parameters exist");
+            variables.extend(ids);
+            slots.push(slot);
+        }
+        let pose_times: Vec<f64> = poses.iter().map(|p| p.0).collect();
+        let pose_inputs = match timing {
+            Some(delay) => PoseInputs::Interpolated {
+                t: reading.t,
+                t_a: pose_times[0],
+                t_b: pose_times[1],
+                with_delay: delay.is_some(),
+            },
+            None => PoseInputs::Nodes(pose_times.clone()),
+        };
+        let layout = EdgeLayout { poses: pose_inputs, slots };
+        let factor = kind.factor(reading.z, layout, variables, reading.whitener);
+        let distance2 = factor.residual(&self.factors.variables_of(factor.as_ref())).norm_squared();
+        if !distance2.is_finite() {
+            // samples the slots created for it stay: they are harmless unconstrained variables
+            return Outcome::Rejected(RejectReason::NonFiniteResidual);
+        }
+        let sensor = self.sensors.get(reading.sensor);
+        if sensor.gate.is_some_and(|gate| distance2 > gate) {
+            return Outcome::Rejected(RejectReason::Gated);
+        }
+        let robust = sensor.robust;
+        let factor = self.factors.add_factor(factor);
+        self.factors.set_robust_kernel(factor, robust);
+        self.origins.insert(factor, (reading.sensor, reading.t));
+        self.refresh_activity(factor);
+        Outcome::Attached { factor, pose_times }
+    }
+}

@@ -1,0 +1,114 @@
+//! The fixed-lag window: keep the last `lag` seconds of poses; marginalize older ones, and the
+//! samples of time-varying parameters no reading in the window can reach, into a linear prior on
+//! what they were connected to (see [`crate::solve::marginalize`]); reject the waiting readings
+//! that fell out of it. Runs at the start of an estimate ([`PoseGraph::prepare_estimate`]).
+
+use std::collections::BTreeSet;
+
+use super::attach::Reading;
+use super::outcome::{Outcome, RejectReason};
+use super::PoseGraph;
+use crate::solve::{marginalize, Marginalization, VarId};
+
+/// The window's length, where it starts, and what left it.
+pub(super) struct Window {
+    /// Length (s); `None`: batch, keep everything.
+    pub(super) lag: Option<f64>,
+    /// Readings before this are rejected.
+    pub(super) start: f64,
+    /// Marginalized poses (their last estimate), if kept.
+    pub(super) history: Option<Vec<(f64, Vec<f64>)>>,
+    pub(super) marginalizations: usize,
+}
+
+impl Default for Window {
+    fn default() -> Self {
+        Self { lag: None, start: f64::NEG_INFINITY, history: Some(Vec::new()), marginalizations: 0 }
+    }
+}
+
+impl PoseGraph {
+    /// Keep only the last `lag` seconds of poses (marginalizing older ones); `None`: batch.
+    pub fn set_window(&mut self, lag: Option<f64>) {
+        self.window.lag = lag;
+    }
+
+    pub fn window_length(&self) -> Option<f64> {
+        self.window.lag
+    }
+
+    /// Whether poses that leave the window are kept (their last estimate) for
+    /// [`Self::full_trajectory`], or dropped so that memory does not grow with the log.
+    pub fn set_keep_history(&mut self, keep: bool) {
+        self.window.history = keep.then(Vec::new);
+    }
+
+    /// Start of the window: readings before it are rejected.
+    pub fn window_start(&self) -> f64 {
+        self.window.start
+    }
+
+    pub fn marginalizations(&self) -> usize {
+        self.window.marginalizations
+    }
+
+    /// Marginalized poses (if kept) followed by the poses in the window, oldest first.
+    pub fn full_trajectory(&self) -> (Vec<f64>, Vec<Vec<f64>>) {
+        let (mut t, mut x): (Vec<f64>, Vec<Vec<f64>>) = self.window.history.iter().flatten().cloned().unzip();
+        let (tw, xw) = self.trajectory();
+        t.extend(tw);
+        x.extend(xw);
+        (t, x)
+    }
+
+    /// Slide the window to end at the newest pose: marginalize the poses older than
+    /// `newest − lag` and the samples no reading in the window can reach; reject the waiting
+    /// readings that fell out of it.
+    pub(super) fn slide_window(&mut self) -> Option<Marginalization> {
+        let lag = self.window.lag?;
+        let start = self.newest().0 - lag;
+        if start <= self.window.start {
+            return None;
+        }
+        self.window.start = start;
+        let old_nodes = self.timeline.split_off_before(start);
+        let mut old: BTreeSet<VarId> = old_nodes.iter().map(|n| n.1).collect();
+        old.extend(self.parameters.split_off_samples_before(start));
+        if let Some(history) = &mut self.window.history {
+            history.extend(old_nodes.iter().map(|&(t, id)| (t, self.factors.variable(id).value.clone())));
+        }
+        for reading in std::mem::take(&mut self.pending) {
+            if self.outside_window(&reading) {
+                let outcome = Outcome::Rejected(RejectReason::OlderThanWindow);
+                self.sensors.get_mut(reading.sensor).counts.resolve_waiting(&outcome);
+            } else {
+                self.pending.push(reading);
+            }
+        }
+        if old.is_empty() {
+            return None;
+        }
+        let report = marginalize(&mut self.factors, &old);
+        let live = &self.factors.factors;
+        self.origins.retain(|f, _| live.contains_key(f));
+        self.outliers.retain(|f| live.contains_key(f));
+        self.window.marginalizations += 1;
+        Some(report)
+    }
+
+    /// Whether a reading needs a pose the window has already marginalized.
+    pub(super) fn outside_window(&self, reading: &Reading) -> bool {
+        if self.window.start == f64::NEG_INFINITY {
+            return false;
+        }
+        let first = self.first_time();
+        let t = reading.t;
+        let order = self.sensors.get(reading.sensor).spec().order.derivatives();
+        let previous_out = reading.previous_t().is_some_and(|p| p < self.window.start);
+        t < self.window.start
+            || previous_out
+            // its interval, or its centre's predecessor, started before the first pose left
+            || (order == 1 && t <= first)
+            || (order == 2 && self.timeline.nodes_for(0, t).is_some_and(|centre| centre[0].0 == first))
+    }
+}
