@@ -16,7 +16,7 @@ the bound is written out at the test.
 The robot is the issue-2 demo robot (r = 0.159 m, L = 0.545 m, 50 Hz encoders at the sim's
 0.05 rad/s noise) with its kinematics known (held fixed), driving the eight for 30 s; the
 magnetometer, which needs rotations about every axis, is calibrated on
-:class:`roamfree.sim_tumbling.TumblingScenario` instead.
+:class:`roamfree.sim.TumblingScenario` instead.
 """
 
 from __future__ import annotations
@@ -28,7 +28,7 @@ import pytest
 import roamfree as rf
 from conftest import GPS_LEVER_ARM, GPS_STD, TRUE_L, TRUE_R, feed, time_ordered
 from roamfree import sim
-from roamfree.sim_tumbling import TumblingScenario
+from roamfree.sim import TumblingScenario
 
 DURATION = 30.0
 ENCODER_STD = 0.05  # rad/s per wheel, the sim's default

@@ -1,4 +1,5 @@
-"""roamfree.sim's kinematic vehicles (sim_vehicles.py) against references written here.
+"""roamfree.sim's kinematic vehicles (sim/vehicles.py, sim/trajectories.py) against references
+written here.
 
 * the generic planar-twist scenario: a constant twist gives the closed-form circle, a purely
   sideways one a straight line sideways;

@@ -1,7 +1,8 @@
-"""Tests of the simulated readings of issue 3's sensors (roamfree.sim_sensors, sim_tumbling)
-against references computed independently here, in the style of test_sim.py: rotations by the
-quaternion sandwich product written below, velocities and accelerations by finite differences
-of the exact poses, features reconstructed back into the world.
+"""Tests of the simulated readings of issue 3's sensors (roamfree.sim.motion_sensors,
+feature_sensors and the TumblingScenario) against references computed independently here, in
+the style of test_sim.py: rotations by the quaternion sandwich product written below,
+velocities and accelerations by finite differences of the exact poses, features reconstructed
+back into the world.
 """
 
 import math
@@ -9,7 +10,7 @@ import math
 import numpy as np
 import pytest
 from roamfree import sim
-from roamfree.sim_tumbling import TumblingScenario
+from roamfree.sim import TumblingScenario
 
 # ---------------------------------------------------------------------------
 # Independent references

@@ -5,7 +5,7 @@ trajectory and calibration parameters from a factor graph (after the ROAMFREE de
 Cucci & Matteucci, JOSER 2014). See :mod:`roamfree.api` for frames, units and conventions.
 """
 
-from . import sim, sim_tumbling
+from . import sim
 from .api import (
     ROAMFREE,
     FusionProblem,
@@ -37,6 +37,5 @@ __all__ = [
     "TimeDependency",
     "rpy_degrees_to_quaternion",
     "sim",
-    "sim_tumbling",
 ]
 __version__ = "0.1.0"
