@@ -12,7 +12,8 @@ Modules, one job each:
 * :mod:`~roamfree.sim.scenario`: the :class:`Scenario` base (timing, noise, truth interface);
 * :mod:`~roamfree.sim.motion_sensors`, :mod:`~roamfree.sim.feature_sensors`: the generators;
 * :mod:`~roamfree.sim.trajectories`: the Gerono eight, any planar twist, a tumbling body;
-* :mod:`~roamfree.sim.vehicles`: differential drive, Ackermann, skid-steer, omnidirectional.
+* :mod:`~roamfree.sim.vehicles`: differential drive, Ackermann, skid-steer, omnidirectional;
+* :mod:`~roamfree.sim.lurch`: the LURCH wheelchair of the ROAMFREE paper's section 6.
 
 Conventions
 ===========
@@ -27,6 +28,7 @@ Conventions
 """
 
 from .feature_sensors import FeatureSensors
+from .lurch import LurchScenario
 from .maths import quat_conj, quat_exp, quat_mul, quat_to_rot, rot_to_quat, yaw_to_quat
 from .motion_sensors import DEFAULT_MAGNETIC_FIELD, STANDARD_GRAVITY, MotionSensors
 from .readings import GroundTruth, Readings
@@ -44,6 +46,7 @@ __all__ = [
     "SkidSteerScenario",
     "OmniScenario",
     "TumblingScenario",
+    "LurchScenario",
     "GeronoEight",
     "GroundTruth",
     "Readings",

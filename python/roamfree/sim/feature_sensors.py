@@ -1,4 +1,5 @@
-"""Simulated readings of world-fixed features: positions (FIXED_FEATURE_POSITION), poses
+"""Simulated readings of world-fixed features: positions (FIXED_FEATURE_POSITION, from any
+sensor or from a camera with a field of view and distance-dependent noise), poses
 (FIXED_FEATURE_POSE) and range-bearing (FIXED_FEATURE_RANGE_BEARING).
 
 :class:`FeatureSensors` is the other half of :class:`roamfree.sim.Scenario`'s sensor
@@ -12,6 +13,8 @@ orientations perturbed on the right.
 """
 
 from __future__ import annotations
+
+import math
 
 import numpy as np
 
@@ -89,6 +92,47 @@ class FeatureSensors:
         truth = np.einsum("nji,nj->ni", R_ws[ti], rel[ti, fi])
         z = truth + std * self.noise(name, truth.shape)
         return Readings(times[ti], z, std**2 * np.eye(3), fi.astype(int), name)
+
+    def camera_features(
+        self,
+        positions=None,
+        displacement=(0.0, 0.0, 0.0),
+        misalignment=(1.0, 0.0, 0.0, 0.0),
+        rate=10.0,
+        max_range=3.5,
+        field_of_view=(60.0, 45.0),
+        std_at_1m=0.005,
+        name: str = "camera",
+    ) -> Readings:
+        """FIXED_FEATURE_POSITION from a camera tracking fiducial markers: z = F_S + noise (3,),
+        F_S = R_WS^T (F - p_S), in the camera's optical frame (z along the optical axis, x right,
+        y down in the image).
+
+        A feature is seen when it is in front of the camera (F_S,z > 0), within ``max_range``
+        (m) of it and inside the ``field_of_view`` (horizontal, vertical; full angles in
+        degrees): |atan2(x, z)| <= h/2 and |atan2(y, z)| <= v/2. The noise grows with the square
+        of the distance d = |F_S| (a marker's apparent size shrinks as 1/d, and depth from size
+        goes as d^2): sigma = std_at_1m (d / 1 m)^2 per axis. On ticks. ``cov`` is one 3x3 per
+        reading, sigma^2 I_3 at the *measured* distance |z| (what the tracker knows).
+        """
+        std_at_1m = checks.non_negative("std_at_1m", std_at_1m)
+        fov = checks.vector("field_of_view", field_of_view, 2)
+        if np.any(fov <= 0) or np.any(fov >= 180):
+            raise ValueError(f"field_of_view must be two angles in (0, 180) degrees, got {field_of_view!r}")
+        name = checks.sensor_name(name)
+        t, ids, rel, R_ws, _ = self._sightings(positions, rate, displacement, misalignment, max_range)
+        f_s = np.einsum("nji,nj->ni", R_ws, rel)
+        half_h, half_v = (math.radians(a) / 2 for a in fov)
+        in_view = (
+            (f_s[:, 2] > 0)
+            & (np.abs(np.arctan2(f_s[:, 0], f_s[:, 2])) <= half_h)
+            & (np.abs(np.arctan2(f_s[:, 1], f_s[:, 2])) <= half_v)
+        )
+        t, ids, f_s = t[in_view], ids[in_view], f_s[in_view]
+        sigma = std_at_1m * np.sum(f_s * f_s, axis=-1)
+        z = f_s + sigma[:, None] * self.noise(name, f_s.shape)
+        measured = std_at_1m * np.sum(z * z, axis=-1)
+        return Readings(t, z, measured[:, None, None] ** 2 * np.eye(3), ids, name)
 
     # ---- poses and range-bearing -------------------------------------------------
 
