@@ -8,7 +8,7 @@ from collections.abc import Sequence
 
 def main(argv: Sequence[str] | None = None) -> int:
     argv = list(sys.argv[1:] if argv is None else argv)
-    commands = {"demo": "calibrate a simulated differential-drive robot from encoders and GPS"}
+    commands = {"demo": "the paper's LURCH experiment, simulated: calibration, then online tracking"}
     if not argv or argv[0] in ("-h", "--help"):
         print("usage: roamfree COMMAND [options]\n\ncommands:")
         for name, text in commands.items():

@@ -1,20 +1,30 @@
-"""The built-in demo: offline calibration of a differential-drive robot's wheel radius and
-baseline from wheel encoders and a GPS, without ground truth.
+"""The built-in demo, ``roamfree demo``.
 
-The simulated robot (:mod:`roamfree.sim`) drives eights with true r = 0.159 m and
-L = 0.545 m (the ROAMFREE paper's Table 2 estimates), 50 Hz encoders and a 1 Hz GPS antenna
-0.3 m ahead of the odometric centre with 2 cm noise. The estimator starts from the paper's
-initial guesses r = 0.150 m, L = 0.500 m and solves the whole run as one batch with
-Levenberg-Marquardt. The ground truth is used only to report errors.
+Default: the ROAMFREE paper's section 6 experiment (the LURCH wheelchair), simulated with the
+paper's numbers (:mod:`roamfree.sim.lurch`): the offline calibration from the first 60 s of
+its own readings, in the paper's sequence and all at once, then 240 s of online tracking with
+the calibrated parameters fixed and the markers tracked online. It prints the paper's Tables 1
+and 2 beside the paper's own numbers and the online error and latency statistics, and writes
+Figs. 10 and 11 as PNG files (matplotlib).
+
+``--scenario diff-drive``: offline calibration of a differential-drive robot's wheel radius and
+baseline from wheel encoders and a GPS, without ground truth. The simulated robot
+(:mod:`roamfree.sim`) drives eights with true r = 0.159 m and L = 0.545 m (the ROAMFREE paper's
+Table 2 estimates), 50 Hz encoders and a 1 Hz GPS antenna 0.3 m ahead of the odometric centre
+with 2 cm noise. The estimator starts from the paper's initial guesses r = 0.150 m, L = 0.500 m
+and solves the whole run as one batch with Levenberg-Marquardt. The ground truth is used only
+to report errors.
 """
 
 from __future__ import annotations
 
 import argparse
+import re
 import sys
 import time
 from collections.abc import Sequence
 from dataclasses import dataclass
+from pathlib import Path
 
 import numpy as np
 
@@ -99,13 +109,75 @@ def format_report(res: DemoResult) -> str:
     return "\n".join(lines)
 
 
+def run_lurch(seed: int = 0, duration: float = 240.0, window: float = 60.0, out: Path | None = None) -> str:
+    """The LURCH calibration (sequence and joint) and online runs; returns the printed report.
+    Writes fig10_calibration.png and fig11_online.png into ``out`` unless it is None."""
+    from .experiments import calibrate, lurch_report, track
+
+    started, cpu = time.perf_counter(), time.process_time()
+    scenario = sim.LurchScenario(duration=duration, seed=seed)
+    sequence = calibrate(scenario, "sequence", window=window, covariances=True)
+    joint = calibrate(scenario, "joint", window=window)
+    lines = [
+        f"roamfree demo: the LURCH wheelchair of the ROAMFREE paper's section 6, simulated (seed {seed}): "
+        f"{duration:g} s of eights among 14 floor markers",
+        "",
+        lurch_report.calibration_summary(sequence),
+        lurch_report.calibration_summary(joint),
+        "",
+        lurch_report.table1(sequence),
+        "",
+        lurch_report.table2(sequence),
+        "",
+    ]
+    online = track(scenario, sequence.parameters)
+    lines.append(lurch_report.online_summary(online))
+    if out is not None:
+        try:
+            out.mkdir(parents=True, exist_ok=True)
+            figures = [
+                lurch_report.figure10(sequence, out / "fig10_calibration.png"),
+                lurch_report.figure11(online, out / "fig11_online.png"),
+            ]
+            lines.append("figures: " + ", ".join(str(f) for f in figures))
+        except ImportError:
+            lines.append("figures: not written (matplotlib is not installed: pip install matplotlib)")
+    lines.append(f"demo total {time.perf_counter() - started:.1f} s wall clock, {time.process_time() - cpu:.1f} s CPU")
+    return "\n".join(lines)
+
+
 def main(argv: Sequence[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(prog="roamfree demo", description=__doc__.split("\n\n")[0])
-    parser.add_argument("--duration", type=float, default=60.0, help="simulated seconds (default 60)")
+    description = re.sub(r":\w+:`([^`]*)`", r"\1", __doc__.split("\n\n")[1])  # no reST roles in --help
+    parser = argparse.ArgumentParser(prog="roamfree demo", description=description)
+    parser.add_argument(
+        "--scenario",
+        choices=("lurch", "diff-drive"),
+        default="lurch",
+        help="lurch: the paper's section 6 (default); diff-drive: encoder + GPS calibration",
+    )
     parser.add_argument("--seed", type=int, default=0, help="random seed of the simulated noise (default 0)")
-    parser.add_argument("--iterations", type=int, default=50, help="solver iteration budget (default 50)")
+    parser.add_argument(
+        "--duration", type=float, default=None, help="simulated seconds (default 240 for lurch, 60 for diff-drive)"
+    )
+    parser.add_argument(
+        "--window", type=float, default=60.0, help="lurch: seconds of log in the calibration batch (default 60)"
+    )
+    parser.add_argument(
+        "--out",
+        type=Path,
+        default=Path("roamfree-demo"),
+        help="lurch: folder for the figures (default ./roamfree-demo)",
+    )
+    parser.add_argument("--no-figures", action="store_true", help="lurch: do not write the figures")
+    parser.add_argument("--iterations", type=int, default=50, help="diff-drive: solver iteration budget (default 50)")
     args = parser.parse_args(argv)
-    print(format_report(run_demo(args.duration, args.seed, args.iterations)))
+    if args.scenario == "diff-drive":
+        print(format_report(run_demo(args.duration or 60.0, args.seed, args.iterations)))
+        return 0
+    duration = 240.0 if args.duration is None else args.duration
+    if not args.window <= duration:
+        parser.error(f"--window ({args.window:g} s) must not exceed --duration ({duration:g} s)")
+    print(run_lurch(args.seed, duration, args.window, None if args.no_figures else args.out))
     return 0
 
 
