@@ -8,8 +8,9 @@ Two ways to it:
   radius and baseline, and finally the laser range-finders yaw." Stage k estimates the
   parameters of stages 1..k (each stage starts where the previous one stopped), so the last
   stage is the joint problem started close to its minimum. Holding an earlier stage's
-  parameters at their value instead would keep the bias they took from the still-wrong later
-  ones (e.g. the camera's, fitted with r and L 6 and 8 % off).
+  parameters at their value instead keeps the bias they took from the still-wrong later ones
+  (the camera's is fitted with r and L 6 and 8 % short): on the simulated log, r ends 4.6 mm
+  and L 15 mm off, the markers up to 8 cm (docs/lurch.md).
 * ``'joint'``: everything at once from the initial guesses.
 
 Both run Levenberg-Marquardt to its stop tolerances, at most ``iterations`` per stage. The

@@ -7,11 +7,11 @@ Sensors (names as in the paper)
 * ``Hokuyo_left``, ``Hokuyo_right``: GENERIC_ODOMETER at the front corners, displacement known
   (fixed), misalignment ``Hokuyo_<side>_misalignment`` estimated in calibration. The paper
   calibrates only its z component: a scan matcher reports no v_z, w_x, w_y (they get a variance
-  of 1, :mod:`roamfree.sim.lurch`), so the scanner's roll and pitch are all but unobservable and
-  left free they drift and trade the in-plane speed for the unmeasured v_z (a tilted scanner
-  reads cos(tilt) of the speed, which the solver then matches with a smaller wheel radius). A
-  prior holds roll and pitch at the mount's (level) values, sigma 1e-4 rad, and leaves the yaw
-  free (sigma 100 rad). The prior is exact for any yaw: the tangent error of a yaw-only
+  of 1, :mod:`roamfree.sim.lurch`), so the scanner's roll and pitch are all but unobservable;
+  left free they drift (to ~10 deg from the paper's guesses), part of the scanner's motion goes
+  into the unmeasured components, and Levenberg-Marquardt no longer finds the minimum (r ends
+  2 cm off; docs/lurch.md). A prior holds roll and pitch at the mount's (level) values,
+  sigma 1e-4 rad, and leaves the yaw free (sigma 100 rad). The prior is exact for any yaw: the tangent error of a yaw-only
   rotation relative to a yaw-only prior has no roll or pitch part.
 * ``Camera``: a FIXED_FEATURE_POSITION sensor that never reads, owner of the camera's geometry
   (displacement fixed, misalignment ``Camera_misalignment`` estimated in calibration).
@@ -172,31 +172,37 @@ class ReadingFeed:
     def __len__(self) -> int:
         return len(self.times)
 
-    def feed_until(self, RF: FusionProblem, until: float, clock=None) -> int:
-        """Add the readings with t <= until (1e-9 s slack for tick times); returns how many.
-        ``clock``: e.g. ``time.perf_counter``, to add the time spent in ``add_measurement`` to
-        :attr:`seconds_in_add`."""
-        stop = int(np.searchsorted(self.times, until + 1e-9, side="right"))
+    def entries(self, start: int = 0, stop: int | None = None):
+        """The readings in time order from position ``start`` to ``stop``: (sensor, readings,
+        index) with sensor 'Odo', 'Hokuyo_left', 'Hokuyo_right' or, for the camera, the marker's
+        sensor ``FM_<id>``."""
         camera = len(self._sources) - 1
-        for k in range(self.next, stop):
+        for k in range(start, len(self.times) if stop is None else stop):
             src, i = int(self._source[k]), int(self._index[k])
             readings = self._sources[src]
-            if src == camera:
-                marker = int(readings.ids[i])
-                name = marker_sensor(marker)
-                if marker not in self.markers_seen:
-                    self._add_marker(RF, marker)
-            else:
-                name = self._names[src]
+            yield (marker_sensor(int(readings.ids[i])) if src == camera else self._names[src]), readings, i
+
+    def position_after(self, until: float) -> int:
+        """Number of readings with t <= until (1e-9 s slack for tick times)."""
+        return int(np.searchsorted(self.times, until + 1e-9, side="right"))
+
+    def feed_until(self, RF: FusionProblem, until: float, clock=None) -> int:
+        """Add the readings with t <= until not added yet; returns how many. ``clock``: e.g.
+        ``time.perf_counter``, to add the time spent in ``add_measurement`` to
+        :attr:`seconds_in_add`."""
+        stop = self.position_after(until)
+        for name, readings, i in self.entries(self.next, stop):
+            if readings is self.camera and int(readings.ids[i]) not in self.markers_seen:
+                self.add_marker(RF, int(readings.ids[i]))
             started = clock() if clock else 0.0
             RF.add_measurement(name, readings.t[i], readings.z[i], readings.covariance(i))
             if clock:
                 self.seconds_in_add += clock() - started
-        self.calls += stop - self.next
         added, self.next = stop - self.next, stop
+        self.calls += added
         return added
 
-    def _add_marker(self, RF: FusionProblem, marker: int) -> None:
+    def add_marker(self, RF: FusionProblem, marker: int) -> None:
         """Listing 4: a new marker sensor, its position initialised at the current pose."""
         name = marker_sensor(marker)
         RF.add_sensor(name, type=SensorType.FIXED_FEATURE_POSITION)
