@@ -4,9 +4,9 @@
   :meth:`roamfree.FusionProblem.add_measurement` takes it), :class:`ReadingSeries` (one sensor's
   readings as columns) and :func:`merge_readings` (several sources → one time-ordered stream).
 * :mod:`~roamfree.io.csv_reader`: :class:`CsvSpec` (a column mapping) and :func:`read_csv`.
-* :mod:`~roamfree.io.bag_reader` and :mod:`~roamfree.io.ros_messages`: :class:`BagReader` for
-  ROS 1 / ROS 2 bags, with one :class:`TopicSpec` per topic, and the standard messages'
-  conversions to readings.
+* :mod:`~roamfree.io.bag_reader`: :class:`BagReader` for ROS 1 / ROS 2 bags, with one
+  :class:`TopicSpec` per topic (:mod:`~roamfree.io.ros_topics`: time stamps, covariance policy,
+  counts) and the standard messages' conversions (:mod:`~roamfree.io.ros_messages`).
 * :mod:`~roamfree.io.geodesy`: latitude, longitude, altitude → local ENU (:class:`LocalEnu`).
 * :mod:`~roamfree.io.trajectory`: TUM and KITTI trajectory files.
 
@@ -20,7 +20,7 @@ from .csv_reader import CsvSpec, read_csv
 from .errors import ReadError
 from .geodesy import GeodeticPoint, LocalEnu, enu_to_geodetic, geodetic_to_enu
 from .readings import Reading, ReadingSeries, merge_readings, ordered, reorder_within
-from .ros_messages import MessageConverter, TopicCounts, TopicSpec
+from .ros_topics import MessageConverter, TopicCounts, TopicSpec
 from .trajectory import read_kitti, read_tum, write_kitti, write_tum
 
 __all__ = [

@@ -24,7 +24,8 @@ from pathlib import Path
 from .errors import ReadError
 from .geodesy import GeodeticPoint, LocalEnu
 from .readings import Reading, reorder_within
-from .ros_messages import MessageConverter, TopicCounts, TopicSpec, normalize_msgtype
+from .ros_messages import normalize_msgtype
+from .ros_topics import MessageConverter, TopicCounts, TopicSpec
 
 
 def _paths(path: str | Path | Sequence[str | Path]) -> list[Path]:
@@ -98,9 +99,10 @@ class BagReader:
         reader = _open(self.paths)
         try:
             present = {name: normalize_msgtype(info.msgtype or "?") for name, info in reader.topics.items()}
-            self.topic_types = {name: present[name] for name in present}
         finally:
             reader.close()
+        #: topic → message type (``pkg/msg/Name``) of every topic in the bag
+        self.topic_types = present
         listing = ", ".join(f"{n} [{t}]" for n, t in sorted(present.items())) or "none"
         self._converters: list[MessageConverter] = []
         for spec in self.specs:
@@ -129,10 +131,8 @@ class BagReader:
         again at zero at every call."""
         for conv in self._converters:
             conv.counts = TopicCounts()
-        rank = {id(conv): k for k, conv in enumerate(self._converters)}
-        ranks: dict[tuple[str, str], int] = {}
-        for conv in self._converters:
-            ranks[(conv.spec.sensor, conv.spec.topic)] = rank[id(conv)]
+        # equal stamps: the order of the topic list (a reading's sensor and source name its spec)
+        ranks = {(conv.spec.sensor, conv.spec.topic): k for k, conv in enumerate(self._converters)}
         return reorder_within(
             self._converted(),
             self.reorder_window,

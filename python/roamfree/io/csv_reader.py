@@ -80,7 +80,7 @@ def read_csv(spec: CsvSpec, enu: LocalEnu | None = None) -> ReadingSeries:
         raise ReadError(f"{what}: no z columns given")
     cov_source = _covariance_source(spec, what)
     header, rows = _read_table(path, spec, what)
-    index = _column_index(header, path, what)
+    index = _column_index(header, path)
 
     def columns(names: Sequence[str]) -> list[int]:
         missing = [c for c in names if c not in index]
@@ -179,7 +179,7 @@ def _read_table(path: Path, spec: CsvSpec, what: str) -> tuple[list[str], _Rows]
     return header, rows
 
 
-def _column_index(header: list[str], path: Path, what: str) -> dict[str, int]:
+def _column_index(header: list[str], path: Path) -> dict[str, int]:
     index: dict[str, int] = {}
     for i, name in enumerate(header):
         if name in index:
