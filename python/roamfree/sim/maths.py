@@ -23,80 +23,13 @@ the left Jacobian of SO(3). In the plane, with heading theta and body velocity b
 
 from __future__ import annotations
 
-import math
-
 import numpy as np
+
+from ..quaternions import canonical_quat, quat_conj, quat_exp, quat_mul, quat_to_rot, rot_to_quat  # noqa: F401
 
 # --------------------------------------------------------------------------
 # Quaternions, all (w, x, y, z)
 # --------------------------------------------------------------------------
-
-
-def quat_mul(a, b):
-    """Hamilton product a (x) b of quaternions (w, x, y, z); broadcasts."""
-    a = np.asarray(a, dtype=float)
-    b = np.asarray(b, dtype=float)
-    aw, ax, ay, az = np.moveaxis(a, -1, 0)
-    bw, bx, by, bz = np.moveaxis(b, -1, 0)
-    return np.stack(
-        [
-            aw * bw - ax * bx - ay * by - az * bz,
-            aw * bx + ax * bw + ay * bz - az * by,
-            aw * by - ax * bz + ay * bw + az * bx,
-            aw * bz + ax * by - ay * bx + az * bw,
-        ],
-        axis=-1,
-    )
-
-
-def quat_conj(q):
-    """Conjugate (inverse of a unit quaternion)."""
-    q = np.asarray(q, dtype=float)
-    return q * np.array([1.0, -1.0, -1.0, -1.0])
-
-
-def quat_to_rot(q):
-    """Rotation matrix R(q) with R v = q v q*; q of shape (..., 4) -> (..., 3, 3).
-
-    The quaternion is normalised first, so slightly non-unit input is fine.
-    """
-    q = np.asarray(q, dtype=float)
-    q = q / np.linalg.norm(q, axis=-1, keepdims=True)
-    w, x, y, z = np.moveaxis(q, -1, 0)
-    rows = [
-        [1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)],
-        [2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)],
-        [2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)],
-    ]
-    return np.stack([np.stack(row, axis=-1) for row in rows], axis=-2)
-
-
-def rot_to_quat(R):
-    """Unit quaternion (w, x, y, z), w >= 0, of a rotation matrix (3, 3).
-
-    Shepperd's method: pick the largest of the four squared components as the
-    pivot so the division is always well conditioned.
-    """
-    R = np.asarray(R, dtype=float)
-    if R.shape != (3, 3):
-        raise ValueError(f"R must have shape (3, 3), got {R.shape}")
-    tr = np.trace(R)
-    diag = np.diag(R)
-    # 4 * component^2 for w, x, y, z
-    squares = np.array([1 + tr, 1 + 2 * diag[0] - tr, 1 + 2 * diag[1] - tr, 1 + 2 * diag[2] - tr])
-    i = int(np.argmax(squares))
-    s = 2.0 * math.sqrt(max(squares[i], 0.0))  # = 4 * |component i|
-    if i == 0:
-        q = [s / 4, (R[2, 1] - R[1, 2]) / s, (R[0, 2] - R[2, 0]) / s, (R[1, 0] - R[0, 1]) / s]
-    elif i == 1:
-        q = [(R[2, 1] - R[1, 2]) / s, s / 4, (R[0, 1] + R[1, 0]) / s, (R[0, 2] + R[2, 0]) / s]
-    elif i == 2:
-        q = [(R[0, 2] - R[2, 0]) / s, (R[0, 1] + R[1, 0]) / s, s / 4, (R[1, 2] + R[2, 1]) / s]
-    else:
-        q = [(R[1, 0] - R[0, 1]) / s, (R[0, 2] + R[2, 0]) / s, (R[1, 2] + R[2, 1]) / s, s / 4]
-    q = np.array(q)
-    q /= np.linalg.norm(q)
-    return -q if q[0] < 0 else q
 
 
 def wrap_angle(a):
@@ -111,20 +44,6 @@ def yaw_to_quat(yaw):
     half = 0.5 * wrap_angle(yaw)
     zeros = np.zeros_like(half)
     return np.stack([np.cos(half), zeros, zeros, np.sin(half)], axis=-1)
-
-
-def quat_exp(rotation_vector) -> np.ndarray:
-    """Unit quaternion(s) (w, x, y, z) of rotation vector(s) (..., 3) (axis times angle)."""
-    r = np.asarray(rotation_vector, dtype=float)
-    angle = np.linalg.norm(r, axis=-1, keepdims=True)
-    # sin(angle/2)/angle -> 1/2 as angle -> 0; np.sinc(x) = sin(pi x)/(pi x)
-    scale = 0.5 * np.sinc(angle / (2.0 * np.pi))
-    return np.concatenate([np.cos(angle / 2.0), r * scale], axis=-1)
-
-
-def canonical_quat(q) -> np.ndarray:
-    """q and -q are one rotation: return the one with w >= 0."""
-    return np.where(q[..., :1] < 0, -q, q)
 
 
 def hat(w):
