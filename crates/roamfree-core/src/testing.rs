@@ -11,6 +11,7 @@
 //!   x ⊞ (y ⊟ x) ≡ y           x ⊟ x = 0           x ⊞ 0 = x
 //!   (x ⊞ δ) ⊟ x = δ           for rotation angles |δθ| < π (= ±δ at exactly π)
 //!   |q| = 1 after ⊞            for the quaternion part of SO(3) and SE(3)
+//!   θ ∈ (−π, π] after ⊞        for the heading of SE(2)
 //! ```
 //!
 //! where `≡` compares quaternions up to sign (`q` and `−q` are the same rotation). Besides the
@@ -175,6 +176,11 @@ pub fn random_point(domain: Domain, rng: &mut SampleRng) -> Vec<f64> {
             x.extend(rng.unit_quaternion());
             x
         }
+        Domain::SE2 => {
+            let mut x = rng.normal_vector(2, 2.0);
+            x.push(rng.range(-PI, PI));
+            x
+        }
     }
 }
 
@@ -189,13 +195,18 @@ pub fn random_increment(domain: Domain, rng: &mut SampleRng, max_angle: f64) -> 
             d.extend(rng.rotation_vector(0.0, max_angle));
             d
         }
+        Domain::SE2 => {
+            let mut d = rng.normal_vector(2, 1.0);
+            d.push(rng.range(-max_angle, max_angle));
+            d
+        }
     }
 }
 
 /// Where the quaternion of a point of `domain` is stored, if it has one.
 fn quaternion_range(domain: Domain) -> Option<std::ops::Range<usize>> {
     match domain {
-        Domain::Euclidean(_) => None,
+        Domain::Euclidean(_) | Domain::SE2 => None,
         Domain::SO3 => Some(0..4),
         Domain::SE3 => Some(3..7),
     }
@@ -207,6 +218,7 @@ fn rotation_increment_range(domain: Domain) -> Option<std::ops::Range<usize>> {
         Domain::Euclidean(_) => None,
         Domain::SO3 => Some(0..3),
         Domain::SE3 => Some(3..6),
+        Domain::SE2 => Some(2..3),
     }
 }
 
@@ -219,10 +231,15 @@ fn norm(v: &[f64]) -> f64 {
 }
 
 /// Distance between two stored points of `domain`, element-wise (∞-norm), with the quaternion
-/// part compared up to sign. Independent of ⊟, so it can judge ⊟.
+/// part compared up to sign and an SE(2) heading modulo 2π. Independent of ⊟, so it can judge ⊟.
 pub fn point_distance(domain: Domain, a: &[f64], b: &[f64]) -> f64 {
     if a.len() != b.len() {
         return f64::INFINITY;
+    }
+    if domain == Domain::SE2 {
+        let turns = (a[2] - b[2]) / (2.0 * PI);
+        let heading = (turns - turns.round()).abs() * 2.0 * PI;
+        return max_abs_difference(&a[..2], &b[..2]).max(heading);
     }
     match quaternion_range(domain) {
         None => max_abs_difference(a, b),
@@ -249,6 +266,7 @@ fn edge_case_increments(domain: Domain) -> Vec<(Vec<f64>, bool)> {
             Domain::Euclidean(_) => unreachable!(),
             Domain::SO3 => rotation.to_vec(),
             Domain::SE3 => vec![translation, -translation, 0.5 * translation, rotation[0], rotation[1], rotation[2]],
+            Domain::SE2 => vec![translation, -translation, norm(&rotation)],
         }
     };
     match rotation_increment_range(domain) {
@@ -335,6 +353,13 @@ fn check_increment(domain: Domain, x: &[f64], delta: &[f64], exactly_pi: bool, t
     if let Some(q) = quaternion_range(domain) {
         let n = norm(&moved[q]);
         ensure!((n - 1.0).abs() <= 1e-12, "{domain:?}: |q| = {n} after ⊞ (x = {x:?}, δ = {delta:?})");
+    }
+    if domain == Domain::SE2 {
+        ensure!(
+            moved[2] > -PI && moved[2] <= PI,
+            "SE2: θ = {} after ⊞ is not in (−π, π] (x = {x:?}, δ = {delta:?})",
+            moved[2]
+        );
     }
     let recovered = domain.minus(&moved, x);
     // scale the tolerance with the increment: ⊞ then ⊟ costs a few ulps of |δ|
@@ -426,6 +451,7 @@ fn action_dim(domain: Domain) -> usize {
     match domain {
         Domain::Euclidean(n) => n,
         Domain::SO3 | Domain::SE3 => 3,
+        Domain::SE2 => 2,
     }
 }
 

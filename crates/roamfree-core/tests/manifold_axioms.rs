@@ -10,7 +10,7 @@ use std::f64::consts::PI;
 
 use nalgebra::{Matrix3, Matrix4, Quaternion, UnitQuaternion, Vector3, Vector4};
 use proptest::prelude::*;
-use roamfree_core::manifold::{se3, so3, Domain};
+use roamfree_core::manifold::{se2, se3, so3, Domain};
 use roamfree_core::testing::{
     check_domain, check_group_axioms, check_manifold_axioms, check_validate, point_distance, random_point, SampleRng,
 };
@@ -45,6 +45,7 @@ macro_rules! domain_suite {
                     Domain::Euclidean(n) => n, // no quaternion: renormalize must not touch it
                     Domain::SO3 => 0,
                     Domain::SE3 => 3,
+                    Domain::SE2 => 3, // no quaternion either
                 };
                 for v in &mut x[quaternion_start..] {
                     *v *= 1.0 + 1e-7;
@@ -62,6 +63,7 @@ domain_suite! {
     euclidean_9 => Domain::Euclidean(9),
     so3_rotation => Domain::SO3,
     se3_pose => Domain::SE3,
+    se2_pose => Domain::SE2,
 }
 
 #[test]
@@ -71,6 +73,8 @@ fn tangent_and_ambient_dimensions_are_the_documented_ones() {
     assert_eq!((Domain::SE3.ambient_dim(), Domain::SE3.tangent_dim()), (7, 6));
     assert_eq!(Domain::SO3.identity(), vec![1.0, 0.0, 0.0, 0.0]);
     assert_eq!(Domain::SE3.identity(), vec![0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0]);
+    assert_eq!((Domain::SE2.ambient_dim(), Domain::SE2.tangent_dim()), (3, 3));
+    assert_eq!(Domain::SE2.identity(), vec![0.0, 0.0, 0.0]);
 }
 
 // --- property tests ---------------------------------------------------------------------
@@ -110,8 +114,32 @@ fn pose_increment() -> impl Strategy<Value = Vec<f64>> {
     })
 }
 
+fn planar_pose() -> impl Strategy<Value = Vec<f64>> {
+    (-10.0f64..10.0, -10.0f64..10.0, -PI..PI).prop_map(|(x, y, t)| vec![x, y, t])
+}
+
+/// Headings of any size (several turns), translations of a few metres.
+fn planar_increment() -> impl Strategy<Value = Vec<f64>> {
+    (-5.0f64..5.0, -5.0f64..5.0, -(PI - 1e-4)..(PI - 1e-4)).prop_map(|(x, y, t)| vec![x, y, t])
+}
+
 proptest! {
     #![proptest_config(ProptestConfig { cases: 64, ..ProptestConfig::default() })]
+
+    #[test]
+    fn se2_axioms_hold_for_random_poses(x in planar_pose(), y in planar_pose(), d in planar_increment()) {
+        check_manifold_axioms(Domain::SE2, &[x.clone(), y.clone()], &[d], 1e-9).unwrap();
+        check_group_axioms(Domain::SE2, &[x, y], &[vec![0.3, -2.0]], 1e-9).unwrap();
+    }
+
+    /// The heading stays in (−π, π] and equals the input modulo 2π, for angles of many turns.
+    #[test]
+    fn se2_wrap_angle_lands_in_the_half_open_interval(theta in -100.0f64..100.0) {
+        let w = se2::wrap_angle(theta);
+        prop_assert!(w > -PI && w <= PI, "wrap({}) = {}", theta, w);
+        let turns = (theta - w) / (2.0 * PI);
+        prop_assert!((turns - turns.round()).abs() < 1e-12, "wrap({}) = {} is not θ − 2πk", theta, w);
+    }
 
     #[test]
     fn so3_axioms_hold_for_random_rotations(x in unit_quaternion(), y in unit_quaternion(), d in rotation_vector()) {
@@ -333,4 +361,44 @@ fn so3_left_jacobian_is_the_integral_of_the_exponential_and_has_the_stated_inver
         integral /= 3.0 * panels as f64;
         assert!((j * v - integral).norm() < 1e-12, "θ = {theta:?}: {:?} vs {integral:?}", j * v);
     }
+}
+
+/// Homogeneous 3×3 matrix of a planar pose [x y θ].
+fn homogeneous_2d(x: &[f64]) -> Matrix3<f64> {
+    let (s, c) = x[2].sin_cos();
+    Matrix3::new(c, -s, x[0], s, c, x[1], 0.0, 0.0, 1.0)
+}
+
+#[test]
+fn se2_group_operations_are_products_of_homogeneous_matrices() {
+    let mut rng = SampleRng::new(11);
+    for _ in 0..20 {
+        let a = random_point(Domain::SE2, &mut rng);
+        let b = random_point(Domain::SE2, &mut rng);
+        let v = [rng.normal(), rng.normal()];
+        let ab = Domain::SE2.compose(&a, &b);
+        assert!((homogeneous_2d(&ab) - homogeneous_2d(&a) * homogeneous_2d(&b)).amax() < 1e-13);
+        assert!(ab[2] > -PI && ab[2] <= PI, "{ab:?}");
+        let ai = Domain::SE2.inverse(&a);
+        assert!((homogeneous_2d(&ai) - homogeneous_2d(&a).try_inverse().unwrap()).amax() < 1e-12);
+        let moved = homogeneous_2d(&a) * Vector3::new(v[0], v[1], 1.0);
+        let got = Domain::SE2.act(&a, &v);
+        assert!((got[0] - moved.x).abs() < 1e-13 && (got[1] - moved.y).abs() < 1e-13);
+    }
+}
+
+/// ⊞ adds the translation in the world frame and the heading modulo 2π; ⊟ takes the shorter way
+/// round: from θ = 3 to θ = −3 is +0.283 rad, not −6.
+#[test]
+fn se2_plus_and_minus_wrap_the_heading() {
+    let x = [1.0, 2.0, 3.0];
+    let moved = Domain::SE2.plus(&x, &[0.5, -1.0, 0.5]);
+    assert!((moved[0] - 1.5).abs() < 1e-15 && (moved[1] - 1.0).abs() < 1e-15);
+    assert!((moved[2] - (3.5 - 2.0 * PI)).abs() < 1e-15, "{moved:?}");
+    let d = Domain::SE2.minus(&[0.0, 0.0, -3.0], &[0.0, 0.0, 3.0]);
+    assert!((d[2] - (2.0 * PI - 6.0)).abs() < 1e-15, "{d:?}");
+    assert_eq!(se2::wrap_angle(-PI), PI, "−π is outside (−π, π]: it maps to π");
+    assert_eq!(se2::wrap_angle(PI), PI);
+    let v = Domain::SE2.validate(&[0.0, 0.0, 7.0]).unwrap();
+    assert!((v[2] - (7.0 - 2.0 * PI)).abs() < 1e-15, "validate wraps the heading: {v:?}");
 }

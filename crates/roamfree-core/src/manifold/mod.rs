@@ -1,4 +1,5 @@
-//! State-variable domains: Euclidean R^n, SO(3) as a unit quaternion, and SE(3) as R^3 × SO(3).
+//! State-variable domains: Euclidean R^n, SO(3) as a unit quaternion, SE(3) as R^3 × SO(3) and
+//! planar SE(2) poses `[x y θ]` as R² × SO(2) ([`se2`]).
 //!
 //! # The one convention
 //!
@@ -29,6 +30,7 @@
 //! them can be differentiated by forward-mode automatic differentiation (`num-dual`).
 
 pub mod euclidean;
+pub mod se2;
 pub mod se3;
 pub mod so3;
 
@@ -80,6 +82,8 @@ pub enum Domain {
     SO3,
     /// Poses `[x y z qw qx qy qz]`: R^3 × SO(3).
     SE3,
+    /// Planar poses `[x y θ]`, θ in (−π, π]: R² × SO(2) (see [`se2`]).
+    SE2,
 }
 
 #[derive(Debug, Error, PartialEq)]
@@ -105,6 +109,7 @@ impl Domain {
             Domain::Euclidean(n) => *n,
             Domain::SO3 => 4,
             Domain::SE3 => 7,
+            Domain::SE2 => 3,
         }
     }
 
@@ -114,6 +119,7 @@ impl Domain {
             Domain::Euclidean(n) => *n,
             Domain::SO3 => 3,
             Domain::SE3 => 6,
+            Domain::SE2 => 3,
         }
     }
 
@@ -123,6 +129,7 @@ impl Domain {
             Domain::Euclidean(n) => vec![0.0; *n],
             Domain::SO3 => vec![1.0, 0.0, 0.0, 0.0],
             Domain::SE3 => vec![0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0],
+            Domain::SE2 => vec![0.0; 3],
         }
     }
 
@@ -134,6 +141,7 @@ impl Domain {
             Domain::Euclidean(_) => euclidean::plus(x, delta),
             Domain::SO3 => so3::to_slice(&so3::plus(&so3::from_slice(x), delta)),
             Domain::SE3 => se3::plus(x, delta),
+            Domain::SE2 => se2::plus(x, delta),
         }
     }
 
@@ -143,6 +151,7 @@ impl Domain {
             Domain::Euclidean(_) => euclidean::minus(y, x),
             Domain::SO3 => so3::minus(&so3::from_slice(y), &so3::from_slice(x)).as_slice().to_vec(),
             Domain::SE3 => se3::minus(y, x),
+            Domain::SE2 => se2::minus(y, x),
         }
     }
 
@@ -152,6 +161,7 @@ impl Domain {
             Domain::Euclidean(_) => euclidean::plus(a, b),
             Domain::SO3 => so3::to_slice(&(so3::from_slice(a) * so3::from_slice(b))),
             Domain::SE3 => se3::compose(a, b),
+            Domain::SE2 => se2::compose(a, b),
         }
     }
 
@@ -161,10 +171,11 @@ impl Domain {
             Domain::Euclidean(_) => a.iter().map(|&v| -v).collect(),
             Domain::SO3 => so3::to_slice(&so3::from_slice(a).conjugate()),
             Domain::SE3 => se3::inverse(a),
+            Domain::SE2 => se2::inverse(a),
         }
     }
 
-    /// The group's action on a point: `x + v`, `R v`, `R v + p`.
+    /// The group's action on a point: `x + v`, `R v`, `R v + p` (`v ∈ R²` for SE(2)).
     pub fn act<T: Scalar>(&self, a: &[T], v: &[T]) -> Vec<T> {
         match self {
             Domain::Euclidean(_) => euclidean::plus(a, v),
@@ -173,11 +184,13 @@ impl Domain {
                 r.as_slice().to_vec()
             }
             Domain::SE3 => se3::act(a, &nalgebra::Vector3::from_column_slice(v)).as_slice().to_vec(),
+            Domain::SE2 => se2::act(a, v),
         }
     }
 
     /// Check (and canonicalize) a user-given value: size, finiteness, unit quaternion. A
-    /// quaternion within [`QUATERNION_NORM_TOLERANCE`] of unit norm is normalized.
+    /// quaternion within [`QUATERNION_NORM_TOLERANCE`] of unit norm is normalized; an SE(2)
+    /// heading is wrapped to (−π, π].
     pub fn validate(&self, x: &[f64]) -> Result<Vec<f64>, DomainError> {
         if x.len() != self.ambient_dim() {
             return Err(DomainError::WrongSize { expected: self.ambient_dim(), got: x.len() });
@@ -190,6 +203,10 @@ impl Domain {
             Domain::Euclidean(_) => return Ok(out),
             Domain::SO3 => 0,
             Domain::SE3 => 3,
+            Domain::SE2 => {
+                out[2] = se2::wrap_angle(out[2]);
+                return Ok(out);
+            }
         };
         let q = &mut out[quaternion_start..quaternion_start + 4];
         let norm = q.iter().map(|v| v * v).sum::<f64>().sqrt();
@@ -208,7 +225,8 @@ impl Domain {
     /// Undo the rounding drift of repeated ⊞ on a stored value: rescale quaternions to unit norm.
     pub fn renormalize(&self, x: &mut [f64]) {
         let q = match self {
-            Domain::Euclidean(_) => return,
+            // SE(2)'s ⊞ wraps the heading itself: nothing drifts
+            Domain::Euclidean(_) | Domain::SE2 => return,
             Domain::SO3 => &mut x[0..4],
             Domain::SE3 => &mut x[3..7],
         };
