@@ -17,3 +17,4 @@ pub mod testing;
 pub use nalgebra;
 pub use problem::{Error, FusionProblem, ProblemConfig};
 pub mod params;
+pub mod posegraph;
