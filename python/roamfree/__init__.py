@@ -5,7 +5,7 @@ trajectory and calibration parameters from a factor graph (after the ROAMFREE de
 Cucci & Matteucci, JOSER 2014). See :mod:`roamfree.api` for frames, units and conventions.
 """
 
-from . import sim, sim_tumbling
+from . import g2o, sim, sim_tumbling
 from .api import (
     ROAMFREE,
     FusionProblem,
@@ -35,6 +35,7 @@ __all__ = [
     "SolverMethod",
     "SolveStats",
     "TimeDependency",
+    "g2o",
     "rpy_degrees_to_quaternion",
     "sim",
     "sim_tumbling",

@@ -5,6 +5,8 @@
 //! for every front end; the Python package on top adds the user-facing conveniences (enums,
 //! degrees, variances instead of matrices) and the documentation.
 
+mod posegraph;
+
 use std::sync::Mutex;
 
 use numpy::{PyArray1, PyArray2, PyReadonlyArray1, PyReadonlyArray2};
@@ -505,6 +507,7 @@ fn covariance_dim(sensor_type: &str, z_len: usize) -> PyResult<usize> {
 #[pymodule]
 fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_class::<Problem>()?;
+    m.add_class::<posegraph::PyPoseGraph>()?;
     m.add_function(wrap_pyfunction!(sensor_types, m)?)?;
     m.add_function(wrap_pyfunction!(covariance_dim, m)?)?;
     m.add("SolverError", m.py().get_type::<SolverError>())?;

@@ -7,7 +7,8 @@
 //!   ones that are not positive definite;
 //! * [`g2o`]: the g2o text format (`VERTEX_SE2`, `EDGE_SE2`, `VERTEX_SE3:QUAT`, `EDGE_SE3:QUAT`);
 //! * [`problem`]: [`PoseGraph`], built from a g2o file with its first vertex held fixed, solved
-//!   by the solver layer.
+//!   by the solver layer;
+//! * [`diagnostics`]: per-iteration trace and time split, for tuning the solver.
 //!
 //! The cost `½ Σ eᵀ Ω e` is GTSAM's `graph.error()` of the same file read by `gtsam.readG2o`
 //! (not g2o's χ², which differs in the SE(3) rotation error and by the factor ½).
@@ -24,6 +25,7 @@
 //! ```
 
 pub mod between;
+pub mod diagnostics;
 pub mod g2o;
 pub mod information;
 pub mod problem;

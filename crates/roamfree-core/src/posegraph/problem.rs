@@ -30,8 +30,8 @@ pub enum PoseGraphError {
     #[error(transparent)]
     File(#[from] G2oError),
     #[error(
-        "line {line}: edge {from} -> {to}: {reason}; {count} of {edges} edges are affected (load with \
-         indefinite_information = nearest_psd or block_diagonal to repair them)"
+        "line {line}: edge {from} -> {to}: {reason}; {count} of {edges} edges are affected (the \
+         indefinite-information option NEAREST_PSD or BLOCK_DIAGONAL repairs them)"
     )]
     Information { line: usize, from: usize, to: usize, reason: InformationError, count: usize, edges: usize },
 }
@@ -190,7 +190,16 @@ impl PoseGraph {
         g2o::write(path, &self.source, &self.current_values())
     }
 
-    fn current_values(&self) -> Vec<Vec<f64>> {
+    /// The current poses in file order.
+    pub fn current_values(&self) -> Vec<Vec<f64>> {
         self.variables.iter().map(|var| self.graph.variable(*var).value.clone()).collect()
+    }
+
+    /// Set the poses (file order), e.g. to values saved by [`Self::current_values`].
+    pub fn set_values(&mut self, values: &[Vec<f64>]) {
+        assert_eq!(values.len(), self.variables.len(), "one value per vertex");
+        for (var, value) in self.variables.iter().zip(values) {
+            self.graph.variable_mut(*var).value.clone_from(value);
+        }
     }
 }
