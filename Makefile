@@ -1,7 +1,7 @@
 # roamfree — the two commands of the README, and their helpers.
 #   make demo   build and install roamfree, then run the built-in calibration demo
 #   make test   build and install roamfree with its test tools, then run the Rust and Python tests
-#   make bench  the batch-solve benchmark (numbers go to bench/RESULTS.md by hand)
+#   make bench  the batch-solve and pose-graph benchmarks (numbers go to bench/RESULTS.md by hand)
 #   make bench-online  the online benchmarks: estimate latency in a 10 s window, 1-hour streaming memory
 
 PYTHON ?= python3
@@ -42,6 +42,7 @@ lint: check-toolchain
 bench: install
 	$(PIP) install --quiet gtsam
 	$(PYTHON) bench/batch_solve.py
+	$(PYTHON) bench/pose_graphs.py
 
 .PHONY: bench-online
 bench-online: install

@@ -4,7 +4,8 @@ References that roamfree does not compute: the optimum costs are the "GTSAM erro
 column of the pose-graph README (§5b, 6 significant digits, so the tolerance is half a unit of
 the last digit); the cost at given poses is cross-checked against ``gtsam``'s ``graph.error`` of
 the same file read by ``gtsam.readG2o`` (skipped with a message when ``gtsam`` is not
-importable); first poses are parsed from the file here, independently of the reader.
+importable), on files with edges i > j among them (smallGrid3D: 33, MIT: 20); first poses
+are parsed from the file here, independently of the reader.
 
 Data: ``$ROAMFREE_DATA/pose_graphs`` or ``<repository>/../shared/data/pose_graphs``.
 """
@@ -93,7 +94,9 @@ def test_save_then_load_gives_the_same_graph(data, tmp_path, name):
     assert rf.g2o.load(out).cost() == pytest.approx(rf.g2o.load(data / name).cost(), rel=1e-12)
 
 
-@pytest.mark.parametrize("name", ["tinyGrid3D.g2o", "smallGrid3D.g2o", "intel.g2o", "M3500.g2o", "parking-garage.g2o"])
+@pytest.mark.parametrize(
+    "name", ["tinyGrid3D.g2o", "smallGrid3D.g2o", "intel.g2o", "M3500.g2o", "MIT.g2o", "parking-garage.g2o"]
+)
 def test_cost_is_gtsams_error_at_the_file_vertices_and_after_a_solve(data, name):
     try:
         import gtsam
@@ -193,3 +196,19 @@ def test_cli_reports_bad_input_in_one_line(data, tmp_path, capsys, case):
     lines = captured.err.strip().splitlines()
     assert len(lines) == 1 and lines[0].startswith("roamfree posegraph: error: "), captured.err
     assert "Traceback" not in captured.err and captured.out == ""
+
+
+def test_trace_replays_the_solve_iteration_by_iteration(data):
+    problem = rf.g2o.load(data / "tinyGrid3D.g2o")
+    start = problem.poses()[1].copy()
+    rows = problem.trace(max_iterations=100)
+    np.testing.assert_array_equal(problem.poses()[1], start, err_msg="the trace leaves the poses at the start")
+    assert [r["iteration"] for r in rows] == list(range(1, len(rows) + 1))
+    costs = [r["cost"] for r in rows]
+    assert all(b <= a for a, b in zip(costs, costs[1:])), costs
+    assert all(r["termination"] == "max_iterations" for r in rows[:-1])
+    stats = problem.optimize(max_iterations=100)
+    assert (rows[-1]["iteration"], rows[-1]["termination"]) == (stats.iterations, stats.termination)
+    assert rows[-1]["cost"] == stats.final_cost
+    parts = problem.time_parts(repeats=3)
+    assert set(parts) == {"linearize", "cost", "iteration"} and all(v > 0 for v in parts.values())
