@@ -1,7 +1,7 @@
 # roamfree — the two commands of the README, and their helpers.
 #   make demo   build and install roamfree, then run the built-in demo (the paper's LURCH experiment)
 #   make test   build and install roamfree with its test tools, then run the Rust and Python tests
-#   make bench  the batch-solve and LURCH benchmarks (numbers go to bench/RESULTS.md by hand)
+#   make bench  the batch-solve, LURCH and pose-graph benchmarks (numbers go to bench/RESULTS.md by hand)
 #   make bench-online  the online benchmarks: estimate latency in a 10 s window, 1-hour streaming memory
 
 PYTHON ?= python3
@@ -44,6 +44,7 @@ bench: install
 	$(PIP) install --quiet gtsam
 	$(PYTHON) bench/batch_solve.py
 	$(PYTHON) bench/lurch.py
+	$(PYTHON) bench/pose_graphs.py
 
 .PHONY: bench-online
 bench-online: install
