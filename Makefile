@@ -18,7 +18,7 @@ install: check-toolchain
 	$(PIP) install --quiet .
 
 install-test: install
-	$(PIP) install --quiet "pytest>=7" "hypothesis>=6" "evo>=1.20"
+	$(PIP) install --quiet "pytest>=7" "hypothesis>=6" "evo>=1.20" "gtsam>=4.2"
 
 demo: install
 	$(PIP) install --quiet matplotlib
