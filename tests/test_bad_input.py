@@ -200,6 +200,11 @@ def _add_marker_sensor(problem):
     problem.add_sensor("Marker", type=rf.SensorType.FIXED_FEATURE_POSITION)
 
 
+def _add_magnetometer(problem):
+    # its world field h has no nominal value and no reading can set it: it must be added
+    problem.add_sensor("Mag", type=rf.SensorType.VECTOR_FIELD)
+
+
 def _add_fixed_parameter_named_like_a_lever_arm(problem):
     problem.add_parameter(E3, "Cam_displacement", [0.0, 0.0, 0.0], fixed=True)
 
@@ -331,10 +336,10 @@ BAD_CALLS = [
     ),
     (
         "reading without its parameter",
-        _add_marker_sensor,
-        lambda p: p.add_measurement("Marker", 5.0, [1.0, 0.0, 0.0], [1e-4] * 3),
+        _add_magnetometer,
+        lambda p: p.add_measurement("Mag", 5.0, [0.2, 0.0, -0.4], [1e-4] * 3),
         ValueError,
-        ["Marker", "Marker_Fposition"],
+        ["Mag", "Mag_h"],
     ),
     (
         "second master",

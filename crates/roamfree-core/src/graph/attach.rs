@@ -12,7 +12,7 @@ use super::sensors::SensorId;
 use super::timeline::Node;
 use super::PoseGraph;
 use crate::manifold::Domain;
-use crate::sensors::{EdgeLayout, Order, PoseInputs};
+use crate::sensors::{predict_sensor_state, EdgeLayout, Order, PoseInputs};
 use crate::solve::{VarId, Variable, Whitener};
 
 /// A validated reading, ready to become a factor.
@@ -149,12 +149,48 @@ impl PoseGraph {
         }
     }
 
+    /// Create the parameters of the reading's sensor that do not exist yet and that its model
+    /// initializes from a reading (a feature seen for the first time): free, at the value that
+    /// makes this reading exact at the current estimate of the sensor's state there.
+    fn initialize_from_reading(&mut self, reading: &Reading, poses: &[Node]) {
+        let sensor = self.sensors.get(reading.sensor);
+        let missing: Vec<(String, String, Domain)> = sensor
+            .spec()
+            .parameters
+            .iter()
+            .filter(|p| p.from_first_reading)
+            .map(|p| (p.name_for(sensor.name()), p.suffix.to_string(), p.domain))
+            .filter(|(name, _, _)| !self.parameters.contains(name))
+            .collect();
+        if missing.is_empty() {
+            return;
+        }
+        let (displacement, misalignment) =
+            (self.value_at(sensor.displacement(), reading.t), self.value_at(sensor.misalignment(), reading.t));
+        let reference = match poses.len() {
+            3 => poses[1],
+            n => poses[n - 1],
+        };
+        let pose = self.factors.variable(reference.1).value.clone();
+        let state = predict_sensor_state(&[pose.as_slice()], &[reference.0], &displacement, &misalignment);
+        let kind = sensor.kind.clone();
+        for (name, suffix, domain) in missing {
+            if let Some(value) =
+                kind.initial_value(&suffix, &state, &reading.z).filter(|v| v.iter().all(|x| x.is_finite()))
+            {
+                self.add_parameter(&name, Variable::new(domain, value, false));
+            }
+        }
+    }
+
     fn attach(&mut self, reading: Reading, poses: Vec<Node>) -> Outcome {
         let sensor = self.sensors.get(reading.sensor);
         if sensor.spec().order == Order::Relative && poses[0].1 == poses[1].1 {
             return Outcome::Rejected(RejectReason::RelativeSamePose);
         }
         let kind = sensor.kind.clone();
+        self.initialize_from_reading(&reading, &poses);
+        let sensor = self.sensors.get(reading.sensor);
         let mut names = vec![sensor.displacement.clone(), sensor.misalignment.clone()];
         names.extend(sensor.parameter_names());
         let timing = self.exact_timing(reading.sensor);
@@ -164,8 +200,10 @@ impl PoseGraph {
         let mut variables: Vec<VarId> = poses.iter().map(|p| p.1).collect();
         let mut slots = Vec::with_capacity(names.len());
         for name in &names {
-            let (slot, ids) =
-                self.parameters.slot(name, reading.t, &mut self.factors).expect("a sensor's parameters exist");
+            // a parameter its first reading could not initialize (a non-finite inversion) is missing
+            let Some((slot, ids)) = self.parameters.slot(name, reading.t, &mut self.factors) else {
+                return Outcome::Rejected(RejectReason::NonFiniteResidual);
+            };
             variables.extend(ids);
             slots.push(slot);
         }

@@ -357,9 +357,17 @@ impl PoseGraph {
         !ids.is_empty() && self.factors.factors.values().any(|e| e.factor.variables().iter().any(|v| ids.contains(v)))
     }
 
-    /// Names of the parameters a reading of `sensor` needs that do not exist yet.
+    /// Names of the parameters a reading of `sensor` needs that do not exist yet and that its
+    /// first reading cannot initialize.
     pub fn missing_parameters(&self, sensor: SensorId) -> Vec<String> {
-        self.sensors.get(sensor).parameter_names().into_iter().filter(|n| !self.parameters.contains(n)).collect()
+        let s = self.sensors.get(sensor);
+        s.spec()
+            .parameters
+            .iter()
+            .filter(|p| !p.from_first_reading)
+            .map(|p| p.name_for(s.name()))
+            .filter(|n| !self.parameters.contains(n))
+            .collect()
     }
 
     /// Whether `name` is a sensor's own displacement or misalignment still at its default (fixed

@@ -89,6 +89,9 @@ pub trait SensorKind: Send + Sync {
     /// The factor of one reading, over `variables` laid out as `layout` says, whitened by the
     /// error covariance's `whitener`.
     fn factor(&self, z: Vec<f64>, layout: EdgeLayout, variables: Vec<VarId>, whitener: Whitener) -> Box<dyn Factor>;
+
+    /// The initial value of a `from_first_reading` parameter from a reading at `state`.
+    fn initial_value(&self, suffix: &str, state: &SensorState<f64>, z: &[f64]) -> Option<Vec<f64>>;
 }
 
 impl<M: SensorModel + Clone> SensorKind for M {
@@ -102,6 +105,10 @@ impl<M: SensorModel + Clone> SensorKind for M {
 
     fn factor(&self, z: Vec<f64>, layout: EdgeLayout, variables: Vec<VarId>, whitener: Whitener) -> Box<dyn Factor> {
         Box::new(AutoDiffFactor::new(SensorEdge { model: self.clone(), z, layout }, variables, whitener))
+    }
+
+    fn initial_value(&self, suffix: &str, state: &SensorState<f64>, z: &[f64]) -> Option<Vec<f64>> {
+        SensorModel::initial_value(self, suffix, state, z)
     }
 }
 

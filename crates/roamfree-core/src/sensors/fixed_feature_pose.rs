@@ -13,8 +13,9 @@
 //! `<sensor>_Fposition` (3, the feature's position F in the world frame, m) and
 //! `<sensor>_Forientation` (QUATERNION, its orientation q_F in the world frame).
 
-use nalgebra::DVector;
+use nalgebra::{DVector, Vector3};
 
+use super::frame::SensorState;
 use super::model::{Evaluation, Order, ParameterSpec, SensorModel, SensorSpec};
 use super::residual_parts::orientation_error;
 use crate::manifold::{so3, Domain, Scalar};
@@ -28,13 +29,15 @@ const PARAMETERS: &[ParameterSpec] = &[
         Domain::Euclidean(3),
         &[2.0, 1.0, 0.0],
         "position of the feature in the world frame (m)",
-    ),
+    )
+    .initialized_from_first_reading(),
     ParameterSpec::required(
         "Forientation",
         Domain::SO3,
         &[1.0, 0.0, 0.0, 0.0],
         "orientation of the feature in the world frame (w, x, y, z)",
-    ),
+    )
+    .initialized_from_first_reading(),
 ];
 
 static SPEC: SensorSpec = SensorSpec::new(
@@ -59,5 +62,21 @@ impl SensorModel for FixedFeaturePose {
         let predicted = r.state.orientation.conjugate() * feature_orientation;
         let rotation = orientation_error(&predicted, &r.z_quaternion(3));
         DVector::from_iterator(6, position.iter().chain(rotation.iter()).copied())
+    }
+
+    /// The feature's pose is the sensor's composed with the reading: `F = p_S + R_WS z_p`,
+    /// `q_F = q_WS ⊗ z_q`.
+    fn initial_value(&self, suffix: &str, state: &SensorState<f64>, z: &[f64]) -> Option<Vec<f64>> {
+        match suffix {
+            "Fposition" => {
+                let f = state.position + so3::rotate(&state.orientation, &Vector3::new(z[0], z[1], z[2]));
+                Some(f.as_slice().to_vec())
+            }
+            "Forientation" => {
+                let q = state.orientation * so3::from_slice(&z[3..7]);
+                Some(so3::to_slice(&(q / q.norm())))
+            }
+            _ => None,
+        }
     }
 }

@@ -34,6 +34,7 @@
 
 use nalgebra::{DVector, Vector3};
 
+use super::frame::SensorState;
 use super::model::{Evaluation, Order, ParameterSpec, SensorModel, SensorSpec};
 use super::residual_parts::wrap_angle;
 use crate::manifold::{so3, Domain, Scalar};
@@ -49,7 +50,8 @@ const PARAMETERS: &[ParameterSpec] = &[ParameterSpec::required(
     Domain::Euclidean(3),
     &[2.0, 1.0, 0.0],
     "position of the feature in the world frame (m)",
-)];
+)
+.initialized_from_first_reading()];
 
 static SPEC: SensorSpec = SensorSpec::new(
     "FIXED_FEATURE_RANGE_BEARING",
@@ -81,5 +83,22 @@ impl SensorModel for FixedFeatureRangeBearing {
         let bearing = wrap_angle(f.y.atan2(f.x) - r.z(1));
         let elevation = wrap_angle(f.z.atan2(across) - r.z(2));
         DVector::from_vec(vec![f.norm() - r.z(0), bearing, elevation])
+    }
+
+    /// The feature at the reading's range and direction from the sensor: `F = p_S + R_WS f_S`
+    /// with `f_S` from spherical coordinates; a planar reading puts it in the scan plane (the
+    /// height a planar scanner cannot see stays at the sensor's).
+    fn initial_value(&self, suffix: &str, state: &SensorState<f64>, z: &[f64]) -> Option<Vec<f64>> {
+        if suffix != "Fposition" {
+            return None;
+        }
+        let elevation = if z.len() == SPATIAL_DIM { z[2] } else { 0.0 };
+        let (range, bearing) = (z[0], z[1]);
+        let f_s = Vector3::new(
+            range * elevation.cos() * bearing.cos(),
+            range * elevation.cos() * bearing.sin(),
+            range * elevation.sin(),
+        );
+        Some((state.position + so3::rotate(&state.orientation, &f_s)).as_slice().to_vec())
     }
 }

@@ -48,6 +48,10 @@ pub struct ParameterSpec {
     pub nominal: Option<Cow<'static, [f64]>>,
     /// A typical value (documentation, and the point around which the generic tests evaluate).
     pub typical: Cow<'static, [f64]>,
+    /// Whether the model can set its initial value from the sensor's first reading and the
+    /// pose estimate there ([`SensorModel::initial_value`]): a feature's position, seen once.
+    /// Then the user need not add it.
+    pub from_first_reading: bool,
     pub scope: ParameterScope,
     /// What it is, with its unit.
     pub doc: Cow<'static, str>,
@@ -66,6 +70,7 @@ impl ParameterSpec {
             domain,
             nominal: Some(Cow::Borrowed(nominal)),
             typical: Cow::Borrowed(nominal),
+            from_first_reading: false,
             scope: ParameterScope::Sensor,
             doc: Cow::Borrowed(doc),
         }
@@ -78,9 +83,17 @@ impl ParameterSpec {
             domain,
             nominal: None,
             typical: Cow::Borrowed(typical),
+            from_first_reading: false,
             scope: ParameterScope::Sensor,
             doc: Cow::Borrowed(doc),
         }
+    }
+
+    /// The same, initialized from the sensor's first reading when the user has not added it.
+    pub const fn initialized_from_first_reading(self) -> Self {
+        let mut spec = self;
+        spec.from_first_reading = true;
+        spec
     }
 
     /// The same, shared by every sensor that reads it under its bare suffix (e.g. `gravity`).
@@ -312,6 +325,13 @@ pub trait SensorModel: Send + Sync + 'static {
     /// given parameter values. The generic tests check that a model gives one exactly when its
     /// spec says it is kinematic.
     fn sensor_twist(&self, _parameters: &ParameterValues<'_, f64>, _z: &[f64]) -> Option<Twist> {
+        None
+    }
+
+    /// For a parameter its spec marks `from_first_reading`: the value that makes the reading `z`
+    /// exact at the sensor state `state` (the reading inverted: a feature seen once is where the
+    /// reading says it is). The generic tests check that the error vanishes there.
+    fn initial_value(&self, _suffix: &str, _state: &SensorState<f64>, _z: &[f64]) -> Option<Vec<f64>> {
         None
     }
 }

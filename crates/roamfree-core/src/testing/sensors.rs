@@ -207,6 +207,73 @@ pub fn check_sensor_model(kind: &dyn SensorKind, seed: u64, cases: usize) -> Che
     if spec.order == Order::Pose {
         check_exact_timing(kind, &mut rng)?;
     }
+    check_initial_values(kind, &mut rng, cases)
+}
+
+/// The reading the model predicts at these values: `ẑ = e + z` from the error at a reference
+/// reading `z` (zeros, with the identity where the reading has a quaternion, whose error part
+/// is then `log(ẑ_q)`, so `ẑ_q = exp(e)`).
+pub fn consistent_reading(
+    kind: &dyn SensorKind,
+    len: usize,
+    times: &[f64],
+    poses: &[Vec<f64>],
+    values: &[Vec<f64>],
+) -> Vec<f64> {
+    let spec = kind.spec();
+    let mut z = vec![0.0; len];
+    let at = spec.quaternion_at;
+    if let Some(at) = at {
+        z[at] = 1.0;
+    }
+    let e = error(kind, &z, times, poses, values);
+    let mut predicted = Vec::with_capacity(len);
+    let mut k = 0;
+    while predicted.len() < len {
+        if Some(predicted.len()) == at {
+            predicted.extend(Domain::SO3.plus(&[1.0, 0.0, 0.0, 0.0], &e.as_slice()[k..k + 3]));
+            k += 3;
+        } else {
+            predicted.push(e[k] + z[predicted.len()]);
+            k += 1;
+        }
+    }
+    predicted
+}
+
+/// Parameters initialized from a first reading make that reading exact: the error vanishes
+/// at the initial value (an independent check of the inversion against the model itself).
+fn check_initial_values(kind: &dyn SensorKind, rng: &mut SampleRng, cases: usize) -> CheckResult {
+    let spec = kind.spec();
+    if !spec.parameters.iter().any(|p| p.from_first_reading) {
+        return Ok(());
+    }
+    let pose_count = spec.order.pose_count();
+    for _ in 0..cases {
+        for &len in spec.reading_dims.iter() {
+            let (times, poses) = random_poses(rng, pose_count);
+            let reference = pose_count - 1;
+            let mut values = random_values(kind, &poses[reference], rng);
+            let z = consistent_reading(kind, len, &times, &poses, &values);
+            let state = crate::sensors::predict_sensor_state(
+                &[poses[reference].as_slice()],
+                &[times[reference]],
+                &values[0],
+                &values[1],
+            );
+            for (k, p) in spec.parameters.iter().enumerate().filter(|(_, p)| p.from_first_reading) {
+                match kind.initial_value(&p.suffix, &state, &z) {
+                    Some(v) => values[2 + k] = v,
+                    None => return fail(format!("{}: no initial value for '{}'", spec.name, p.suffix)),
+                }
+            }
+            let e = error(kind, &z, &times, &poses, &values);
+            let worst = e.iter().take(spec.covariance_dim(len)).fold(0.0f64, |m, v| m.max(v.abs()));
+            if worst > 1e-9 {
+                return fail(format!("{}: the reading is not exact at its initial values: e = {e}", spec.name));
+            }
+        }
+    }
     Ok(())
 }
 
