@@ -3,7 +3,6 @@ and the current pose estimate (the paper's listing 4 does it by hand), then esti
 other parameter: a SLAM-style log needs no user code for it."""
 
 import numpy as np
-
 import roamfree as rf
 from roamfree import sim
 
