@@ -23,8 +23,11 @@ from .api import (
     TimeDependency,
     rpy_degrees_to_quaternion,
 )
+from .custom_sensor import CustomParameter, CustomSensorType
 
 __all__ = [
+    "CustomParameter",
+    "CustomSensorType",
     "ROAMFREE",
     "FusionProblem",
     "MeasurementResult",

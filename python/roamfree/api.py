@@ -24,6 +24,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from . import _core
+from .custom_sensor import CustomSensorType
 
 SolverError = _core.SolverError
 
@@ -323,22 +324,33 @@ class FusionProblem:
             keep_history=bool(keep_history),
             max_time_gap=None if max_time_gap is None else float(max_time_gap),
         )
-        self._sensor_types: dict[str, SensorType] = {}
+        self._sensor_types: dict[str, SensorType | CustomSensorType] = {}
+        self._custom_types: dict[str, CustomSensorType] = {}
 
     # --- sensors ---------------------------------------------------------------------------
 
-    def add_sensor(self, name: str, type: SensorType, master: bool = False) -> None:
+    def add_sensor(self, name: str, type: SensorType | CustomSensorType, master: bool = False) -> None:
         """Add a logical sensor. The ``master`` (one, kinematic) creates pose nodes.
 
-        It starts with zero displacement and identity misalignment, both fixed; its own
+        ``type`` is a :class:`SensorType` (or its name) or a :class:`CustomSensorType` defined in
+        Python. It starts with zero displacement and identity misalignment, both fixed; its own
         parameters (e.g. ``<name>_r``) are added with :meth:`add_parameter`.
         """
-        try:
-            stype = SensorType(type)
-        except ValueError:
-            raise ValueError(
-                f"sensor '{name}': unknown type {type!r}; one of {[t.value for t in SensorType]}"
-            ) from None
+        if isinstance(type, CustomSensorType):
+            known = self._custom_types.get(type.name)
+            if known is None:
+                type._register(self._core)
+                self._custom_types[type.name] = type
+            elif known is not type:
+                raise ValueError(f"sensor '{name}': another custom sensor type is already named '{type.name}'")
+            stype = type
+        else:
+            try:
+                stype = SensorType(type)
+            except ValueError:
+                raise ValueError(
+                    f"sensor '{name}': unknown type {type!r}; one of {[t.value for t in SensorType]}"
+                ) from None
         self._core.add_sensor(str(name), stype.value, bool(master))
         self._sensor_types[str(name)] = stype
 
@@ -509,7 +521,12 @@ class FusionProblem:
         if stype is None:
             raise KeyError(f"unknown sensor '{sensor}'")
         z = _vector(z, f"sensor '{sensor}' at t={t}: z")
-        cov = _covariance(cov, _core.covariance_dim(stype.value, z.shape[0]), f"sensor '{sensor}' at t={t}: cov")
+        n = (
+            stype.covariance_dim(z.shape[0])
+            if isinstance(stype, CustomSensorType)
+            else _core.covariance_dim(stype.value, z.shape[0])
+        )
+        cov = _covariance(cov, n, f"sensor '{sensor}' at t={t}: cov")
         if isinstance(t, bool):
             raise ValueError(f"sensor '{sensor}': timestamp {t!r} is not a number")
         try:
@@ -667,7 +684,18 @@ class FusionProblem:
         """
         if isinstance(iterations, bool) or not isinstance(iterations, (int, np.integer)) or iterations < 1:
             raise ValueError(f"iterations must be a whole number of at least 1, got {iterations!r}")
-        return self._core.estimate(int(iterations))
+        for custom in self._custom_types.values():
+            custom.last_error = None
+        try:
+            return self._core.estimate(int(iterations))
+        except SolverError as e:
+            # a custom sensor's function that raised shows as a non-finite cost: say which one
+            failed = [c for c in self._custom_types.values() if c.last_error is not None]
+            if failed:
+                raise SolverError(f"{e} (custom sensor type '{failed[0].name}' raised: {failed[0].last_error!r})") from (
+                    failed[0].last_error
+                )
+            raise
 
     def set_solver(self, solver: SolverMethod) -> None:
         self._solver = SolverMethod(solver)

@@ -76,3 +76,83 @@ fn four_threads_add_readings_while_a_loop_estimates_and_nothing_is_lost() {
     // the window is bounded: 2 s of 50 Hz poses
     assert!(p.graph().pose_count() <= 2 * 50 + 2);
 }
+
+/// A robot driving straight along x at 1 m/s, whose exact odometry is the master, with GPS fixes
+/// `gps` (all from the truth, y = 0), and a first pose guessed 1 m off in y (free).
+fn offset_start() -> FusionProblem {
+    let config = ProblemConfig { x0: vec![0.0, 1.0, 0.0, 1.0, 0.0, 0.0, 0.0], x0_fixed: false, ..Default::default() };
+    let mut p = FusionProblem::new(config).unwrap();
+    p.add_sensor("odo", "GENERIC_ODOMETER", true).unwrap();
+    p.add_sensor("gps", "ABSOLUTE_POSITION", false).unwrap();
+    p
+}
+
+fn drive_straight(p: &mut FusionProblem, from: usize, to: usize, with_gps: bool) {
+    let odo_cov = DMatrix::identity(6, 6) * 1e-4;
+    for k in from..=to {
+        let t = k as f64 * 0.1;
+        p.add_measurement("odo", t, &[1.0, 0.0, 0.0, 0.0, 0.0, 0.0], &odo_cov).unwrap();
+        if with_gps && k % 5 == 0 {
+            p.add_measurement("gps", t, &[t, 0.0, 0.0], &(DMatrix::identity(3, 3) * 1e-4)).unwrap();
+        }
+    }
+}
+
+#[test]
+fn poses_added_during_a_solve_move_with_the_solution_instead_of_staying_stale() {
+    let mut p = offset_start();
+    drive_straight(&mut p, 1, 100, true);
+    // the live estimate is dead reckoning from the wrong start: 1 m off in y
+    assert!((p.newest_pose().1[1] - 1.0).abs() < 1e-9);
+    let mut job = p.begin_estimate(20).unwrap();
+    // two seconds of readings arrive while the solver runs: their poses are predicted from the
+    // pre-solve newest pose, 1 m off
+    drive_straight(&mut p, 101, 120, false);
+    let result = job.run();
+    p.finish_estimate(job, result).unwrap();
+    let (t, newest) = p.newest_pose();
+    assert_eq!(t, 12.0);
+    // re-anchored on the solved pose at 10 s: on the true line, where the solve put the rest
+    assert!(newest[1].abs() < 1e-3 && (newest[0] - 12.0).abs() < 1e-3, "{newest:?}");
+    let at_ten = p.graph().pose_at(10.0).unwrap();
+    assert!(at_ten[1].abs() < 1e-3, "{at_ten:?}");
+}
+
+#[test]
+fn consensus_cannot_switch_on_the_edges_of_a_sensor_disabled_during_the_solve() {
+    let mut p = FusionProblem::new(ProblemConfig::default()).unwrap();
+    p.add_sensor("odo", "GENERIC_ODOMETER", true).unwrap();
+    p.add_sensor("gps", "ABSOLUTE_POSITION", false).unwrap();
+    drive_straight(&mut p, 1, 50, false);
+    // ten GPS fixes, the last two (the recent ones consensus checks) 3 m off the odometry
+    for k in 1..=10 {
+        let t = k as f64 * 0.5;
+        let y = if k > 8 { 3.0 } else { 0.0 };
+        p.add_measurement("gps", t, &[t, y, 0.0], &(DMatrix::identity(3, 3) * 1e-2)).unwrap();
+    }
+    p.set_consensus("gps", Some(25.0)).unwrap();
+    p.estimate(10).unwrap();
+    let gps_factors = |p: &FusionProblem| -> Vec<bool> {
+        let graph = p.graph();
+        graph
+            .factors()
+            .factors
+            .iter()
+            .filter(|(id, _)| graph.sensor_of_factor(**id).is_some_and(|s| graph.sensors().get(s).name() == "gps"))
+            .map(|(_, e)| e.enabled)
+            .collect()
+    };
+    assert_eq!(gps_factors(&p).len(), 10);
+    assert!(gps_factors(&p).iter().any(|on| !on), "consensus took some out");
+    // a threshold so loose that everything agrees: this solve would give them back...
+    p.set_consensus("gps", Some(1e12)).unwrap();
+    let mut job = p.begin_estimate(5).unwrap();
+    // ...but the user disables the sensor while it runs
+    p.set_sensor_enabled("gps", false).unwrap();
+    let result = job.run();
+    p.finish_estimate(job, result).unwrap();
+    assert!(gps_factors(&p).iter().all(|on| !on), "a disabled sensor's edges stay out of the cost");
+    // enabled again, the edges consensus accepted come back
+    p.set_sensor_enabled("gps", true).unwrap();
+    assert!(gps_factors(&p).iter().all(|on| *on));
+}

@@ -7,7 +7,9 @@
 
 mod posegraph;
 
-use std::sync::Mutex;
+mod custom_sensor;
+
+use std::sync::{Arc, Mutex};
 
 use numpy::{PyArray1, PyArray2, PyReadonlyArray1, PyReadonlyArray2};
 use pyo3::create_exception;
@@ -214,6 +216,21 @@ impl Problem {
     fn pose_covariance<'py>(&self, py: Python<'py>, t: f64) -> PyResult<(f64, Bound<'py, PyArray2<f64>>)> {
         let (node, cov) = py.detach(|| self.with(|p| p.pose_covariance(t)))?;
         Ok((node, to_numpy(py, &cov)?))
+    }
+
+    /// A sensor type whose error function is Python (see `custom_sensor`), for this problem.
+    #[pyo3(signature = (name, summary, reading_dims, order, parameters, error))]
+    fn register_sensor_type(
+        &self,
+        name: String,
+        summary: String,
+        reading_dims: Vec<usize>,
+        order: &str,
+        parameters: Vec<custom_sensor::ParameterTuple>,
+        error: Py<PyAny>,
+    ) -> PyResult<()> {
+        let kind = custom_sensor::python_sensor(name, summary, reading_dims, order, parameters, error)?;
+        self.with(|p| p.register_sensor_kind(Arc::new(kind)))
     }
 
     fn add_sensor(&self, name: &str, sensor_type: &str, master: bool) -> PyResult<()> {

@@ -120,18 +120,47 @@ pub struct SensorEdge<M> {
     pub layout: EdgeLayout,
 }
 
-impl<M: SensorModel> SensorEdge<M> {
-    /// The values of each slot: its one sample, or the combination of its samples.
-    fn slot_values<T: Scalar>(&self, x: &[Vec<T>]) -> Vec<Vec<T>> {
-        let mut next = self.layout.poses.count();
-        let mut values = Vec::with_capacity(self.layout.slots.len());
-        for slot in &self.layout.slots {
-            let samples: Vec<&[T]> = x[next..next + slot.weights.len()].iter().map(|v| v.as_slice()).collect();
-            values.push(combine(slot.domain, &samples, &slot.weights));
-            next += slot.weights.len();
-        }
-        values
+/// The values of each slot: its one sample, or the combination of its samples.
+fn slot_values<T: Scalar>(layout: &EdgeLayout, x: &[Vec<T>]) -> Vec<Vec<T>> {
+    let mut next = layout.poses.count();
+    let mut values = Vec::with_capacity(layout.slots.len());
+    for slot in &layout.slots {
+        let samples: Vec<&[T]> = x[next..next + slot.weights.len()].iter().map(|v| v.as_slice()).collect();
+        values.push(combine(slot.domain, &samples, &slot.weights));
+        next += slot.weights.len();
     }
+    values
+}
+
+/// What a reading's error function is evaluated on, from the factor's variable values `x`
+/// laid out as `layout` says: the sensor state(s) predicted from the poses and the placement,
+/// and the calibration parameters. `f` sees it.
+pub fn evaluate_reading<T: Scalar, R>(
+    spec: &SensorSpec,
+    layout: &EdgeLayout,
+    z: &[f64],
+    x: &[Vec<T>],
+    f: impl FnOnce(&Evaluation<'_, T>) -> R,
+) -> R {
+    let slots = slot_values(layout, x);
+    let (displacement, misalignment) = (&slots[0], &slots[1]);
+    let n_parameters = spec.parameters.len();
+    let parameters: Vec<&[T]> = slots[2..2 + n_parameters].iter().map(|v| v.as_slice()).collect();
+    let at = |pose: &[T], t: f64| -> SensorState<T> { predict_sensor_state(&[pose], &[t], displacement, misalignment) };
+    let (state, previous) = match &layout.poses {
+        PoseInputs::Nodes(times) if spec.order == Order::Relative => (at(&x[1], times[1]), Some(at(&x[0], times[0]))),
+        PoseInputs::Nodes(times) => {
+            let poses: Vec<&[T]> = x[..times.len()].iter().map(|v| v.as_slice()).collect();
+            (predict_sensor_state(&poses, times, displacement, misalignment), None)
+        }
+        &PoseInputs::Interpolated { t, t_a, t_b, with_delay } => {
+            let delay = if with_delay { slots[2 + n_parameters][0] } else { T::zero() };
+            let u = (T::cst(t) - delay - T::cst(t_a)) / T::cst(t_b - t_a);
+            let step: Vec<T> = Domain::SE3.minus(&x[1], &x[0]).into_iter().map(|d| d * u).collect();
+            (at(&Domain::SE3.plus(&x[0], &step), t), None)
+        }
+    };
+    f(&Evaluation { state, previous, parameters: ParameterValues::new(&spec.parameters, &parameters), z })
 }
 
 impl<M: SensorModel> Residual for SensorEdge<M> {
@@ -140,31 +169,7 @@ impl<M: SensorModel> Residual for SensorEdge<M> {
     }
 
     fn evaluate<T: Scalar>(&self, x: &[Vec<T>]) -> DVector<T> {
-        let spec = self.model.spec();
-        let slots = self.slot_values(x);
-        let (displacement, misalignment) = (&slots[0], &slots[1]);
-        let n_parameters = spec.parameters.len();
-        let parameters: Vec<&[T]> = slots[2..2 + n_parameters].iter().map(|v| v.as_slice()).collect();
-        let at =
-            |pose: &[T], t: f64| -> SensorState<T> { predict_sensor_state(&[pose], &[t], displacement, misalignment) };
-        let (state, previous) = match &self.layout.poses {
-            PoseInputs::Nodes(times) if spec.order == Order::Relative => {
-                (at(&x[1], times[1]), Some(at(&x[0], times[0])))
-            }
-            PoseInputs::Nodes(times) => {
-                let poses: Vec<&[T]> = x[..times.len()].iter().map(|v| v.as_slice()).collect();
-                (predict_sensor_state(&poses, times, displacement, misalignment), None)
-            }
-            &PoseInputs::Interpolated { t, t_a, t_b, with_delay } => {
-                let delay = if with_delay { slots[2 + n_parameters][0] } else { T::zero() };
-                let u = (T::cst(t) - delay - T::cst(t_a)) / T::cst(t_b - t_a);
-                let step: Vec<T> = Domain::SE3.minus(&x[1], &x[0]).into_iter().map(|d| d * u).collect();
-                (at(&Domain::SE3.plus(&x[0], &step), t), None)
-            }
-        };
-        let evaluation =
-            Evaluation { state, previous, parameters: ParameterValues::new(&spec.parameters, &parameters), z: &self.z };
-        self.model.error(&evaluation)
+        evaluate_reading(self.model.spec(), &self.layout, &self.z, x, |reading| self.model.error(reading))
     }
 
     fn name(&self) -> &'static str {

@@ -33,6 +33,7 @@ pub mod generic_odometer;
 pub mod linear_acceleration;
 pub mod linear_velocity;
 pub mod model;
+pub mod numeric;
 pub mod omnidirectional;
 pub mod registry;
 pub mod residual_parts;
@@ -41,9 +42,10 @@ pub mod vector_field;
 
 use crate::manifold::Domain;
 
-pub use edge::{EdgeLayout, PoseInputs, SensorEdge, SensorKind, Slot};
+pub use edge::{evaluate_reading, EdgeLayout, PoseInputs, SensorEdge, SensorKind, Slot};
 pub use frame::{predict_sensor_state, SensorState};
 pub use model::{Evaluation, Order, ParameterScope, ParameterSpec, ParameterValues, SensorModel, SensorSpec, Twist};
+pub use numeric::{ErrorFunction, NumericSensor};
 pub use registry::SensorKindRef;
 
 /// Domain of the displacement parameter `<sensor>_displacement` (metres, in the robot frame).
