@@ -4,7 +4,6 @@ including marginalization in a fixed-lag window."""
 
 import numpy as np
 import pytest
-
 import roamfree as rf
 from roamfree import sim
 

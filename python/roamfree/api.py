@@ -692,9 +692,9 @@ class FusionProblem:
             # a custom sensor's function that raised shows as a non-finite cost: say which one
             failed = [c for c in self._custom_types.values() if c.last_error is not None]
             if failed:
-                raise SolverError(f"{e} (custom sensor type '{failed[0].name}' raised: {failed[0].last_error!r})") from (
-                    failed[0].last_error
-                )
+                raise SolverError(
+                    f"{e} (custom sensor type '{failed[0].name}' raised: {failed[0].last_error!r})"
+                ) from (failed[0].last_error)
             raise
 
     def set_solver(self, solver: SolverMethod) -> None:
