@@ -536,6 +536,7 @@ fn domain_name(domain: Domain) -> &'static str {
         Domain::Euclidean(_) => "EUCLIDEAN",
         Domain::SO3 => "QUATERNION",
         Domain::SE3 => "SE3",
+        Domain::SE2 => "SE2",
     }
 }
 
