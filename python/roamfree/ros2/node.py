@@ -184,9 +184,8 @@ def make_node(spec: NodeSpec, name: str = "roamfree"):
             period = 1.0 / spec.rate
             next_time = time.monotonic()
             while not self._rf_stop.is_set():
-                now = self.get_clock().now().nanoseconds * 1e-9
                 try:
-                    self._cycle(now)
+                    self._cycle()
                 except Exception as e:  # a cycle's failure must not end the node: log it, go on
                     self.get_logger().error(f"estimation cycle failed: {type(e).__name__}: {e}")
                 next_time += period
@@ -195,8 +194,11 @@ def make_node(spec: NodeSpec, name: str = "roamfree"):
                     next_time, delay = time.monotonic(), 0.0
                 self._rf_stop.wait(delay)
 
-        def _cycle(self, now: float) -> None:
-            estimate = self.tracker.step(now)
+        def _now(self) -> float:
+            return self.get_clock().now().nanoseconds * 1e-9
+
+        def _cycle(self) -> None:
+            estimate = self.tracker.step(self._now)
             if estimate is None or self._rf_stop.is_set():
                 return
             self.cycles += 1
@@ -216,7 +218,7 @@ def make_node(spec: NodeSpec, name: str = "roamfree"):
         def finish(self) -> Path | None:
             """Stop estimating, publish and log the counts, write the calibrated configuration."""
             self.stop()
-            self.publish_counts(self.get_clock().now().nanoseconds * 1e-9)
+            self.publish_counts(self._now())
             for tally in self.tracker.tallies:
                 self.get_logger().info(
                     f"{tally.sensor}@{tally.topic}: {tally.messages} messages, {tally.readings} readings "

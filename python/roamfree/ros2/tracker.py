@@ -26,6 +26,7 @@ from __future__ import annotations
 
 import math
 import threading
+from collections.abc import Callable
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -101,6 +102,7 @@ class LiveTracker:
         self.solver_errors = 0
         self.last_solver_error = ""
         self.prediction_fallbacks = 0
+        self.readings_added = 0
         self.problem: FusionProblem | None = None
         if spec.t0 is not None:
             self.problem = spec.make_problem(float(spec.t0))
@@ -143,6 +145,7 @@ class LiveTracker:
                     self._error(tally, f"{topic} (sensor '{reading.sensor}') at t={reading.t!r}: {e}")
                     continue
                 tally.readings += 1
+                self.readings_added += 1
                 if result.status == MeasurementStatus.ATTACHED:
                     tally.attached += 1
                 elif result.status == MeasurementStatus.WAITING:
@@ -183,11 +186,14 @@ class LiveTracker:
 
     # --- estimation (its own thread) ------------------------------------------------------------
 
-    def step(self, now: float | None = None) -> Estimate | None:
-        """One estimation cycle; ``now`` (s) is the time to predict to with ``publish_at='now'``.
-        ``None`` before the first reading, or when the solver refused (counted, reason kept)."""
+    def step(self, clock: Callable[[], float] | None = None) -> Estimate | None:
+        """One estimation cycle; ``clock()`` (s) is read after the solve, just before the
+        prediction, as the time to predict to with ``publish_at='now'`` (so that the pose is for
+        the moment it is published, the solve's own duration included).
+        ``None`` before the first reading (nothing to estimate from), or when the solver refused
+        (counted, reason kept)."""
         problem = self.problem
-        if problem is None:
+        if problem is None or self.readings_added == 0:
             return None
         try:
             problem.estimate(self.spec.iterations)
@@ -198,7 +204,8 @@ class LiveTracker:
         t_new, x_new = problem.get_newest_pose()
         t_new, x_new = float(t_new), np.asarray(x_new, dtype=float)
         t, pose, predicted = t_new, x_new, False
-        if self.spec.publish_at == "now" and now is not None and now != t_new:
+        now = clock() if clock is not None and self.spec.publish_at == "now" else None
+        if now is not None and now != t_new:
             try:
                 pose, t, predicted = np.asarray(problem.predict(now), dtype=float), float(now), True
             except ValueError:
