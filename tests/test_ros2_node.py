@@ -30,16 +30,13 @@ import yaml
 HERE = Path(__file__).resolve().parent
 sys.path.insert(0, str(HERE / "ros2"))
 import diffdrive as dd  # noqa: E402
-
 from roamfree.quaternions import quat_conj, quat_mul  # noqa: E402
 
 
 def _unavailable() -> str | None:
     probe = "import rclpy, tf2_msgs.msg, diagnostic_msgs.msg, sensor_msgs.msg, nav_msgs.msg"
     if subprocess.run([sys.executable, "-c", probe], capture_output=True).returncode != 0:
-        return (
-            "rclpy / tf2_msgs are not installed: pip install '.[ros2]' && python -m roamfree.ros2.tf2_msgs_build"
-        )
+        return "rclpy / tf2_msgs are not installed: pip install '.[ros2]' && python -m roamfree.ros2.tf2_msgs_build"
     try:
         done = subprocess.run(["unshare", "-n", "true"], capture_output=True, text=True, timeout=30)
     except FileNotFoundError:
@@ -116,8 +113,10 @@ def test_tf_tracks_the_ground_truth(run):
     err = np.linalg.norm(est[:, :3] - truth[:, :3], axis=1)
     yaw = np.array([_yaw_error(e[3:], g[3:]) for e, g in zip(est, truth)])
     rms = float(np.sqrt(np.mean(err**2)))
-    print(f"tf: {len(rows)} transforms, position error RMS {rms:.4f} m, max {err.max():.4f} m, yaw RMS "
-          f"{np.sqrt(np.mean(yaw**2)):.4f} rad")
+    print(
+        f"tf: {len(rows)} transforms, position error RMS {rms:.4f} m, max {err.max():.4f} m, yaw RMS "
+        f"{np.sqrt(np.mean(yaw**2)):.4f} rad"
+    )
     # a single fix's position error has RMS √3 σ; the fused estimate must not be worse, and
     # a 3-D Gaussian error beyond 5 σ has probability ~1e-5 per sample
     assert rms <= math.sqrt(3) * dd.GPS_STD

@@ -64,9 +64,7 @@ def node_spec():
     return NodeSpec(
         make_problem=make_problem,
         topics=[
-            TopicSpec(
-                TOPIC_ENCODERS, "Odo", "DIFF_DRIVE_KINEMATIC", covariance=[ENCODER_STD**2] * 2, joints=JOINTS
-            ),
+            TopicSpec(TOPIC_ENCODERS, "Odo", "DIFF_DRIVE_KINEMATIC", covariance=[ENCODER_STD**2] * 2, joints=JOINTS),
             TopicSpec(TOPIC_IMU, "Gyro", "ANGULAR_VELOCITY"),
             TopicSpec(TOPIC_GPS, "GPS", "ABSOLUTE_POSITION"),
         ],

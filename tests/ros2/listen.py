@@ -31,7 +31,10 @@ def seconds(stamp) -> float:
 
 
 def diagnostics(msg) -> dict:
-    return {s.name: {"message": s.message, "level": int(s.level[0]), **{kv.key: kv.value for kv in s.values}} for s in msg.status}
+    return {
+        s.name: {"message": s.message, "level": int(s.level[0]), **{kv.key: kv.value for kv in s.values}}
+        for s in msg.status
+    }
 
 
 def main() -> int:
@@ -53,7 +56,19 @@ def main() -> int:
             for tr in msg.transforms:
                 t, r = tr.transform.translation, tr.transform.rotation
                 record["tf"].append(
-                    [now, seconds(tr.header.stamp), tr.header.frame_id, tr.child_frame_id, t.x, t.y, t.z, r.w, r.x, r.y, r.z]
+                    [
+                        now,
+                        seconds(tr.header.stamp),
+                        tr.header.frame_id,
+                        tr.child_frame_id,
+                        t.x,
+                        t.y,
+                        t.z,
+                        r.w,
+                        r.x,
+                        r.y,
+                        r.z,
+                    ]
                 )
 
     def on_odometry(msg):

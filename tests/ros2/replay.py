@@ -25,10 +25,9 @@ import diffdrive as dd
 import numpy as np
 import rclpy
 from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
-from sensor_msgs.msg import Imu, JointState, NavSatFix
-
 from roamfree.io import GeodeticPoint, enu_to_geodetic
 from roamfree.ros2.messages import set_stamp
+from sensor_msgs.msg import Imu, JointState, NavSatFix
 
 
 def events(start: float, stale: int):

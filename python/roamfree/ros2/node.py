@@ -128,7 +128,9 @@ def make_node(spec: NodeSpec, name: str = "roamfree"):
                 self._rf_discovery.cancel()
             else:
                 waiting = [t for t in self.tracker.topics if t not in self._subscriptions_by_topic]
-                self.get_logger().info(f"waiting for topics to appear: {', '.join(waiting)}", throttle_duration_sec=10.0)
+                self.get_logger().info(
+                    f"waiting for topics to appear: {', '.join(waiting)}", throttle_duration_sec=10.0
+                )
 
         # --- runtime switches: ROS 2 parameters ----------------------------------------
         def _declare_switches(self) -> None:

@@ -163,7 +163,9 @@ def main(argv=None) -> int:
         print(f"error: {e}", file=sys.stderr)
         return 1
     if not tf2_msgs_available():
-        print(f"error: tf2_msgs was installed into {args.prefix} but does not import in {sys.executable}", file=sys.stderr)
+        print(
+            f"error: tf2_msgs was installed into {args.prefix} but does not import in {sys.executable}", file=sys.stderr
+        )
         return 1
     print(f"tf2_msgs/msg/TFMessage installed into {args.prefix}")
     return 0
