@@ -140,8 +140,9 @@ def test_pose_is_predicted_to_now(run):
 def test_odometry_matches_tf_and_has_a_covariance(run):
     odo = run["listener"]["odometry"]
     tf = {round(r[1], 6): r for r in run["listener"]["tf"]}
-    assert len(odo) == len(tf)
-    for o in odo:
+    # one of each per cycle (the listener may stop between the two of the last cycle)
+    assert abs(len(odo) - len(tf)) <= 1
+    for o in odo[:-1]:  # (the last one's transform may not have been received)
         r = tf[round(o["t"], 6)]
         if o["t"] < run["t0"] + dd.WINDOW:  # while the window fills, see test_tf_tracks_the_ground_truth
             continue
