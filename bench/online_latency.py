@@ -1,6 +1,6 @@
 """Online latency benchmark: time of `estimate(iterations=5)` in a 10 s fixed-lag window, vs GTSAM.
 
-The set-up of the issue's "what it must show": a diff-drive robot (the simulator's eight) with
+The set-up: a diff-drive robot (the simulator's eight) with
 50 Hz wheel encoders as master (r, L known), two 10 Hz GENERIC_ODOMETER velocity sensors (laser
 odometers at the front corners, displacement [0.75, +-0.25, 0], yaw +-90 deg, misalignment
 known) and a camera at [0.2, 0, 0.3] that sees the simulator's 8 ground markers within 4 m at

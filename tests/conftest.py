@@ -3,7 +3,7 @@
 The suites estimate from readings of :mod:`roamfree.sim` and judge the result against the
 simulator's ground truth, so they need the same few things again and again:
 
-* the issue's demo robot (true r = 0.159 m, L = 0.545 m, the paper's Table 2) and the paper's
+* the diff-drive robot (true r = 0.159 m, L = 0.545 m, the paper's Table 2) and the paper's
   initial guesses (r = 0.150 m, L = 0.500 m);
 * a builder for the standard problem: a ``DIFF_DRIVE_KINEMATIC`` master ``'Odo'`` (parameters
   ``Odo_r``, ``Odo_L``) and an ``ABSOLUTE_POSITION`` sensor ``'GPS'`` on a 0.3 m lever arm;
@@ -23,7 +23,7 @@ import pytest
 import roamfree as rf
 from roamfree import sim
 
-#: The demo robot of issue 2, point 11 (the paper's Table 2).
+#: The diff-drive robot of the calibration tests (the paper's Table 2).
 TRUE_R = 0.159
 TRUE_L = 0.545
 #: The paper's initial guesses, from direct inspection of the robot.
@@ -135,7 +135,7 @@ def assert_same_state(before: dict[str, object], after: dict[str, object]) -> No
 
 @pytest.fixture(scope="session")
 def demo_scenario() -> sim.DiffDriveScenario:
-    """Issue 2's demo: 60 s (two eights), 50 Hz encoders, seed 0."""
+    """The diff-drive calibration run: 60 s (two eights), 50 Hz encoders, seed 0."""
     return sim.DiffDriveScenario(duration=60.0, r=TRUE_R, L=TRUE_L, encoder_rate=50.0, seed=0)
 
 

@@ -1,8 +1,8 @@
-"""The paper's listing-style Python API (issue 2, points 6-8), checked from the outside.
+"""The paper's listing-style Python API (its listings 1-6), checked from the outside.
 
 What is checked, and against what:
 
-* the names and call shapes of listings 1-6 work as written in the issue (``FusionProblem`` /
+* the names and call shapes of listings 1-6 work as written in the paper (``FusionProblem`` /
   ``ROAMFREE``, ``add_sensor``, ``set_sensor_displacement``, ``set_sensor_misalignment`` in
   degrees or as a quaternion, ``add_parameter`` / ``get_parameter`` / ``set_parameter_fixed``,
   ``share_geometric_parameters``, ``add_measurement``, ``estimate``, ``get_trajectory``,
@@ -116,8 +116,8 @@ def test_listing_style_construction_starts_with_the_first_pose():
     assert problem.sensors == {}
 
 
-def test_solver_methods_and_sensor_types_are_the_issue_names():
-    # issue 2 named the first two, issue 4 (point 6) the third: the paper's three solvers
+def test_solver_methods_and_sensor_types_are_the_paper_names():
+    # the paper's three solvers
     assert {m.name for m in rf.SolverMethod} == {"GAUSS_NEWTON", "LEVENBERG_MARQUARDT", "PCG"}
     assert {"DIFF_DRIVE_KINEMATIC", "GENERIC_ODOMETER", "ABSOLUTE_POSITION", "FIXED_FEATURE_POSITION"} <= {
         t.name for t in rf.SensorType

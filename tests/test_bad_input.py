@@ -1,4 +1,4 @@
-"""Bad input (issue 2, point 9; ARCHITECTURE invariants 4 and 5).
+"""Bad input (ARCHITECTURE invariants 4 and 5: no reading lost silently; a clear error, never a crash).
 
 Every bad call must
 

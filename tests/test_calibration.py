@@ -1,10 +1,10 @@
-"""The demo of issue 2 (point 11) end to end: calibrating a differential-drive robot.
+"""The diff-drive + GPS calibration end to end: calibrating a differential-drive robot.
 
 The simulated robot has the paper's true wheel radius r = 0.159 m and baseline L = 0.545 m
 (Table 2) and drives two eights in 60 s; it has 50 Hz wheel encoders (sim default noise,
 0.05 rad/s per wheel) and a 1 Hz GPS 0.3 m ahead of its centre with 2 cm noise. Starting from
 the paper's guesses r = 0.150 m, L = 0.500 m, Levenberg-Marquardt must recover r within 1 mm
-and L within 5 mm (the issue's numbers) and a trajectory close to the truth, for several noise
+and L within 5 mm and a trajectory close to the truth, for several noise
 seeds; Gauss-Newton from the same start must reach the same minimum. Everything is judged
 against the simulator's ground truth.
 
@@ -31,8 +31,8 @@ from conftest import (
 from roamfree import sim
 
 ITERATIONS = 50
-R_TOLERANCE = 1e-3  # m, issue 2
-L_TOLERANCE = 5e-3  # m, issue 2
+R_TOLERANCE = 1e-3  # m
+L_TOLERANCE = 5e-3  # m
 RMSE_BOUND = 0.02  # m, see the module docstring
 #: how much worse than the calibrated fit the fit at the true r, L may be: a few mm, since
 #: the calibrated values differ from the true ones by well under a millimetre in r

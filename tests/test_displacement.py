@@ -1,4 +1,4 @@
-"""DISPLACEMENT (relative-pose odometry, issue 3's table): readings made here from the
+"""DISPLACEMENT (relative-pose odometry): readings made here from the
 simulator's ground truth (the sensor frame's pose at consecutive reading times, composed by
 hand) calibrate the wheel radius and baseline without any absolute sensor; the first reading is
 the reference, a non-unit quaternion is refused naming the sensor and time."""

@@ -1,4 +1,4 @@
-"""The online fixed-lag smoother (issue 4, points 1, 2, 4, 9): marginalized, not dropped, poses;
+"""The online fixed-lag smoother: marginalized, not dropped, poses;
 readings in any order; readings older than the window rejected with that reason; concurrent
 readers while estimating; memory bounded by the window.
 
@@ -7,6 +7,7 @@ smoother must stay close to it: it differs only through the fixed linearization 
 marginal priors).
 """
 
+import math
 import threading
 import time
 
@@ -243,7 +244,14 @@ def test_samples_of_a_time_varying_parameter_leave_the_window_with_the_poses():
     for item in items:
         if item[1] > next_estimate:
             RF.estimate(iterations=3)
-            sample_counts.append(len(RF.get_parameter_samples("Gyro_bias")[0]))
+            times = RF.get_parameter_samples("Gyro_bias")[0]
+            sample_counts.append(len(times))
+            start = RF.window_start
+            if start > 3.0 and start != math.floor(start):
+                # samples are 1 s apart (t_k = k) and a reading at t weighs k = ⌊t⌋ − 1 … ⌊t⌋ + 2
+                # (a = 2): the oldest the window can still reach, at its start, is ⌊start⌋ − 1;
+                # older ones (t_k + a Δ < start) were marginalized, none earlier than that
+                assert times.min() == math.floor(start) - 1, (start, times.min())
             next_estimate += 1.0
         RF.add_measurement(*item)
     # one sample a second (bandwidth 0.5 Hz): a 5 s window reaches ~5 + 2a of them, never 60

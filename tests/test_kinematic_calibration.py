@@ -1,4 +1,4 @@
-"""Calibrating the kinematic masters of issue 3 against roamfree.sim's true parameters.
+"""Calibrating the wheeled kinematic masters (Ackermann, skid-steer, omnidirectional) against roamfree.sim's true parameters.
 
 Each vehicle drives 30 s (20 Hz kinematic readings, sim default noise) with a 5 Hz GPS on a
 known lever arm (2 cm per axis); Levenberg-Marquardt starts from wrong guesses and is judged

@@ -1,4 +1,4 @@
-"""Outlier rejection (issue 4, point 7): Mahalanobis gating of new readings, and the consensus
+"""Outlier rejection (the paper's section 2.1): Mahalanobis gating of new readings, and the consensus
 check that takes a disagreeing sensor's edges out — the paper's wheel-slip case: the encoders
 read 30 % fast for 2 s while laser odometry and a gyroscope are right. With consensus the
 position error stays within a few centimetres of the ground truth; without it, it does not;

@@ -1,4 +1,4 @@
-"""The Python face of issue 3's sensors: every core type is an ``rf.SensorType``, nominal
+"""The Python face of the sensor library: every core type is an ``rf.SensorType``, nominal
 parameters appear on ``add_sensor``, quaternion readings are validated and take the
 covariance of their rotation axes, range-bearing readings may have 2 or 3 values; and the
 simulator and the estimator model every sensor alike (noise-free readings at the true

@@ -1,4 +1,4 @@
-"""Calibration of the logical sensors of issue 3 from simulated noisy data.
+"""Calibration of the logical sensors' parameters from simulated noisy data.
 
 Each test starts a calibration parameter from a wrong guess (nominal gain 1, bias 0, A = I,
 identity misalignment, a feature half a metre or ten degrees off), estimates it with
@@ -13,7 +13,7 @@ adds to the sensor's own noise the noise of the reference the estimator compares
 such standard deviations. Where the parameter is not linear (feature poses, misalignments)
 the bound is written out at the test.
 
-The robot is the issue-2 demo robot (r = 0.159 m, L = 0.545 m, 50 Hz encoders at the sim's
+The robot is the diff-drive calibration robot (r = 0.159 m, L = 0.545 m, 50 Hz encoders at the sim's
 0.05 rad/s noise) with its kinematics known (held fixed), driving the eight for 30 s; the
 magnetometer, which needs rotations about every axis, is calibrated on
 :class:`roamfree.sim.TumblingScenario` instead.

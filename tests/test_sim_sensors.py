@@ -1,4 +1,4 @@
-"""Tests of the simulated readings of issue 3's sensors (roamfree.sim.motion_sensors,
+"""Tests of the simulated readings of the sensor library (roamfree.sim.motion_sensors,
 feature_sensors and the TumblingScenario) against references computed independently here, in
 the style of test_sim.py: rotations by the quaternion sandwich product written below,
 velocities and accelerations by finite differences of the exact poses, features reconstructed

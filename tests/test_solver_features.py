@@ -1,4 +1,4 @@
-"""Issue 4's solve-layer features through the Python API: PCG, robust kernels, covariances.
+"""The solve layer's features through the Python API: PCG, robust kernels, covariances.
 
 Judged against the simulator's ground truth and against the other solvers, on the demo robot
 (true r = 0.159 m, L = 0.545 m; 50 Hz encoders, 1 Hz GPS 0.3 m ahead with 2 cm noise):
@@ -41,7 +41,7 @@ from conftest import (
 )
 from roamfree import sim
 
-R_TOLERANCE = 1e-3  # m, the demo's (issue 2)
+R_TOLERANCE = 1e-3  # m, as for the diff-drive calibration
 L_TOLERANCE = 5e-3  # m
 RMSE_BOUND = 0.02  # m
 

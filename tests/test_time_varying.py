@@ -1,4 +1,4 @@
-"""Time-varying parameters through the Python API (issue 3, "Parameters"): a slowly turning
+"""Time-varying parameters through the Python API (the paper's section 4.2): a slowly turning
 sensor misalignment tracked by a limited-bandwidth QUATERNION parameter where a constant one
 cannot follow it; sample bookkeeping, values at a time, priors, process models, sharing, and the
 bad inputs of the new arguments.
@@ -234,7 +234,7 @@ def _gyro_problem(scenario, time_dependency):
 
 
 def test_limited_bandwidth_gyroscope_bias_tracks_a_slow_drift_and_a_constant_cannot(scenario):
-    """Issue 3: a gyroscope bias drifting as a 0.02 Hz sine is tracked by a limited-bandwidth
+    """A gyroscope bias drifting as a 0.02 Hz sine is tracked by a limited-bandwidth
     parameter to well within the gyroscope noise (σ = 0.005 rad/s); a constant bias cannot."""
     lb = _gyro_problem(scenario, rf.TimeDependency.LIMITED_BANDWIDTH)
     const = _gyro_problem(scenario, rf.TimeDependency.CONSTANT)

@@ -1,4 +1,4 @@
-"""Exact timing (issue 4, point 3): an order-0 reading evaluated at its own timestamp by
+"""Exact timing: an order-0 reading evaluated at its own timestamp by
 interpolation between the bracketing poses, and a sensor latency estimated like any calibration
 parameter. GPS fixes are made here from the simulator's exact ground truth at off-tick times,
 stamped 50 ms late."""

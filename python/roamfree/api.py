@@ -46,6 +46,8 @@ class ParameterSpec:
     #: shared by every sensor that reads it (e.g. ``gravity``)
     world: bool
     doc: str
+    #: if not added, set from the sensor's first reading (a feature's position seen once)
+    from_first_reading: bool = False
 
 
 @dataclass(frozen=True)
@@ -56,6 +58,8 @@ class SensorSpec:
     summary: str
     #: what a reading ``z`` holds, with units and frame
     reading: str
+    #: the error function, in one line
+    equation: str
     #: the lengths ``z`` may have (the first is the usual one)
     reading_dims: tuple[int, ...]
     #: ``POSE`` (order 0), ``VELOCITY`` (1), ``ACCELERATION`` (2) or ``RELATIVE``
@@ -81,6 +85,7 @@ def _sensor_specs() -> dict[str, SensorSpec]:
                 tuple(p["typical"]),
                 p["world"],
                 p["doc"],
+                p["from_first_reading"],
             )
             for p in d["parameters"]
         )
@@ -88,6 +93,7 @@ def _sensor_specs() -> dict[str, SensorSpec]:
             d["name"],
             d["summary"],
             d["reading"],
+            d["equation"],
             tuple(d["reading_dims"]),
             d["order"],
             d["kinematic"],

@@ -1,4 +1,4 @@
-//! Readings from several threads while a loop estimates (issue 4, point 4), under the Rust test
+//! Readings from several threads while a loop estimates (the snapshot solve), under the Rust test
 //! harness: the problem behind a `Mutex`, the solve on a snapshot outside the lock
 //! (`begin_estimate` / `run` / `finish_estimate`), so that adders are never blocked for a whole
 //! solve. Every reading must be accounted for; no `unsafe` anywhere (the types are `Send` and

@@ -1,4 +1,4 @@
-//! The solve-layer features of issue 4 against answers they did not compute:
+//! The solve layer's PCG, robust kernels and covariances against answers they did not compute:
 //!
 //! * **PCG** reaches the dense closed form `(AᵀWA)⁻¹AᵀWb` of a linear problem (built here with
 //!   nalgebra from the factors' known matrices) and the Cholesky path's solution of an SE(3)

@@ -17,6 +17,19 @@ fn every_registered_model_passes_the_generic_suite() {
 }
 
 #[test]
+fn every_registered_model_documents_its_reading_and_equation() {
+    for kind in registry::builtin() {
+        let spec = kind.spec();
+        for (what, text) in [("summary", &spec.summary), ("reading", &spec.reading), ("equation", &spec.equation)] {
+            assert!(!text.trim().is_empty(), "{}: no {what} (the docs' sensor table shows it)", spec.name);
+        }
+        for p in spec.parameters.iter() {
+            assert!(!p.doc.trim().is_empty(), "{}: parameter '{}' has no doc", spec.name, p.suffix);
+        }
+    }
+}
+
+#[test]
 fn registered_names_are_unique_and_found_by_name_in_any_case() {
     let names: Vec<String> = registry::builtin().iter().map(|k| k.spec().name.to_string()).collect();
     let unique: BTreeSet<&String> = names.iter().collect();

@@ -159,3 +159,56 @@ fn a_timed_edge_with_latency_passes_the_generic_jacobian_check() {
     let refs: Vec<&Variable> = vars.iter().collect();
     check_factor_jacobians(factor.as_ref(), &refs, 1e-6).unwrap();
 }
+
+#[test]
+fn a_timed_reading_is_exact_at_its_own_time_less_the_latency_and_only_there() {
+    // poses at t_a = 5.0 and t_b = 5.5 on a straight line at 2 m/s along x, level: x(t) = 2 (t − 5)
+    let xa = vec![0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0];
+    let xb = vec![1.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0];
+    let (t, delay) = (5.3, 0.1);
+    let gps = registry::find("ABSOLUTE_POSITION").unwrap();
+    let residual_for = |z: f64| {
+        let slots = [Domain::Euclidean(3), Domain::SO3, Domain::Euclidean(1)]
+            .into_iter()
+            .map(|domain| Slot { domain, weights: vec![1.0] })
+            .collect();
+        let layout = EdgeLayout { poses: PoseInputs::Interpolated { t, t_a: 5.0, t_b: 5.5, with_delay: true }, slots };
+        let factor = gps.factor(vec![z, 0.0, 0.0], layout, (0..5).collect(), Whitener::identity(3));
+        let vars = [
+            Variable::new(Domain::SE3, xa.clone(), false),
+            Variable::new(Domain::SE3, xb.clone(), false),
+            Variable::new(Domain::Euclidean(3), vec![0.0; 3], true),
+            Variable::new(Domain::SO3, vec![1.0, 0.0, 0.0, 0.0], true),
+            Variable::new(Domain::Euclidean(1), vec![delay], false),
+        ];
+        let refs: Vec<&Variable> = vars.iter().collect();
+        factor.residual(&refs)[0]
+    };
+    // a reading stamped t was taken at t − d = 5.2 s, where the robot was at x = 0.4
+    assert!(residual_for(2.0 * (t - delay - 5.0)).abs() < 1e-12);
+    // not at t + d (x = 0.8), nor at t (x = 0.6): a sign error in the latency model fails here
+    assert!((residual_for(2.0 * (t + delay - 5.0)) + 0.4).abs() < 1e-12);
+    assert!((residual_for(2.0 * (t - 5.0)) + 0.2).abs() < 1e-12);
+}
+
+#[test]
+fn a_timed_reading_attaches_to_the_poses_around_its_own_time_less_the_latency() {
+    use nalgebra::DMatrix;
+    use roamfree_core::graph::Outcome;
+    use roamfree_core::{FusionProblem, ProblemConfig};
+    let mut p = FusionProblem::new(ProblemConfig::default()).unwrap();
+    p.add_sensor("odo", "GENERIC_ODOMETER", true).unwrap();
+    p.add_sensor("gps", "ABSOLUTE_POSITION", false).unwrap();
+    p.add_parameter("gps_delay", Domain::Euclidean(1), &[0.05], true).unwrap();
+    for k in 1..=300 {
+        p.add_measurement("odo", k as f64 * 0.02, &[1.0, 0.0, 0.0, 0.0, 0.0, 0.0], &DMatrix::identity(6, 6)).unwrap();
+    }
+    // stamped 5.03, taken 50 ms earlier: between the poses at 4.96 and 4.98
+    let outcome = p.add_measurement("gps", 5.03, &[4.98, 0.0, 0.0], &DMatrix::identity(3, 3)).unwrap();
+    match outcome {
+        Outcome::Attached { pose_times, .. } => {
+            assert!((pose_times[0] - 4.96).abs() < 1e-9 && (pose_times[1] - 4.98).abs() < 1e-9, "{pose_times:?}")
+        }
+        other => panic!("{other:?}"),
+    }
+}

@@ -106,6 +106,7 @@ pub fn python_sensor(
         name: Cow::Owned(name),
         summary: Cow::Owned(summary),
         reading: Cow::Borrowed("defined in Python"),
+        equation: Cow::Borrowed("defined in Python"),
         reading_dims: Cow::Owned(reading_dims),
         order: parse_order(order)?,
         kinematic: false,

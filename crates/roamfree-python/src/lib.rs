@@ -514,6 +514,7 @@ fn sensor_types(py: Python<'_>) -> PyResult<Vec<Bound<'_, PyDict>>> {
             d.set_item("name", spec.name.as_ref())?;
             d.set_item("summary", spec.summary.as_ref())?;
             d.set_item("reading", spec.reading.as_ref())?;
+            d.set_item("equation", spec.equation.as_ref())?;
             d.set_item("reading_dims", spec.reading_dims.to_vec())?;
             d.set_item(
                 "order",
@@ -538,6 +539,7 @@ fn sensor_types(py: Python<'_>) -> PyResult<Vec<Bound<'_, PyDict>>> {
                     pd.set_item("nominal", p.nominal.as_ref().map(|v| v.to_vec()))?;
                     pd.set_item("typical", p.typical.to_vec())?;
                     pd.set_item("world", p.scope == ParameterScope::World)?;
+                    pd.set_item("from_first_reading", p.from_first_reading)?;
                     pd.set_item("doc", p.doc.as_ref())?;
                     Ok(pd)
                 })

@@ -25,6 +25,7 @@ static SPEC: SensorSpec = SensorSpec::new(
     &[4],
     Order::Pose,
 )
+.with_equation("e = log(z_q⁻¹ ⊗ q_WS)")
 .with_quaternion_at(0);
 
 impl SensorModel for AbsoluteOrientation {

@@ -27,6 +27,7 @@ static SPEC: SensorSpec = SensorSpec::new(
     &[7],
     Order::Pose,
 )
+.with_equation("e = [p_S − z_p, log(z_q⁻¹ ⊗ q_WS)]")
 .with_quaternion_at(3);
 
 impl SensorModel for AbsolutePose {

@@ -21,7 +21,8 @@ static SPEC: SensorSpec = SensorSpec::new(
     "[x, y, z] sensor position in W (m)",
     &[3],
     Order::Pose,
-);
+)
+.with_equation("e = p_S − z");
 
 impl SensorModel for AbsolutePosition {
     fn spec(&self) -> &SensorSpec {

@@ -25,7 +25,8 @@ static SPEC: SensorSpec = SensorSpec::new(
     "[vx, vy, vz] sensor velocity in W axes (m/s)",
     &[3],
     Order::Velocity,
-);
+)
+.with_equation("e = R_WS v_S − z (velocity at the interval's end pose)");
 
 impl SensorModel for AbsoluteVelocity {
     fn spec(&self) -> &SensorSpec {

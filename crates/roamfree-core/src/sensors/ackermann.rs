@@ -71,6 +71,7 @@ static SPEC: SensorSpec = SensorSpec::new(
     &[2],
     Order::Velocity,
 )
+.with_equation("v = kv·speed, ω = v tan(ks·steer + δ0)/wheelbase (bicycle model); e in the reading's space + no-slip, planar constraints")
 .kinematic()
 .with_parameters(PARAMETERS)
 .with_constraints(DEFAULT_CONSTRAINT_STD);

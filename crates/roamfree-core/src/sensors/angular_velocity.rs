@@ -28,6 +28,7 @@ static SPEC: SensorSpec = SensorSpec::new(
     &[3],
     Order::Velocity,
 )
+.with_equation("e = gain ⊙ ω_S + bias − z")
 .with_parameters(PARAMETERS);
 
 impl SensorModel for AngularVelocity {

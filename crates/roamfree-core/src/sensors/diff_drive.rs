@@ -44,6 +44,7 @@ static SPEC: SensorSpec = SensorSpec::new(
     &[2],
     Order::Velocity,
 )
+.with_equation("e = [(v_x − ω_z L/2)/r − ω_l, (v_x + ω_z L/2)/r − ω_r, v_y, v_z, ω_x, ω_y] (the paper's eq. 3 + no-slip, planar constraints)")
 .kinematic()
 .with_parameters(PARAMETERS)
 .with_constraints(DEFAULT_CONSTRAINT_STD);

@@ -25,6 +25,7 @@ static SPEC: SensorSpec = SensorSpec::new(
     &[7],
     Order::Relative,
 )
+.with_equation("e = [R_WS(t′)ᵀ (p_S(t) − p_S(t′)) − Δp, log(Δq⁻¹ ⊗ q_WS(t′)⁻¹ q_WS(t))]; the first reading is the reference")
 .with_quaternion_at(3);
 
 impl SensorModel for Displacement {

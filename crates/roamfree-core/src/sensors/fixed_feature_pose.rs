@@ -47,6 +47,7 @@ static SPEC: SensorSpec = SensorSpec::new(
     &[7],
     Order::Pose,
 )
+.with_equation("e = [R_WSᵀ (F − p_S) − z_p, log(z_q⁻¹ ⊗ q_WS⁻¹ ⊗ q_F)]")
 .with_parameters(PARAMETERS)
 .with_quaternion_at(3);
 

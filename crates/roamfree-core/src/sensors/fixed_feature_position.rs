@@ -32,6 +32,7 @@ static SPEC: SensorSpec = SensorSpec::new(
     &[3],
     Order::Pose,
 )
+.with_equation("e = R_WSᵀ (F − p_S) − z")
 .with_parameters(PARAMETERS);
 
 impl SensorModel for FixedFeaturePosition {

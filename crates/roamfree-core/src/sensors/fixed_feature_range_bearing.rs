@@ -60,6 +60,7 @@ static SPEC: SensorSpec = SensorSpec::new(
     &[PLANAR_DIM, SPATIAL_DIM],
     Order::Pose,
 )
+.with_equation("e = [ρ̂ − ρ, wrap(β̂ − β) (, wrap(ε̂ − ε))], F seen in the sensor frame (planar: where the scan plane cuts the landmark's vertical)")
 .with_parameters(PARAMETERS);
 
 impl SensorModel for FixedFeatureRangeBearing {

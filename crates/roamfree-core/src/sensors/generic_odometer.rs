@@ -24,6 +24,7 @@ static SPEC: SensorSpec = SensorSpec::new(
     &[6],
     Order::Velocity,
 )
+.with_equation("e = [v_S, ω_S] − z")
 .kinematic();
 
 impl SensorModel for GenericOdometer {

@@ -44,6 +44,7 @@ static SPEC: SensorSpec = SensorSpec::new(
     &[3],
     Order::Acceleration,
 )
+.with_equation("f = a_S − R_WSᵀ [0, 0, −gravity], e = gain ⊙ f + bias − z")
 .with_parameters(PARAMETERS);
 
 impl SensorModel for LinearAcceleration {

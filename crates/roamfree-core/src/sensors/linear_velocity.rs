@@ -27,6 +27,7 @@ static SPEC: SensorSpec = SensorSpec::new(
     &[3],
     Order::Velocity,
 )
+.with_equation("e = gain ⊙ v_S + bias − z")
 .with_parameters(PARAMETERS);
 
 impl SensorModel for LinearVelocity {

@@ -155,6 +155,8 @@ pub struct SensorSpec {
     pub summary: Cow<'static, str>,
     /// What a reading `z` holds, with units and frame.
     pub reading: Cow<'static, str>,
+    /// The error function in one line (the documentation's sensor table shows it).
+    pub equation: Cow<'static, str>,
     /// The lengths a reading may have (the first is the usual one).
     pub reading_dims: Cow<'static, [usize]>,
     pub order: Order,
@@ -181,6 +183,7 @@ impl SensorSpec {
             name: Cow::Borrowed(name),
             summary: Cow::Borrowed(summary),
             reading: Cow::Borrowed(reading),
+            equation: Cow::Borrowed(""),
             reading_dims: Cow::Borrowed(reading_dims),
             order,
             kinematic: false,
@@ -200,6 +203,12 @@ impl SensorSpec {
         let mut spec = self;
         // the replaced value is a borrowed empty list: nothing to drop (and a const fn cannot)
         std::mem::forget(std::mem::replace(&mut spec.parameters, Cow::Borrowed(parameters)));
+        spec
+    }
+
+    pub const fn with_equation(self, equation: &'static str) -> Self {
+        let mut spec = self;
+        std::mem::forget(std::mem::replace(&mut spec.equation, Cow::Borrowed(equation)));
         spec
     }
 

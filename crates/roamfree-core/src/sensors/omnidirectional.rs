@@ -63,6 +63,9 @@ static SPEC: SensorSpec = SensorSpec::new(
     &[4, 3],
     Order::Velocity,
 )
+.with_equation(
+    "wheel speeds linear in (v_x, v_y, ω_z), the twist their least-squares inverse; constraints v_z, ω_x, ω_y",
+)
 .kinematic()
 .with_parameters(PARAMETERS)
 .with_constraints(DEFAULT_CONSTRAINT_STD);

@@ -62,6 +62,7 @@ static SPEC: SensorSpec = SensorSpec::new(
     &[2],
     Order::Velocity,
 )
+.with_equation("v = slip·r/2 (ω_r + ω_l), ω = r/B (ω_r − ω_l); e in wheel speeds + constraints")
 .kinematic()
 .with_parameters(PARAMETERS)
 .with_constraints(DEFAULT_CONSTRAINT_STD);

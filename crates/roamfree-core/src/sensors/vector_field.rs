@@ -42,6 +42,7 @@ static SPEC: SensorSpec = SensorSpec::new(
     &[3],
     Order::Pose,
 )
+.with_equation("e = A R_WSᵀ h + b − z (the paper's eq. 2)")
 .with_parameters(PARAMETERS);
 
 impl SensorModel for VectorField {
