@@ -40,6 +40,10 @@
 //! which is the tangent-space derivative the solver's update `x ← x ⊞ δ` needs; the truncation
 //! error is O(h²) and the rounding error O(ε |r| / h), so with h = 1e-6 an entry passes when
 //! `|J − J_fd| ≤ tol · max(1, |J_fd|)`. Fixed variables must get no block (`None`).
+//! The solver's fast path [`Factor::linearize_into`] (one pass of vector duals for
+//! [`AutoDiffFactor`](crate::solve::AutoDiffFactor)) must give the reference path's residual and
+//! blocks to rounding (`1e-12` relative): checked on the same call, and with a variable named
+//! twice (its blocks must add up) where the factor has two variables of one domain.
 //! A factor under a robust kernel is checked through
 //! [`Reweighted`](crate::solve::robust::Reweighted) inside the kernel's quadratic region only:
 //! elsewhere IRLS deliberately freezes the weight, and the right check is that the reweighted
@@ -58,7 +62,7 @@ use nalgebra::{DMatrix, DVector};
 use num_dual::Dual64;
 
 use crate::manifold::{Domain, DomainError};
-use crate::solve::{Factor, Variable};
+use crate::solve::{Factor, Linearization, Variable};
 
 /// A failed check, with a message that names what failed and the values involved.
 /// `Debug` prints the message as is, so that `.unwrap()` on a [`CheckResult`] reads well.
@@ -674,6 +678,72 @@ pub fn check_factor_jacobians(factor: &dyn Factor, variables: &[&Variable], tol:
                     var.domain,
                     analytic - fd,
                     var.value
+                );
+            }
+        }
+    }
+    check_fast_linearization(factor, variables, &linearization)
+}
+
+/// [`Factor::linearize_into`] against [`Factor::linearize`] (see the module docs).
+fn check_fast_linearization(factor: &dyn Factor, variables: &[&Variable], reference: &Linearization) -> CheckResult {
+    let kind = factor.kind().to_string();
+    let n = factor.residual_dim();
+    let mut columns = Vec::with_capacity(variables.len());
+    let mut m = 0;
+    for var in variables {
+        columns.push((!var.fixed).then_some(m));
+        if !var.fixed {
+            m += var.domain.tangent_dim();
+        }
+    }
+    let mut residual = vec![0.0; n];
+    let mut jacobian = vec![0.0; n * m];
+    factor.linearize_into(variables, &columns, &mut residual, &mut jacobian);
+    let close = |a: f64, b: f64| (a - b).abs() <= 1e-12 * 1.0f64.max(b.abs());
+    for r in 0..n {
+        ensure!(
+            close(residual[r], reference.residual[r]),
+            "{kind}: fast-path residual[{r}] = {} but linearize() gives {}",
+            residual[r],
+            reference.residual[r]
+        );
+    }
+    for (i, (column, block)) in columns.iter().zip(&reference.jacobians).enumerate() {
+        let (Some(first), Some(block)) = (column, block) else { continue };
+        for c in 0..block.ncols() {
+            for r in 0..n {
+                let fast = jacobian[(first + c) * n + r];
+                ensure!(
+                    close(fast, block[(r, c)]),
+                    "{kind}: variable {i}, entry ({r}, {c}): fast-path Jacobian {fast} but linearize() gives {}",
+                    block[(r, c)]
+                );
+            }
+        }
+    }
+    // a variable named twice: give the first two free variables of one domain the same
+    // columns; the fast path must return the sum of their two blocks
+    let free: Vec<usize> = (0..variables.len()).filter(|&i| !variables[i].fixed).collect();
+    let pair = free.iter().enumerate().find_map(|(a, &i)| {
+        free[a + 1..].iter().find(|&&j| variables[j].domain == variables[i].domain).map(|&j| (i, j))
+    });
+    if let Some((i, j)) = pair {
+        let mut shared = columns.clone();
+        shared[j] = shared[i];
+        let mut jacobian = vec![0.0; n * m];
+        factor.linearize_into(variables, &shared, &mut residual, &mut jacobian);
+        let (bi, bj) = (reference.jacobians[i].as_ref(), reference.jacobians[j].as_ref());
+        let (Some(bi), Some(bj), Some(first)) = (bi, bj, shared[i]) else { return Ok(()) };
+        // the derivative along a shared direction is at x_i ⊞ δ and x_j ⊞ δ together: that is
+        // the sum of the two blocks only at δ = 0, which is where it is taken
+        for c in 0..bi.ncols() {
+            for r in 0..n {
+                let (fast, want) = (jacobian[(first + c) * n + r], bi[(r, c)] + bj[(r, c)]);
+                ensure!(
+                    (fast - want).abs() <= 1e-12 * 1.0f64.max(bi[(r, c)].abs()).max(bj[(r, c)].abs()),
+                    "{kind}: variables {i} and {j} sharing columns, entry ({r}, {c}): fast path {fast} but the sum \
+                     of the blocks is {want}"
                 );
             }
         }

@@ -6,12 +6,22 @@
 //! derivative in the tangent space of the variable, which is what the update `x ← x ⊞ δ` needs.
 //!
 //! [`Residual`] is the one thing a model author writes: the error function, generic over the
-//! scalar. [`AutoDiffFactor`] turns it into a [`Factor`] by forward-mode AD with `num-dual`:
-//! one evaluation with `Dual64` scalars per tangent coordinate of each free variable, seeding the
-//! derivative of `δ_c` with 1, so that Jacobians are exact to machine precision.
+//! scalar. [`AutoDiffFactor`] turns it into a [`Factor`] by forward-mode AD with `num-dual`, in
+//! two ways that give the same numbers (the derivative parts go through the same operations):
+//!
+//! * [`Factor::linearize`], the reference: one evaluation with `Dual64` scalars per tangent
+//!   coordinate of each free variable, seeding the derivative of `δ_c` with 1;
+//! * [`Factor::linearize_into`], what the solver calls: **one** evaluation with vector duals
+//!   `DualSVec64<N>` whose N derivative slots are the factor's free tangent coordinates, stacked
+//!   (variable i's block of δ seeds slots `cᵢ … cᵢ + kᵢ − 1`). N is picked from
+//!   [`DUAL_SIZES`] as the smallest that holds the factor's free dimension m; past the largest,
+//!   the columns are covered in ⌈m / N⌉ passes. A variable named twice gets the same slots, so
+//!   the chain rule sums its two derivatives, as the solver needs.
+//!
+//! Jacobians are exact to machine precision either way.
 
 use nalgebra::{DMatrix, DVector};
-use num_dual::Dual64;
+use num_dual::{Dual64, DualSVec64};
 
 use crate::manifold::{lift, Scalar};
 
@@ -34,6 +44,32 @@ pub trait Factor: Send + Sync {
     fn residual(&self, variables: &[&Variable]) -> DVector<f64>;
     /// Whitened residual and its Jacobians in the tangent spaces of the free variables.
     fn linearize(&self, variables: &[&Variable]) -> Linearization;
+    /// The same linearization written into the solver's buffers: `residual` (length n) and the
+    /// stacked Jacobian `jacobian` (n × m, column-major, zero on entry) over the factor's free
+    /// tangent coordinates, where variable i's block starts at column `columns[i]` (`None`:
+    /// not estimated, no block). Two variables may share columns (one variable named twice):
+    /// their blocks add up. The default goes through [`Factor::linearize`]; override it where
+    /// writing in place is cheaper.
+    fn linearize_into(
+        &self,
+        variables: &[&Variable],
+        columns: &[Option<usize>],
+        residual: &mut [f64],
+        jacobian: &mut [f64],
+    ) {
+        let linearization = self.linearize(variables);
+        residual.copy_from_slice(linearization.residual.as_slice());
+        let n = residual.len();
+        for (column, block) in columns.iter().zip(&linearization.jacobians) {
+            let (Some(first), Some(block)) = (column, block) else { continue };
+            for c in 0..block.ncols() {
+                let out = &mut jacobian[(first + c) * n..(first + c + 1) * n];
+                for (o, v) in out.iter_mut().zip(block.column(c).iter()) {
+                    *o += v;
+                }
+            }
+        }
+    }
     /// A short name of the kind of factor, for reports.
     fn kind(&self) -> &str;
 }
@@ -112,7 +148,91 @@ impl<R: Residual> Factor for AutoDiffFactor<R> {
         Linearization { residual: self.whitener.whiten_vector(&error), jacobians }
     }
 
+    fn linearize_into(
+        &self,
+        variables: &[&Variable],
+        columns: &[Option<usize>],
+        residual: &mut [f64],
+        jacobian: &mut [f64],
+    ) {
+        let n = residual.len();
+        let m = if n == 0 { 0 } else { jacobian.len() / n };
+        let error = match m {
+            0 => self.error(variables),
+            1..=4 => dual_pass::<R, 4>(&self.residual, variables, columns, 0, jacobian),
+            5..=8 => dual_pass::<R, 8>(&self.residual, variables, columns, 0, jacobian),
+            9..=12 => dual_pass::<R, 12>(&self.residual, variables, columns, 0, jacobian),
+            13..=16 => dual_pass::<R, 16>(&self.residual, variables, columns, 0, jacobian),
+            17..=24 => dual_pass::<R, 24>(&self.residual, variables, columns, 0, jacobian),
+            _ => {
+                let mut error = None;
+                for first in (0..m).step_by(24) {
+                    let e = dual_pass::<R, 24>(&self.residual, variables, columns, first, jacobian);
+                    error.get_or_insert(e);
+                }
+                error.expect("m > 0")
+            }
+        };
+        residual.copy_from_slice(error.as_slice());
+        self.whitener.whiten_in_place(residual);
+        for column in jacobian.chunks_exact_mut(n.max(1)) {
+            self.whitener.whiten_in_place(column);
+        }
+    }
+
     fn kind(&self) -> &str {
         self.residual.name()
     }
+}
+
+/// The sizes of vector dual the fast path is compiled for (see the module docs).
+pub const DUAL_SIZES: [usize; 5] = [4, 8, 12, 16, 24];
+
+/// One evaluation of `residual` with `DualSVec64<N>` scalars whose slot `j` is the stacked
+/// tangent coordinate `first + j`; writes those columns of the (unwhitened) Jacobian and
+/// returns the error.
+fn dual_pass<R: Residual, const N: usize>(
+    residual: &R,
+    variables: &[&Variable],
+    columns: &[Option<usize>],
+    first: usize,
+    jacobian: &mut [f64],
+) -> DVector<f64> {
+    let window = first..first + N;
+    let x: Vec<Vec<DualSVec64<N>>> = variables
+        .iter()
+        .zip(columns)
+        .map(|(var, column)| {
+            let value = lift::<DualSVec64<N>>(&var.value);
+            let k = var.domain.tangent_dim();
+            match column {
+                Some(start) if *start < window.end && start + k > window.start => {
+                    let delta: Vec<DualSVec64<N>> = (*start..*start + k)
+                        .map(|g| {
+                            let zero = DualSVec64::from_re(0.0);
+                            if window.contains(&g) {
+                                zero.derivative(g - first)
+                            } else {
+                                zero
+                            }
+                        })
+                        .collect();
+                    var.domain.plus(&value, &delta)
+                }
+                _ => value,
+            }
+        })
+        .collect();
+    let e = residual.evaluate(&x);
+    let n = e.len();
+    let m = jacobian.len() / n.max(1);
+    let width = N.min(m.saturating_sub(first));
+    for (r, v) in e.iter().enumerate() {
+        if let Some(d) = &v.eps.0 {
+            for j in 0..width {
+                jacobian[(first + j) * n + r] = d[j];
+            }
+        }
+    }
+    e.map(|v| v.re)
 }

@@ -23,6 +23,8 @@ pub enum CovarianceError {
 pub struct Whitener {
     /// `L⁻¹`, lower triangular.
     inverse_factor: DMatrix<f64>,
+    /// Whether `L⁻¹` is diagonal (independent components: whitening is a scaling).
+    diagonal: bool,
 }
 
 impl Whitener {
@@ -55,12 +57,18 @@ impl Whitener {
         }
         let inverse_factor =
             l.solve_lower_triangular(&DMatrix::identity(n, n)).ok_or(CovarianceError::NotPositiveDefinite)?;
-        Ok(Self { inverse_factor })
+        Ok(Self::from_inverse_factor(inverse_factor))
+    }
+
+    fn from_inverse_factor(inverse_factor: DMatrix<f64>) -> Self {
+        let n = inverse_factor.nrows();
+        let diagonal = (0..n).all(|c| (c + 1..n).all(|r| inverse_factor[(r, c)] == 0.0));
+        Self { inverse_factor, diagonal }
     }
 
     /// Unit covariance.
     pub fn identity(n: usize) -> Self {
-        Self { inverse_factor: DMatrix::identity(n, n) }
+        Self::from_inverse_factor(DMatrix::identity(n, n))
     }
 
     pub fn dim(&self) -> usize {
@@ -73,5 +81,24 @@ impl Whitener {
 
     pub fn whiten_matrix(&self, j: &DMatrix<f64>) -> DMatrix<f64> {
         &self.inverse_factor * j
+    }
+
+    /// `v ← L⁻¹ v` for one vector (a residual or a Jacobian column), without allocating.
+    pub fn whiten_in_place(&self, v: &mut [f64]) {
+        let l = &self.inverse_factor;
+        if self.diagonal {
+            for (i, x) in v.iter_mut().enumerate() {
+                *x *= l[(i, i)];
+            }
+            return;
+        }
+        // row r of L⁻¹ v reads v[..=r] only: going up, nothing is read after it is overwritten
+        for r in (0..v.len()).rev() {
+            let mut sum = 0.0;
+            for (c, x) in v.iter().enumerate().take(r + 1) {
+                sum += l[(r, c)] * x;
+            }
+            v[r] = sum;
+        }
     }
 }
