@@ -37,7 +37,12 @@ fn options(method: SolverMethod, max_iterations: usize) -> SolverOptions {
 
 fn pcg_options(tolerance: f64, preconditioner: Preconditioner) -> SolverOptions {
     SolverOptions {
-        pcg: PcgOptions { relative_tolerance: tolerance, max_iterations: None, preconditioner },
+        pcg: PcgOptions {
+            relative_tolerance: tolerance,
+            max_iterations: None,
+            preconditioner,
+            ..PcgOptions::default()
+        },
         ..options(SolverMethod::Pcg, 1)
     }
 }

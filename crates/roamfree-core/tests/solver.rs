@@ -26,6 +26,17 @@ fn options(method: SolverMethod, max_iterations: usize) -> SolverOptions {
     SolverOptions { method, max_iterations, ..SolverOptions::default() }
 }
 
+/// The tolerances of a solve run to working precision (the defaults stop at a relative 1e-6).
+fn to_precision(method: SolverMethod, max_iterations: usize) -> SolverOptions {
+    SolverOptions {
+        function_tolerance: 1e-12,
+        absolute_function_tolerance: 0.0,
+        step_tolerance: 1e-12,
+        gradient_tolerance: 0.0,
+        ..options(method, max_iterations)
+    }
+}
+
 fn values(graph: &FactorGraph) -> Vec<Vec<f64>> {
     graph.variables.values().map(|v| v.value.clone()).collect()
 }
@@ -115,7 +126,14 @@ fn gauss_newton_stops_on_the_step_once_a_linear_problem_is_solved() {
     let mut problem = LinearProblem::new(11);
     let stats = optimize(&mut problem.graph, &options(SolverMethod::GaussNewton, 10)).unwrap();
     assert!(stats.iterations <= 2, "{stats:?}");
-    assert!(matches!(stats.termination, Termination::StepConverged | Termination::CostConverged), "{stats:?}");
+    // after the one exact step the gradient vanishes (or the next step/decrease is nil)
+    assert!(
+        matches!(
+            stats.termination,
+            Termination::GradientConverged | Termination::StepConverged | Termination::CostConverged
+        ),
+        "{stats:?}"
+    );
 }
 
 #[test]
@@ -221,16 +239,14 @@ fn large_residual_problem(start: f64) -> (FactorGraph, VarId) {
 #[test]
 fn levenberg_marquardt_converges_where_gauss_newton_is_repelled_from_the_minimum() {
     for start in [1.0, -0.7, 3.0] {
-        let (mut graph, x) = large_residual_problem(start);
+        // the full Gauss-Newton steps overshoot: each is refused and replaced by a damped one
+        let (mut graph, _) = large_residual_problem(start);
         let stats = optimize(&mut graph, &options(SolverMethod::GaussNewton, 60)).unwrap();
-        let gn = graph.variable(x).value[0];
-        assert!(
-            gn.abs() > 1e-3 && graph.cost() > 1.0 + 1e-6,
-            "Gauss-Newton unexpectedly converged: x = {gn} ({stats:?})"
-        );
+        assert!(stats.damped_steps > 0 && stats.rejected_steps > 0, "{stats:?}");
+        assert!(stats.final_cost < stats.initial_cost, "{stats:?}");
 
         let (mut graph, x) = large_residual_problem(start);
-        let stats = optimize(&mut graph, &options(SolverMethod::LevenbergMarquardt, 200)).unwrap();
+        let stats = optimize(&mut graph, &to_precision(SolverMethod::LevenbergMarquardt, 200)).unwrap();
         let lm = graph.variable(x).value[0];
         assert!(lm.abs() < 1e-7, "start {start}: LM ended at x = {lm} ({stats:?})");
         assert!((stats.final_cost - 1.0).abs() < 1e-12, "{stats:?}");
@@ -253,7 +269,7 @@ fn levenberg_marquardt_never_increases_the_cost_and_undoes_rejected_steps() {
     let mut rejected = 0;
     for budget in 1..=40 {
         let (mut graph, _) = large_residual_problem(1.0);
-        let mut opts = options(SolverMethod::LevenbergMarquardt, budget);
+        let mut opts = to_precision(SolverMethod::LevenbergMarquardt, budget);
         opts.initial_lambda = 1e-9; // start almost Gauss-Newton: its overshooting steps must be refused
         let stats = optimize(&mut graph, &opts).unwrap();
         // the variables hold the last accepted point: their cost is the reported one
@@ -275,8 +291,8 @@ fn a_fully_rejected_iteration_leaves_the_variables_bit_for_bit() {
     let stats = optimize(&mut graph, &options(SolverMethod::LevenbergMarquardt, 5)).unwrap();
     assert_eq!(graph.variable(x).value, before, "{stats:?}");
     assert_eq!(stats.final_cost, stats.initial_cost);
-    // the step there is zero, below any step tolerance: that is convergence, not a failure
-    assert_eq!(stats.termination, Termination::StepConverged, "{stats:?}");
+    // the gradient there is zero: that is convergence, not a failure
+    assert_eq!((stats.termination, stats.iterations), (Termination::GradientConverged, 0), "{stats:?}");
 }
 
 #[test]
@@ -286,9 +302,15 @@ fn both_methods_report_convergence_on_a_zero_residual_problem() {
     for method in [SolverMethod::GaussNewton, SolverMethod::LevenbergMarquardt] {
         for start in [[0.5, 0.0], [0.68, 0.35], [1.0, 1.0], [0.2, -1.0]] {
             let (mut graph, _) = exponential_fit(start);
-            let stats = optimize(&mut graph, &options(method, 50)).unwrap();
+            let stats = optimize(&mut graph, &to_precision(method, 50)).unwrap();
             assert!(
-                matches!(stats.termination, Termination::StepConverged | Termination::CostConverged),
+                matches!(
+                    stats.termination,
+                    Termination::StepConverged
+                        | Termination::CostConverged
+                        | Termination::AbsoluteCostConverged
+                        | Termination::GradientConverged
+                ),
                 "{method:?} from {start:?}: {stats:?}"
             );
             assert!(stats.final_cost < 1e-20 && stats.iterations < 50, "{method:?}: {stats:?}");
@@ -368,22 +390,27 @@ impl Residual for RateFit {
 }
 
 #[test]
-fn a_solve_that_fails_leaves_the_variables_where_it_started() {
+fn gauss_newton_refuses_a_step_that_overflows_and_damps_it_instead() {
     // fitting exp(a t) on t ∈ [0, 10] from a = −5: exp(a t) is so flat there that the first
     // Gauss-Newton step jumps to a ≫ 1, where exp(a t) overflows
     let t: Vec<f64> = (0..11).map(|i| i as f64).collect();
     let y: Vec<f64> = t.iter().map(|t| (0.2 * t).exp()).collect();
-    let mut graph = FactorGraph::new();
-    let x = graph.add_variable(Variable::new(Domain::Euclidean(1), vec![-5.0], false));
-    graph.add_factor(Box::new(AutoDiffFactor::new(RateFit { t, y }, vec![x], Whitener::identity(11))));
-    let error = optimize(&mut graph, &options(SolverMethod::GaussNewton, 10)).unwrap_err();
-    assert_eq!(error, SolveError::NonFiniteCost);
-    assert_eq!(graph.variable(x).value, vec![-5.0], "the failed solve left the variables at its last iterate");
-    assert!(graph.cost().is_finite());
-    // so the problem is still usable: Levenberg-Marquardt refuses the overflowing steps
-    let stats = optimize(&mut graph, &options(SolverMethod::LevenbergMarquardt, 200)).unwrap();
-    let a = graph.variable(x).value[0];
-    assert!((a - 0.2).abs() < 1e-8, "a = {a} ({stats:?})");
+    for method in [SolverMethod::GaussNewton, SolverMethod::LevenbergMarquardt] {
+        let mut graph = FactorGraph::new();
+        let x = graph.add_variable(Variable::new(Domain::Euclidean(1), vec![-5.0], false));
+        graph.add_factor(Box::new(AutoDiffFactor::new(
+            RateFit { t: t.clone(), y: y.clone() },
+            vec![x],
+            Whitener::identity(11),
+        )));
+        let stats = optimize(&mut graph, &to_precision(method, 200)).unwrap();
+        assert!(stats.rejected_steps > 0, "{method:?}: {stats:?}");
+        if method == SolverMethod::GaussNewton {
+            assert!(stats.damped_steps > 0, "the stats must say Gauss-Newton damped: {stats:?}");
+        }
+        let a = graph.variable(x).value[0];
+        assert!((a - 0.2).abs() < 1e-8, "{method:?}: a = {a} ({stats:?})");
+    }
 }
 
 // --- symbolic factorization reuse ---------------------------------------------------------
@@ -528,7 +555,7 @@ fn exact_loop_measurements_recover_the_true_poses() {
 #[test]
 fn noisy_loop_measurements_give_a_stationary_point_of_the_cost() {
     let mut problem = PoseLoop::new(7, 0.02);
-    let stats = optimize(&mut problem.graph, &options(SolverMethod::LevenbergMarquardt, 100)).unwrap();
+    let stats = optimize(&mut problem.graph, &to_precision(SolverMethod::LevenbergMarquardt, 100)).unwrap();
     let optimum = problem.graph.cost();
     assert!(optimum > 1.0, "noise must leave a residual ({stats:?})");
     // the cost at the truth is higher (the estimate explains the measurements better)

@@ -20,18 +20,21 @@
 pub mod covariance;
 pub mod factor;
 pub mod graph;
+pub mod levenberg_marquardt;
 pub mod marginalize;
 pub mod normal_equations;
 pub mod optimizer;
 pub mod pcg;
 pub mod robust;
+pub mod stopping;
+pub mod structure;
 pub mod whitener;
 
 pub use covariance::{marginal_covariances, CovarianceRecoveryError};
 pub use factor::{AutoDiffFactor, Factor, Linearization, Residual};
 pub use graph::{FactorGraph, FactorId, VarId, Variable};
 pub use marginalize::{marginalize, LinearPrior, Marginalization};
-pub use optimizer::{optimize, SolveError, SolveStats, SolverMethod, SolverOptions, Termination};
+pub use optimizer::{optimize, SolveError, SolveStats, SolveTimings, SolverMethod, SolverOptions, Termination};
 pub use pcg::{PcgOptions, Preconditioner};
 pub use robust::{KernelShape, RobustKernel};
 pub use whitener::{CovarianceError, Whitener};

@@ -1,27 +1,38 @@
 //! Assembly and solution of the block-sparse normal equations `(JᵀJ + λD) δ = −Jᵀr`.
 //!
-//! Only the free variables get columns, laid out one block after the other ([`Layout`]). Every
-//! enabled factor contributes `J_aᵀ J_b` for each pair of its free variables; only the lower
-//! triangle is assembled (faer's Cholesky reads one side). The entries are produced in a fixed
-//! order — factor by factor, pair by pair, then one diagonal entry per column for the damping —
-//! so the sparsity pattern and faer's `Argsort` (which sums duplicates into CSC order) can be
-//! computed once and reused with new values for as long as the structure stays the same; the
-//! symbolic Cholesky (AMD ordering, elimination tree, supernodes) is reused with them. A change of
-//! structure is detected by a hash over the factors' column offsets.
+//! Only the free variables get columns, laid out one block after the other ([`Layout`]); only
+//! the lower triangle of `H = JᵀJ` is stored (faer's Cholesky reads one side). Everything that
+//! depends on the structure alone — pattern, destinations, symbolic Cholesky — is computed once
+//! per structure ([`super::structure`]) and reused while the structure stays the same.
+//!
+//! One assembly ([`NormalEquations::linearize`]) is two passes:
+//!
+//! 1. **linearize** every enabled factor f at the current values — in parallel over chunks of
+//!    factors when the graph is large — into its stacked Jacobian `J_f` (n_f × m_f), its
+//!    whitened residual `r_f` and cost term `½ρ(‖r_f‖²)`; under a robust kernel both are
+//!    reweighted by `√ρ'` ([`super::robust`]); then its local `J_fᵀJ_f` (lower triangle) and
+//!    `J_fᵀr_f` go to the factor's own slice of flat buffers;
+//! 2. **scatter** those buffers, in factor order on one thread, into the CSC values and the
+//!    gradient through the precomputed destinations.
+//!
+//! Each factor's numbers are computed the same way whatever the chunking, and pass 2 sums in a
+//! fixed order, so the system is bit-for-bit the same with any number of threads.
+//!
+//! The solve works on a dense copy of the variables it reads ([`NormalEquations::state`]):
+//! no map look-up per factor per iteration, and a rejected step is undone by dropping a copy.
 
-use std::collections::hash_map::DefaultHasher;
 use std::collections::{BTreeMap, BTreeSet};
-use std::hash::{Hash, Hasher};
+use std::time::Instant;
 
 use faer::linalg::solvers::Solve;
-use faer::sparse::linalg::solvers::{Llt, SymbolicLlt};
-use faer::sparse::{Argsort, Pair, SparseColMat, SymbolicSparseColMat};
+use faer::sparse::linalg::solvers::Llt;
+use faer::sparse::{SparseColMat, SparseColMatRef};
 use faer::{Mat, Side};
-use nalgebra::{DMatrix, DVector};
+use nalgebra::DVector;
 use rayon::prelude::*;
 
-use super::factor::Linearization;
-use super::graph::{FactorGraph, VarId};
+use super::graph::{FactorEntry, FactorGraph, VarId, Variable};
+use super::structure::{enabled_factors, structure_key, Structure};
 
 /// Column offset of each free variable in the stacked tangent vector δ.
 #[derive(Clone, Debug)]
@@ -57,42 +68,9 @@ impl Layout {
     }
 }
 
-/// One factor's share of the normal equations, computed independently of the others.
-struct Contribution {
-    /// (column offset, Jacobian block) of each free variable touched.
-    blocks: Vec<(usize, DMatrix<f64>)>,
-    /// Whitened (and reweighted, under a robust kernel) residual.
-    residual: DVector<f64>,
-    /// The factor's cost term at the linearization point.
-    cost: f64,
-}
-
-impl Contribution {
-    /// Visit the lower-triangle entries of this factor's JᵀJ in the canonical order.
-    fn for_each_entry(&self, mut visit: impl FnMut(usize, usize, f64), with_values: bool) {
-        for (a, (off_a, ja)) in self.blocks.iter().enumerate() {
-            for (off_b, jb) in self.blocks.iter().take(a + 1) {
-                // put the block below the diagonal: rows from the larger offset
-                let (row0, col0, jr, jc) =
-                    if off_a >= off_b { (*off_a, *off_b, ja, jb) } else { (*off_b, *off_a, jb, ja) };
-                let block = if with_values { Some(jr.transpose() * jc) } else { None };
-                let same = row0 == col0;
-                for c in 0..jc.ncols() {
-                    for r in 0..jr.ncols() {
-                        if same && r < c {
-                            continue;
-                        }
-                        visit(row0 + r, col0 + c, block.as_ref().map_or(0.0, |b| b[(r, c)]));
-                    }
-                }
-            }
-        }
-    }
-}
-
 /// The assembled system at one linearization point.
 pub struct LinearSystem {
-    /// Entry values in canonical order, the trailing `dim` ones being the damping slots.
+    /// CSC values of the lower triangle of `JᵀJ` (the structure's pattern, no damping).
     values: Vec<f64>,
     /// `Jᵀr`.
     pub gradient: DVector<f64>,
@@ -100,98 +78,202 @@ pub struct LinearSystem {
     pub diagonal: DVector<f64>,
     /// `F(x) = ½ Σ ρ(‖r‖²)` at the linearization point.
     pub cost: f64,
+    /// Wall time of the two passes (see the module docs).
+    pub linearize_seconds: f64,
+    pub assembly_seconds: f64,
 }
 
-struct Structure {
-    key: u64,
-    symbolic: SymbolicSparseColMat<usize>,
-    argsort: Argsort<usize>,
-    cholesky: SymbolicLlt<usize>,
+impl LinearSystem {
+    /// `½ δᵀ JᵀJ δ`, the curvature term of the quadratic model along δ.
+    pub fn half_curvature(&self, structure_of: &NormalEquations, delta: &DVector<f64>) -> f64 {
+        let s = structure_of.structure();
+        let (col_ptr, rows) = (s.symbolic.col_ptr(), s.symbolic.row_idx());
+        let mut sum = 0.0;
+        for j in 0..s.dim {
+            for idx in col_ptr[j]..col_ptr[j + 1] {
+                let i = rows[idx];
+                let term = self.values[idx] * delta[i] * delta[j];
+                sum += if i == j { term } else { 2.0 * term };
+            }
+        }
+        0.5 * sum
+    }
 }
 
-/// Normal-equation builder that keeps the symbolic analysis between solves.
+/// Normal-equation builder that keeps the structure (and its buffers) between solves.
 #[derive(Default)]
 pub struct NormalEquations {
     structure: Option<Structure>,
     /// How many times the symbolic analysis was (re)computed, for tests and statistics.
     pub symbolic_factorizations: usize,
+    hessian: Vec<f64>,
+    gradient: Vec<f64>,
+    costs: Vec<f64>,
 }
 
 #[derive(Debug)]
 pub struct NotPositiveDefinite;
+
+/// One rayon task's share of the flat per-factor buffers.
+struct Task<'a> {
+    factors: std::ops::Range<usize>,
+    hessian: &'a mut [f64],
+    gradient: &'a mut [f64],
+    costs: &'a mut [f64],
+}
 
 impl NormalEquations {
     pub fn new() -> Self {
         Self::default()
     }
 
-    /// Linearize every enabled factor (in parallel) and assemble the system.
-    pub fn assemble(&mut self, graph: &FactorGraph, layout: &Layout) -> LinearSystem {
-        let entries: Vec<_> = graph.factors.values().filter(|e| e.enabled).collect();
-        let contributions: Vec<Contribution> = entries
-            .par_iter()
-            .map(|entry| {
-                let factor = entry.factor.as_ref();
-                // the reweighted residual's ½‖r̃‖² = ½ρ'(s)s is not the cost term ½ρ(s): keep both
-                let (Linearization { residual, jacobians }, cost) = entry.linearize(&graph.variables_of(factor));
-                let mut blocks: Vec<(usize, DMatrix<f64>)> = Vec::new();
-                for (id, j) in factor.variables().iter().zip(jacobians) {
-                    let (Some(&offset), Some(j)) = (layout.offsets.get(id), j) else { continue };
-                    // a factor may name one variable twice: its derivative is the sum of the blocks
-                    match blocks.iter_mut().find(|(o, _)| *o == offset) {
-                        Some((_, sum)) => *sum += j,
-                        None => blocks.push((offset, j)),
-                    }
-                }
-                Contribution { blocks, residual, cost }
-            })
-            .collect();
-
-        let key = structure_key(layout.dim, &contributions);
-        if self.structure.as_ref().map(|s| s.key) != Some(key) {
-            self.structure = Some(build_structure(key, layout.dim, &contributions));
-            self.symbolic_factorizations += 1;
-        }
-
-        let per_factor: Vec<Vec<f64>> = contributions
-            .par_iter()
-            .map(|c| {
-                let mut v = Vec::new();
-                c.for_each_entry(|_, _, x| v.push(x), true);
-                v
-            })
-            .collect();
-        let mut values: Vec<f64> = per_factor.into_iter().flatten().collect();
-        values.extend(std::iter::repeat_n(0.0, layout.dim));
-
-        let mut gradient = DVector::zeros(layout.dim);
-        let mut diagonal = DVector::zeros(layout.dim);
-        let mut cost = 0.0;
-        for c in &contributions {
-            cost += c.cost;
-            for (off, j) in &c.blocks {
-                let g = j.transpose() * &c.residual;
-                let mut rows = gradient.rows_mut(*off, j.ncols());
-                rows += &g;
-                for k in 0..j.ncols() {
-                    diagonal[off + k] += j.column(k).norm_squared();
-                }
-            }
-        }
-        LinearSystem { values, gradient, diagonal, cost }
+    pub(crate) fn structure(&self) -> &Structure {
+        self.structure.as_ref().expect("prepare before assembling")
     }
 
-    /// The lower triangle of `JᵀJ + diag(damping)` in CSC form (duplicates summed).
-    pub fn lower_triangle(&self, system: &LinearSystem, damping: &DVector<f64>) -> SparseColMat<usize, f64> {
-        let s = self.structure.as_ref().expect("assemble before solve");
-        let n = damping.len();
-        let mut values = system.values.clone();
-        let base = values.len() - n;
-        for k in 0..n {
-            values[base + k] = damping[k];
+    /// The enabled factors of `graph` in the structure's order, (re)building the structure if
+    /// the graph's structure changed since the last call.
+    pub fn prepare<'g>(&mut self, graph: &'g FactorGraph, layout: &Layout) -> Vec<&'g FactorEntry> {
+        let factors = enabled_factors(graph);
+        let key = structure_key(graph, layout, &factors);
+        if self.structure.as_ref().map(|s| s.key) != Some(key) {
+            let structure = Structure::build(graph, layout, &factors, key);
+            self.hessian = vec![0.0; structure.hessian_len()];
+            self.gradient = vec![0.0; structure.gradient_destination.len()];
+            self.costs = vec![0.0; structure.factors.len()];
+            self.structure = Some(structure);
+            self.symbolic_factorizations += 1;
         }
-        SparseColMat::new_from_argsort(s.symbolic.clone(), &s.argsort, &values)
-            .expect("the values are laid out for this structure")
+        factors.into_iter().map(|(_, e)| e).collect()
+    }
+
+    /// A copy of the variables the structure reads, in its dense order.
+    pub fn state(&self, graph: &FactorGraph) -> Vec<Variable> {
+        self.structure().variable_ids.iter().map(|id| graph.variables[id].clone()).collect()
+    }
+
+    /// Write the free values of `state` back into `graph`.
+    pub fn write_back(&self, state: &[Variable], graph: &mut FactorGraph) {
+        let s = self.structure();
+        for ((id, offset), var) in s.variable_ids.iter().zip(&s.variable_offsets).zip(state) {
+            if offset.is_some() {
+                graph.variable_mut(*id).value.clone_from(&var.value);
+            }
+        }
+    }
+
+    /// `x ← x ⊞ δ` on the free variables of `state` (quaternions renormalized).
+    pub fn apply(&self, state: &mut [Variable], delta: &DVector<f64>) {
+        for (var, offset) in state.iter_mut().zip(&self.structure().variable_offsets) {
+            let Some(off) = *offset else { continue };
+            let k = var.domain.tangent_dim();
+            let mut value = var.domain.plus(&var.value, &delta.as_slice()[off..off + k]);
+            var.domain.renormalize(&mut value);
+            var.value = value;
+        }
+    }
+
+    /// Split the per-factor buffers into one task per chunk of the structure (`hessian` and
+    /// `gradient` may be empty, for cost-only passes).
+    fn tasks<'a>(
+        structure: &Structure,
+        hessian: &'a mut [f64],
+        gradient: &'a mut [f64],
+        costs: &'a mut [f64],
+    ) -> Vec<Task<'a>> {
+        let with_system = !hessian.is_empty() || !gradient.is_empty();
+        let (mut hessian, mut gradient, mut costs) = (hessian, gradient, costs);
+        let mut tasks = Vec::with_capacity(structure.chunks.len());
+        for range in &structure.chunks {
+            let first = structure.factors.get(range.start);
+            let last = range.end.checked_sub(1).and_then(|l| structure.factors.get(l));
+            let (h_len, g_len) = match last {
+                Some(l) if with_system && range.end > range.start => (
+                    l.hessian_at + l.local_dim * (l.local_dim + 1) / 2 - first.map_or(0, |f| f.hessian_at),
+                    l.gradient_at + l.local_dim - first.map_or(0, |f| f.gradient_at),
+                ),
+                _ => (0, 0),
+            };
+            let (h, rest) = std::mem::take(&mut hessian).split_at_mut(h_len);
+            hessian = rest;
+            let (g, rest) = std::mem::take(&mut gradient).split_at_mut(g_len);
+            gradient = rest;
+            let (c, rest) = std::mem::take(&mut costs).split_at_mut(range.len());
+            costs = rest;
+            tasks.push(Task { factors: range.clone(), hessian: h, gradient: g, costs: c });
+        }
+        tasks
+    }
+
+    /// Linearize every enabled factor at `state` and assemble the system (see the module docs).
+    pub fn linearize(&mut self, factors: &[&FactorEntry], state: &[Variable]) -> LinearSystem {
+        let start = Instant::now();
+        let structure = self.structure.as_ref().expect("prepare before assembling");
+        let tasks = Self::tasks(structure, &mut self.hessian, &mut self.gradient, &mut self.costs);
+        let run = |task: Task<'_>| linearize_task(structure, factors, state, task);
+        if tasks.len() == 1 {
+            tasks.into_iter().for_each(run);
+        } else {
+            tasks.into_par_iter().for_each(run);
+        }
+        let linearize_seconds = start.elapsed().as_secs_f64();
+
+        let start = Instant::now();
+        let mut values = vec![0.0; structure.nnz()];
+        for (&d, &h) in structure.hessian_destination.iter().zip(&self.hessian) {
+            values[d] += h;
+        }
+        let mut gradient = DVector::zeros(structure.dim);
+        for (&d, &g) in structure.gradient_destination.iter().zip(&self.gradient) {
+            gradient[d] += g;
+        }
+        let cost = self.costs.iter().sum();
+        let diagonal = DVector::from_iterator(structure.dim, structure.diagonal_at.iter().map(|&i| values[i]));
+        let assembly_seconds = start.elapsed().as_secs_f64();
+        LinearSystem { values, gradient, diagonal, cost, linearize_seconds, assembly_seconds }
+    }
+
+    /// `F(x) = ½ Σ ρ(‖r‖²)` at `state`, the factors evaluated as in [`Self::linearize`].
+    pub fn cost(&mut self, factors: &[&FactorEntry], state: &[Variable]) -> f64 {
+        let structure = self.structure.as_ref().expect("prepare before evaluating");
+        let tasks = Self::tasks(structure, &mut [], &mut [], &mut self.costs);
+        let run = |task: Task<'_>| {
+            let mut refs: Vec<&Variable> = Vec::with_capacity(8);
+            for (f, cost) in task.factors.zip(task.costs.iter_mut()) {
+                let plan = &structure.factors[f];
+                refs.clear();
+                refs.extend(structure.slot_variables[plan.slots.clone()].iter().map(|&i| &state[i]));
+                *cost = factors[f].cost(&refs);
+            }
+        };
+        if tasks.len() == 1 {
+            tasks.into_iter().for_each(run);
+        } else {
+            tasks.into_par_iter().for_each(run);
+        }
+        self.costs.iter().sum()
+    }
+
+    /// Linearize and assemble at the graph's values (for one-off uses such as covariances).
+    pub fn assemble(&mut self, graph: &FactorGraph, layout: &Layout) -> LinearSystem {
+        let factors = self.prepare(graph, layout);
+        let state = self.state(graph);
+        self.linearize(&factors, &state)
+    }
+
+    fn damped_values(&self, system: &LinearSystem, damping: &DVector<f64>) -> Vec<f64> {
+        let s = self.structure();
+        let mut values = system.values.clone();
+        for (k, &i) in s.diagonal_at.iter().enumerate() {
+            values[i] += damping[k];
+        }
+        values
+    }
+
+    /// The lower triangle of `JᵀJ + diag(damping)` in CSC form.
+    pub fn lower_triangle(&self, system: &LinearSystem, damping: &DVector<f64>) -> SparseColMat<usize, f64> {
+        let s = self.structure();
+        SparseColMat::new(s.symbolic.clone(), self.damped_values(system, damping))
     }
 
     /// Sparse Cholesky factor of `JᵀJ + diag(damping)`, with the reused symbolic analysis.
@@ -200,9 +282,10 @@ impl NormalEquations {
         system: &LinearSystem,
         damping: &DVector<f64>,
     ) -> Result<Llt<usize, f64>, NotPositiveDefinite> {
-        let s = self.structure.as_ref().expect("assemble before solve");
-        let h = self.lower_triangle(system, damping);
-        Llt::try_new_with_symbolic(s.cholesky.clone(), h.as_ref(), Side::Lower).map_err(|_| NotPositiveDefinite)
+        let s = self.structure();
+        let values = self.damped_values(system, damping);
+        let h = SparseColMatRef::new(s.symbolic.as_ref(), &values);
+        Llt::try_new_with_symbolic(s.cholesky.clone(), h, Side::Lower).map_err(|_| NotPositiveDefinite)
     }
 
     /// Solve `(JᵀJ + diag(damping)) δ = −Jᵀr`.
@@ -220,26 +303,46 @@ impl NormalEquations {
     }
 }
 
-fn structure_key(dim: usize, contributions: &[Contribution]) -> u64 {
-    let mut h = DefaultHasher::new();
-    dim.hash(&mut h);
-    for c in contributions {
-        c.blocks.len().hash(&mut h);
-        for (off, j) in &c.blocks {
-            (off, j.ncols()).hash(&mut h);
+/// Pass 1 for one chunk of factors: linearize, reweight, and form the local `JᵀJ`, `Jᵀr`.
+fn linearize_task(structure: &Structure, factors: &[&FactorEntry], state: &[Variable], task: Task<'_>) {
+    let mut refs: Vec<&Variable> = Vec::with_capacity(8);
+    let mut residual = vec![0.0; structure.max_residual_dim];
+    let mut jacobian = vec![0.0; structure.max_jacobian_len];
+    let Some(first) = structure.factors.get(task.factors.start) else { return };
+    let (h0, g0) = (first.hessian_at, first.gradient_at);
+    for (f, cost) in task.factors.clone().zip(task.costs.iter_mut()) {
+        let plan = &structure.factors[f];
+        let entry = factors[f];
+        let (n, m) = (plan.residual_dim, plan.local_dim);
+        refs.clear();
+        refs.extend(structure.slot_variables[plan.slots.clone()].iter().map(|&i| &state[i]));
+        let r = &mut residual[..n];
+        let j = &mut jacobian[..n * m];
+        j.fill(0.0);
+        entry.factor.linearize_into(&refs, &structure.slot_columns[plan.slots.clone()], r, j);
+        let s: f64 = r.iter().map(|v| v * v).sum();
+        // the reweighted residual's ½‖r̃‖² = ½ρ'(s)s is not the cost term ½ρ(s): keep the latter
+        *cost = 0.5 * entry.robust.as_ref().map_or(s, |k| k.rho(s));
+        if let Some(kernel) = &entry.robust {
+            let w = kernel.weight(s).sqrt();
+            r.iter_mut().for_each(|v| *v *= w);
+            j.iter_mut().for_each(|v| *v *= w);
+        }
+        let h = &mut task.hessian[plan.hessian_at - h0..];
+        let g = &mut task.gradient[plan.gradient_at - g0..plan.gradient_at - g0 + m];
+        let mut at = 0;
+        for q in 0..m {
+            let jq = &j[q * n..(q + 1) * n];
+            for p in q..m {
+                h[at] = dot(&j[p * n..(p + 1) * n], jq);
+                at += 1;
+            }
+            g[q] = dot(jq, r);
         }
     }
-    h.finish()
 }
 
-fn build_structure(key: u64, dim: usize, contributions: &[Contribution]) -> Structure {
-    let mut pairs = Vec::new();
-    for c in contributions {
-        c.for_each_entry(|r, col, _| pairs.push(Pair { row: r, col }), false);
-    }
-    pairs.extend((0..dim).map(|k| Pair { row: k, col: k }));
-    let (symbolic, argsort) =
-        SymbolicSparseColMat::try_new_from_indices(dim, dim, &pairs).expect("indices are within the layout");
-    let cholesky = SymbolicLlt::try_new(symbolic.as_ref(), Side::Lower).expect("symbolic Cholesky");
-    Structure { key, symbolic, argsort, cholesky }
+#[inline]
+fn dot(a: &[f64], b: &[f64]) -> f64 {
+    a.iter().zip(b).map(|(x, y)| x * y).sum()
 }

@@ -1,26 +1,41 @@
 //! Gauss-Newton, Levenberg-Marquardt and preconditioned conjugate gradients over a
 //! [`FactorGraph`].
 //!
-//! Gauss-Newton solves `JᵀJ δ = −Jᵀr` and always takes the step: a fixed, predictable cost per
-//! iteration, what online tracking wants.
+//! **Gauss-Newton** solves `JᵀJ δ = −Jᵀr` and takes the step if it does not raise the cost
+//! (rounding aside: a rise below `1e-12 F` is noise, not divergence). A step that raises it is
+//! rejected and replaced by a damped one, `(JᵀJ + λD) δ = −Jᵀr` with λ from 1e-3 growing ×10
+//! (Marquardt's `D` as below) until the cost goes down; [`SolveStats::damped_steps`] counts
+//! them. If no damped step lowers the cost the solve ends with [`Termination::NoDescent`].
 //!
-//! PCG is Gauss-Newton whose linear system is solved iteratively by conjugate gradients with
-//! the block-Jacobi preconditioner ([`super::pcg`]), from δ₀ = 0, to the relative residual
-//! `options.pcg.relative_tolerance`; the CG iterations are counted in
-//! [`SolveStats::cg_iterations`]. It reaches the Cholesky path's solution (each outer iteration
-//! shrinks the error by about the CG tolerance) and never factorizes, but block-Jacobi leaves
-//! the conditioning of long pose chains alone: there a step takes on the order of n CG
-//! iterations (bench/RESULTS.md), so it pays where fill-in, not conditioning, is the problem.
+//! **PCG** is Gauss-Newton whose linear systems are solved by conjugate gradients with the
+//! block-Jacobi preconditioner ([`super::pcg`]), from δ₀ = 0, to the relative residual
+//! `options.pcg.relative_tolerance`; CG iterations are counted in [`SolveStats::cg_iterations`].
+//! CG on `JᵀJ δ = −Jᵀr` converges even when `JᵀJ` is singular (the right-hand side lies in its
+//! range), so it cannot see an undetermined direction: unless `options.pcg.check_definiteness`
+//! is off, the first linearization of each solve is factorized once by sparse Cholesky, and a
+//! singular `JᵀJ` is the same [`SolveError::NotPositiveDefinite`] as for Gauss-Newton.
+//! Block-Jacobi leaves the conditioning of long pose chains alone: there a step takes on the
+//! order of n CG iterations (bench/RESULTS.md), so it pays where fill-in is the problem.
 //!
-//! Levenberg-Marquardt solves `(JᵀJ + λD) δ = −Jᵀr` with Marquardt's scaling
-//! `D = diag(JᵀJ)` (clamped away from 0 so that unobserved directions are damped too) and
-//! adapts λ by the gain ratio `ρ = (F(x) − F(x ⊞ δ)) / (½ δᵀ(λDδ − Jᵀr))` (Nielsen's rule:
-//! shrink λ by `max(1/3, 1 − (2ρ − 1)³)` on success, grow it by a doubling factor ν on failure);
-//! a step that does not lower the cost is undone. Each linearization counts as one iteration;
-//! at most [`MAX_RETRIES`] damped re-solves are tried within one.
+//! **Levenberg-Marquardt** is in [`super::levenberg_marquardt`].
 //!
-//! Both stop at the iteration budget, when the relative cost decrease falls below
-//! `function_tolerance`, or when the largest step component falls below `step_tolerance`.
+//! **Stop rules** ([`super::stopping`]), each with the option that sets it and its default:
+//!
+//! | rule | option | default | reference |
+//! |---|---|---|---|
+//! | relative decrease `(F_prev − F)/F_prev ≤ tol` | `function_tolerance` | 1e-6 | Ceres 1e-6, GTSAM 1e-5 |
+//! | absolute decrease `F_prev − F ≤ tol` | `absolute_function_tolerance` | 1e-6 | GTSAM 1e-5 |
+//! | gradient `‖Jᵀr‖∞ ≤ tol` | `gradient_tolerance` | 1e-10 | Ceres 1e-10 |
+//! | step `‖δ‖ ≤ tol (‖x‖ + tol)` | `step_tolerance` | 1e-8 | Ceres 1e-8 |
+//! | iteration budget | `max_iterations` | 20 | the online budget `estimate(iterations=k)` |
+//!
+//! [`SolveStats::termination`] names the rule that stopped the solve. An iteration is one
+//! linearization followed by a step (taken or not), as in GTSAM.
+//!
+//! **Safety.** The solve works on a copy of the values and writes it back only on success: a
+//! solve that fails — a singular system, a non-finite cost, or a final cost above the initial
+//! one ([`SolveError::CostIncreased`], which the step rules above should make impossible) —
+//! leaves the variables where they were.
 
 use std::time::Instant;
 
@@ -28,9 +43,10 @@ use nalgebra::DVector;
 use thiserror::Error;
 
 use super::covariance::{marginal_covariances, CovarianceRecoveryError};
-use super::graph::{FactorGraph, VarId};
-use super::normal_equations::{Layout, NormalEquations};
+use super::graph::{FactorEntry, FactorGraph, VarId, Variable};
+use super::normal_equations::{Layout, LinearSystem, NormalEquations, NotPositiveDefinite};
 use super::pcg::{self, PcgOptions};
+use super::stopping::{decrease_converged, free_norm, gradient_converged, step_converged};
 
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum SolverMethod {
@@ -43,12 +59,17 @@ pub enum SolverMethod {
 #[derive(Clone, Debug)]
 pub struct SolverOptions {
     pub method: SolverMethod,
+    /// Cap on iterations (linearizations).
     pub max_iterations: usize,
-    /// Stop when `(F_prev − F) / F_prev` falls below this.
+    /// Stop when `(F_prev − F) / F_prev ≤` this after an accepted step.
     pub function_tolerance: f64,
-    /// Stop when `max |δ_i|` falls below this.
+    /// Stop when `F_prev − F ≤` this after an accepted step.
+    pub absolute_function_tolerance: f64,
+    /// Stop when `max_i |(Jᵀr)_i| ≤` this at a linearization point.
+    pub gradient_tolerance: f64,
+    /// Stop when `‖δ‖ ≤ step_tolerance · (‖x‖ + step_tolerance)`.
     pub step_tolerance: f64,
-    /// Initial λ; Marquardt's scaling `D = diag(JᵀJ)` makes it relative to the curvature.
+    /// Initial λ of Levenberg-Marquardt, relative to the curvature (Marquardt's scaling).
     pub initial_lambda: f64,
     /// Stop rule and preconditioner of the CG solves of [`SolverMethod::Pcg`].
     pub pcg: PcgOptions,
@@ -59,8 +80,10 @@ impl Default for SolverOptions {
         Self {
             method: SolverMethod::GaussNewton,
             max_iterations: 20,
-            function_tolerance: 1e-12,
-            step_tolerance: 1e-12,
+            function_tolerance: 1e-6,
+            absolute_function_tolerance: 1e-6,
+            gradient_tolerance: 1e-10,
+            step_tolerance: 1e-8,
             initial_lambda: 1e-5,
             pcg: PcgOptions::default(),
         }
@@ -73,12 +96,31 @@ pub enum Termination {
     MaxIterations,
     /// The relative cost decrease fell below `function_tolerance`.
     CostConverged,
+    /// The absolute cost decrease fell below `absolute_function_tolerance`.
+    AbsoluteCostConverged,
+    /// The gradient fell below `gradient_tolerance`.
+    GradientConverged,
     /// The step fell below `step_tolerance`.
     StepConverged,
     /// Nothing to estimate: every variable is fixed (or no factor is enabled).
     NothingToSolve,
-    /// Levenberg-Marquardt could not find a step lowering the cost (λ grew past its limit).
+    /// No step lowered the cost (λ grew past its limit): a minimum to working precision.
     NoDescent,
+}
+
+/// Where the time of a solve went (seconds, summed over its iterations).
+#[derive(Clone, Debug, Default)]
+pub struct SolveTimings {
+    /// Layout, structure check (and rebuild), copy of the values.
+    pub setup: f64,
+    /// Pass 1 of the assembly: the factors' residuals, Jacobians and local `JᵀJ`, `Jᵀr`.
+    pub linearize: f64,
+    /// Pass 2: scattering them into the sparse system.
+    pub assembly: f64,
+    /// Linear solves: numeric Cholesky and triangular solves, or CG.
+    pub factorize: f64,
+    /// Cost evaluations at candidate steps.
+    pub cost: f64,
 }
 
 /// What one call of the solver did.
@@ -87,6 +129,8 @@ pub struct SolveStats {
     pub method: SolverMethod,
     pub iterations: usize,
     pub rejected_steps: usize,
+    /// Gauss-Newton steps replaced by damped ones because the full step raised the cost.
+    pub damped_steps: usize,
     pub initial_cost: f64,
     pub final_cost: f64,
     pub seconds: f64,
@@ -98,6 +142,7 @@ pub struct SolveStats {
     pub symbolic_factorizations: usize,
     /// Conjugate-gradient iterations, summed over the linear solves (0 unless PCG).
     pub cg_iterations: usize,
+    pub timings: SolveTimings,
 }
 
 #[derive(Debug, Error, PartialEq)]
@@ -109,16 +154,81 @@ pub enum SolveError {
     NotPositiveDefinite,
     #[error("the cost became non-finite; check the readings and the initial guesses")]
     NonFiniteCost,
+    #[error("the solve ended at a higher cost ({final_cost}) than it began ({initial}); the values were kept")]
+    CostIncreased { initial: f64, final_cost: f64 },
 }
 
-/// Upper limit of λ before Levenberg-Marquardt gives up on a linearization point.
-const MAX_LAMBDA: f64 = 1e16;
+/// A rise of the cost below this fraction is rounding, not a worse point.
+pub(super) const ROUNDING_SLACK: f64 = 1e-12;
 /// Damped re-solves per iteration before giving up.
 pub const MAX_RETRIES: usize = 10;
 /// Smallest entry of Marquardt's scaling `D`, relative to the largest.
 const MIN_SCALING: f64 = 1e-9;
+/// λ of Gauss-Newton's first damped re-solve, and its growth per retry.
+const FALLBACK_LAMBDA: f64 = 1e-3;
+const FALLBACK_GROWTH: f64 = 10.0;
 
-/// A solver that keeps its symbolic factorization (and LM's λ) between calls.
+/// Marquardt's scaling `D = diag(JᵀJ)`, clamped away from 0 so that unobserved directions are
+/// damped too.
+pub(super) fn marquardt_scaling(system: &LinearSystem) -> DVector<f64> {
+    let max_diag = system.diagonal.max().max(f64::MIN_POSITIVE);
+    system.diagonal.map(|d| d.max(MIN_SCALING * max_diag))
+}
+
+/// What the iterations work on: the factors, the structure's dense copy of the values.
+pub(super) struct Run<'a> {
+    pub normal_equations: &'a mut NormalEquations,
+    pub factors: Vec<&'a FactorEntry>,
+    pub state: Vec<Variable>,
+    pub blocks: Vec<(usize, usize)>,
+    pub options: &'a SolverOptions,
+    pub stats: &'a mut SolveStats,
+}
+
+impl Run<'_> {
+    pub fn linearize(&mut self) -> LinearSystem {
+        let system = self.normal_equations.linearize(&self.factors, &self.state);
+        self.stats.timings.linearize += system.linearize_seconds;
+        self.stats.timings.assembly += system.assembly_seconds;
+        system
+    }
+
+    /// Solve `(JᵀJ + diag(damping)) δ = −Jᵀr`, by CG for [`SolverMethod::Pcg`].
+    pub fn solve(
+        &mut self,
+        system: &LinearSystem,
+        damping: &DVector<f64>,
+    ) -> Result<DVector<f64>, NotPositiveDefinite> {
+        let start = Instant::now();
+        let result = if self.options.method == SolverMethod::Pcg {
+            let lower = self.normal_equations.lower_triangle(system, damping);
+            pcg::solve(lower.as_ref(), &(-&system.gradient), &self.blocks, &self.options.pcg).map(|solution| {
+                self.stats.cg_iterations += solution.iterations;
+                solution.delta
+            })
+        } else {
+            self.normal_equations.solve(system, damping)
+        };
+        self.stats.timings.factorize += start.elapsed().as_secs_f64();
+        result
+    }
+
+    /// `x ⊞ δ` and the cost there.
+    pub fn candidate(&mut self, delta: &DVector<f64>) -> (Vec<Variable>, f64) {
+        let start = Instant::now();
+        let mut moved = self.state.clone();
+        self.normal_equations.apply(&mut moved, delta);
+        let cost = self.normal_equations.cost(&self.factors, &moved);
+        self.stats.timings.cost += start.elapsed().as_secs_f64();
+        (moved, cost)
+    }
+
+    pub fn x_norm(&self) -> f64 {
+        free_norm(&self.state, &self.normal_equations.structure().variable_offsets)
+    }
+}
+
+/// A solver that keeps its structure and symbolic factorization between calls.
 #[derive(Default)]
 pub struct Solver {
     normal_equations: NormalEquations,
@@ -143,6 +253,7 @@ impl Solver {
             method: options.method,
             iterations: 0,
             rejected_steps: 0,
+            damped_steps: 0,
             initial_cost: 0.0,
             final_cost: 0.0,
             seconds: 0.0,
@@ -152,154 +263,53 @@ impl Solver {
             tangent_dim: layout.dim,
             symbolic_factorizations: 0,
             cg_iterations: 0,
+            timings: SolveTimings::default(),
         };
-        let cost = graph.cost();
-        if !cost.is_finite() {
-            return Err(SolveError::NonFiniteCost);
-        }
-        stats.initial_cost = cost;
-        stats.final_cost = cost;
         if layout.dim == 0 || stats.factors == 0 {
-            stats.termination = Termination::NothingToSolve;
-            stats.seconds = start.elapsed().as_secs_f64();
-            return Ok(stats);
-        }
-        let start_values = snapshot(graph, &layout);
-        let result = match options.method {
-            SolverMethod::GaussNewton | SolverMethod::Pcg => self.gauss_newton(graph, &layout, options, &mut stats),
-            SolverMethod::LevenbergMarquardt => self.levenberg_marquardt(graph, &layout, options, &mut stats),
-        };
-        if result.is_err() {
-            // a failed solve must not leave the variables at a diverged (possibly non-finite)
-            // iterate, from which every later solve would fail too
-            restore(graph, start_values);
-        }
-        stats.symbolic_factorizations = self.normal_equations.symbolic_factorizations - symbolic_before;
-        stats.seconds = start.elapsed().as_secs_f64();
-        result.map(|_| stats)
-    }
-
-    fn gauss_newton(
-        &mut self,
-        graph: &mut FactorGraph,
-        layout: &Layout,
-        options: &SolverOptions,
-        stats: &mut SolveStats,
-    ) -> Result<(), SolveError> {
-        let mut previous_cost = stats.initial_cost;
-        let zero = DVector::zeros(layout.dim);
-        let blocks = layout.blocks();
-        for _ in 0..options.max_iterations {
-            let system = self.normal_equations.assemble(graph, layout);
-            let delta = if options.method == SolverMethod::Pcg {
-                let lower = self.normal_equations.lower_triangle(&system, &zero);
-                let solution = pcg::solve(lower.as_ref(), &(-&system.gradient), &blocks, &options.pcg)
-                    .map_err(|_| SolveError::NotPositiveDefinite)?;
-                stats.cg_iterations += solution.iterations;
-                solution.delta
-            } else {
-                self.normal_equations.solve(&system, &zero).map_err(|_| SolveError::NotPositiveDefinite)?
-            };
-            apply(graph, layout, &delta);
-            stats.iterations += 1;
             let cost = graph.cost();
             if !cost.is_finite() {
                 return Err(SolveError::NonFiniteCost);
             }
-            stats.final_cost = cost;
-            if step_converged(&delta, options) {
-                stats.termination = Termination::StepConverged;
-                return Ok(());
-            }
-            if cost_converged(previous_cost, cost, options) {
-                stats.termination = Termination::CostConverged;
-                return Ok(());
-            }
-            previous_cost = cost;
+            (stats.initial_cost, stats.final_cost) = (cost, cost);
+            stats.termination = Termination::NothingToSolve;
+            stats.seconds = start.elapsed().as_secs_f64();
+            return Ok(stats);
         }
-        stats.termination = Termination::MaxIterations;
-        Ok(())
+        let factors = self.normal_equations.prepare(graph, &layout);
+        let state = self.normal_equations.state(graph);
+        let mut run = Run {
+            normal_equations: &mut self.normal_equations,
+            factors,
+            state,
+            blocks: layout.blocks(),
+            options,
+            stats: &mut stats,
+        };
+        let cost = run.normal_equations.cost(&run.factors, &run.state);
+        run.stats.timings.setup = start.elapsed().as_secs_f64();
+        if !cost.is_finite() {
+            return Err(SolveError::NonFiniteCost);
+        }
+        (run.stats.initial_cost, run.stats.final_cost) = (cost, cost);
+        let result = match options.method {
+            SolverMethod::GaussNewton | SolverMethod::Pcg => gauss_newton(&mut run),
+            SolverMethod::LevenbergMarquardt => super::levenberg_marquardt::levenberg_marquardt(&mut run),
+        };
+        let state = std::mem::take(&mut run.state);
+        drop(run);
+        stats.symbolic_factorizations = self.normal_equations.symbolic_factorizations - symbolic_before;
+        stats.seconds = start.elapsed().as_secs_f64();
+        result?;
+        if !stats.final_cost.is_finite() {
+            return Err(SolveError::NonFiniteCost);
+        }
+        if stats.final_cost > stats.initial_cost * (1.0 + 1e-9) {
+            return Err(SolveError::CostIncreased { initial: stats.initial_cost, final_cost: stats.final_cost });
+        }
+        self.normal_equations.write_back(&state, graph);
+        Ok(stats)
     }
 
-    fn levenberg_marquardt(
-        &mut self,
-        graph: &mut FactorGraph,
-        layout: &Layout,
-        options: &SolverOptions,
-        stats: &mut SolveStats,
-    ) -> Result<(), SolveError> {
-        let mut cost = stats.initial_cost;
-        let mut lambda: Option<f64> = None;
-        let mut nu = 2.0;
-        for _ in 0..options.max_iterations {
-            let system = self.normal_equations.assemble(graph, layout);
-            let max_diag = system.diagonal.max().max(f64::MIN_POSITIVE);
-            let scaling = system.diagonal.map(|d| d.max(MIN_SCALING * max_diag));
-            let lam = *lambda.get_or_insert(options.initial_lambda);
-            stats.iterations += 1;
-            let mut lam = lam;
-            let mut accepted = false;
-            for _ in 0..MAX_RETRIES {
-                let damping = &scaling * lam;
-                let delta = match self.normal_equations.solve(&system, &damping) {
-                    Ok(d) => d,
-                    Err(_) => {
-                        // not positive definite even with damping: damp harder
-                        lam *= nu;
-                        nu *= 2.0;
-                        stats.rejected_steps += 1;
-                        continue;
-                    }
-                };
-                let saved = snapshot(graph, layout);
-                apply(graph, layout, &delta);
-                let new_cost = graph.cost();
-                let predicted = 0.5 * delta.dot(&(damping.component_mul(&delta) - &system.gradient));
-                let rho = if predicted > 0.0 { (cost - new_cost) / predicted } else { -1.0 };
-                if new_cost.is_finite() && rho > 0.0 {
-                    lam *= (1.0f64 / 3.0).max(1.0 - (2.0 * rho - 1.0).powi(3));
-                    nu = 2.0;
-                    let previous = cost;
-                    cost = new_cost;
-                    stats.final_cost = cost;
-                    accepted = true;
-                    lambda = Some(lam);
-                    if step_converged(&delta, options) {
-                        stats.termination = Termination::StepConverged;
-                        return Ok(());
-                    }
-                    if cost_converged(previous, cost, options) {
-                        stats.termination = Termination::CostConverged;
-                        return Ok(());
-                    }
-                    break;
-                }
-                restore(graph, saved);
-                stats.rejected_steps += 1;
-                if step_converged(&delta, options) {
-                    // a step this small changes nothing: x is a minimum to working precision,
-                    // whether or not rounding let it lower the cost
-                    stats.termination = Termination::StepConverged;
-                    return Ok(());
-                }
-                lam *= nu;
-                nu *= 2.0;
-                if lam > MAX_LAMBDA {
-                    break;
-                }
-            }
-            if !accepted {
-                // no step lowered the cost: we are at a (local) minimum to working precision
-                stats.termination = Termination::NoDescent;
-                return Ok(());
-            }
-        }
-        stats.termination = Termination::MaxIterations;
-        Ok(())
-    }
-}
-
-impl Solver {
     /// Marginal covariances of the variables `ids` at the current estimate (see
     /// [`super::covariance`]), reusing this solver's symbolic analysis.
     pub fn marginal_covariances(
@@ -316,31 +326,79 @@ pub fn optimize(graph: &mut FactorGraph, options: &SolverOptions) -> Result<Solv
     Solver::new().solve(graph, options)
 }
 
-fn apply(graph: &mut FactorGraph, layout: &Layout, delta: &DVector<f64>) {
-    for (&id, &off) in &layout.offsets {
-        let var = graph.variable_mut(id);
-        let k = var.domain.tangent_dim();
-        let mut value = var.domain.plus(&var.value, &delta.as_slice()[off..off + k]);
-        var.domain.renormalize(&mut value);
-        var.value = value;
+fn gauss_newton(run: &mut Run<'_>) -> Result<(), SolveError> {
+    let options = run.options;
+    let mut cost = run.stats.initial_cost;
+    let dim = run.blocks.iter().map(|(_, k)| k).sum();
+    let zero = DVector::zeros(dim);
+    for iteration in 0..options.max_iterations {
+        let system = run.linearize();
+        if iteration == 0 && options.method == SolverMethod::Pcg && options.pcg.check_definiteness {
+            // CG cannot see a singular JᵀJ (see the module docs): ask the Cholesky once
+            let start = Instant::now();
+            run.normal_equations.factorize(&system, &zero).map_err(|_| SolveError::NotPositiveDefinite)?;
+            run.stats.timings.factorize += start.elapsed().as_secs_f64();
+        }
+        // solved before the gradient test, so that an undetermined variable is an error even
+        // where the gradient happens to vanish
+        let delta = run.solve(&system, &zero).map_err(|_| SolveError::NotPositiveDefinite)?;
+        if gradient_converged(&system.gradient, options) {
+            run.stats.termination = Termination::GradientConverged;
+            return Ok(());
+        }
+        run.stats.iterations += 1;
+        let x_norm = run.x_norm();
+        let (moved, new_cost) = run.candidate(&delta);
+        let step = if new_cost.is_finite() && new_cost <= cost + ROUNDING_SLACK * cost.abs() {
+            Some((moved, new_cost, delta))
+        } else {
+            run.stats.rejected_steps += 1;
+            if step_converged(&delta, x_norm, options) {
+                // a step this small changes nothing: x is a minimum to working precision
+                run.stats.termination = Termination::StepConverged;
+                return Ok(());
+            }
+            damped_fallback(run, &system, cost)?
+        };
+        let Some((moved, new_cost, delta)) = step else {
+            run.stats.termination = Termination::NoDescent;
+            return Ok(());
+        };
+        run.state = moved;
+        let previous = std::mem::replace(&mut cost, new_cost);
+        run.stats.final_cost = cost;
+        if step_converged(&delta, x_norm, options) {
+            run.stats.termination = Termination::StepConverged;
+            return Ok(());
+        }
+        if let Some(rule) = decrease_converged(previous, cost, options) {
+            run.stats.termination = rule;
+            return Ok(());
+        }
     }
+    run.stats.termination = Termination::MaxIterations;
+    Ok(())
 }
 
-fn snapshot(graph: &FactorGraph, layout: &Layout) -> Vec<(VarId, Vec<f64>)> {
-    layout.offsets.keys().map(|&id| (id, graph.variable(id).value.clone())).collect()
-}
-
-fn restore(graph: &mut FactorGraph, saved: Vec<(VarId, Vec<f64>)>) {
-    for (id, value) in saved {
-        graph.variable_mut(id).value = value;
+/// Gauss-Newton's answer to a full step that raised the cost: damped steps of growing λ until
+/// one lowers it (`None` if none does).
+fn damped_fallback(
+    run: &mut Run<'_>,
+    system: &LinearSystem,
+    cost: f64,
+) -> Result<Option<(Vec<Variable>, f64, DVector<f64>)>, SolveError> {
+    let scaling = marquardt_scaling(system);
+    let mut lambda = FALLBACK_LAMBDA;
+    for _ in 0..MAX_RETRIES {
+        let damping = &scaling * lambda;
+        lambda *= FALLBACK_GROWTH;
+        let Ok(delta) = run.solve(system, &damping) else { continue };
+        let (moved, new_cost) = run.candidate(&delta);
+        if new_cost.is_finite() && new_cost < cost {
+            run.stats.damped_steps += 1;
+            return Ok(Some((moved, new_cost, delta)));
+        }
+        run.stats.rejected_steps += 1;
     }
-}
-
-fn step_converged(delta: &DVector<f64>, options: &SolverOptions) -> bool {
-    delta.amax() < options.step_tolerance
-}
-
-fn cost_converged(previous: f64, cost: f64, options: &SolverOptions) -> bool {
-    let decrease = previous - cost;
-    decrease >= 0.0 && decrease <= options.function_tolerance * previous.max(f64::MIN_POSITIVE)
+    Ok(None)
 }

@@ -48,11 +48,20 @@ pub struct PcgOptions {
     /// Cap on CG iterations per linear solve; `None` is 10·n.
     pub max_iterations: Option<usize>,
     pub preconditioner: Preconditioner,
+    /// Factorize the first `JᵀJ` of each solve once by sparse Cholesky, so that an undetermined
+    /// variable is an error as with Gauss-Newton (CG alone converges on a singular system; see
+    /// [`super::optimizer`]). Turn off where even one factorization is too expensive.
+    pub check_definiteness: bool,
 }
 
 impl Default for PcgOptions {
     fn default() -> Self {
-        Self { relative_tolerance: 1e-8, max_iterations: None, preconditioner: Preconditioner::BlockJacobi }
+        Self {
+            relative_tolerance: 1e-8,
+            max_iterations: None,
+            preconditioner: Preconditioner::BlockJacobi,
+            check_definiteness: true,
+        }
     }
 }
 

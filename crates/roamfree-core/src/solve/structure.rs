@@ -1,0 +1,272 @@
+//! The structure of the normal equations, built once per graph structure and reused.
+//!
+//! For the enabled factors (in graph order) and the free-variable [`Layout`] it records
+//! everything that does not depend on the variables' values:
+//!
+//! * the variables the solve reads, as a dense list (`variable_ids`), and for each factor the
+//!   dense index of each of its variables and the column of its block in the factor's *stacked*
+//!   Jacobian `J_f` (n_f × m_f over the factor's free tangent coordinates; a variable named twice
+//!   gets one block);
+//! * the CSC pattern of the lower triangle of `H = Σ_f J_fᵀ J_f` (a diagonal entry in every
+//!   column, so that damping always has a place), built at block level from the variable
+//!   adjacency and expanded to scalars — rows sorted within each column;
+//! * for every entry of each factor's local lower triangle, in the order
+//!   `for q in 0..m_f { for p in q..m_f }`, the index of the CSC value it adds to
+//!   (`hessian_destination`), and for each local column the row of δ it belongs to
+//!   (`gradient_destination`), so numeric assembly is one pass of scatter-adds over flat
+//!   buffers, without sorting or searching;
+//! * faer's symbolic Cholesky of the pattern (AMD ordering, elimination tree, supernodes);
+//! * a split of the factors into contiguous chunks of similar work for parallel linearization.
+//!
+//! A change of structure is detected by [`structure_key`], a hash over the layout and each
+//! enabled factor's id, variables, their columns and sizes.
+
+use std::collections::hash_map::DefaultHasher;
+use std::collections::BTreeMap;
+use std::hash::{Hash, Hasher};
+use std::ops::Range;
+
+use faer::sparse::linalg::solvers::SymbolicLlt;
+use faer::sparse::SymbolicSparseColMat;
+use faer::Side;
+
+use super::graph::{FactorEntry, FactorGraph, FactorId, VarId};
+use super::normal_equations::Layout;
+
+/// Below this many factors the linearization runs on the calling thread: rayon's hand-off costs
+/// more than it saves on a small window.
+pub const PARALLEL_MIN_FACTORS: usize = 256;
+/// Chunks per rayon thread, so that uneven factor costs still balance.
+const CHUNKS_PER_THREAD: usize = 8;
+
+/// One enabled factor's place in the buffers.
+#[derive(Clone, Debug)]
+pub struct FactorPlan {
+    pub id: FactorId,
+    /// Its slots in [`Structure::slot_variables`] / [`Structure::slot_columns`].
+    pub slots: Range<usize>,
+    /// n_f, the residual length.
+    pub residual_dim: usize,
+    /// m_f, the number of stacked free tangent coordinates.
+    pub local_dim: usize,
+    /// Start of its m_f(m_f+1)/2 local lower-triangle entries in the flat Hessian buffer.
+    pub hessian_at: usize,
+    /// Start of its m_f local gradient entries in the flat gradient buffer.
+    pub gradient_at: usize,
+}
+
+pub struct Structure {
+    pub key: u64,
+    pub dim: usize,
+    /// The variables the enabled factors read, sorted by id.
+    pub variable_ids: Vec<VarId>,
+    /// Column offset in δ of each dense variable (`None`: fixed).
+    pub variable_offsets: Vec<Option<usize>>,
+    pub factors: Vec<FactorPlan>,
+    pub slot_variables: Vec<usize>,
+    pub slot_columns: Vec<Option<usize>>,
+    pub hessian_destination: Vec<usize>,
+    pub gradient_destination: Vec<usize>,
+    /// Largest n_f · m_f and n_f, for the per-thread scratch.
+    pub max_jacobian_len: usize,
+    pub max_residual_dim: usize,
+    pub symbolic: SymbolicSparseColMat<usize>,
+    /// CSC index of each diagonal entry (the first of its column: only the lower triangle).
+    pub diagonal_at: Vec<usize>,
+    pub cholesky: SymbolicLlt<usize>,
+    /// Contiguous factor ranges, linearized one per rayon task.
+    pub chunks: Vec<Range<usize>>,
+}
+
+/// The enabled factors, in the order of the structure.
+pub fn enabled_factors(graph: &FactorGraph) -> Vec<(FactorId, &FactorEntry)> {
+    graph.factors.iter().filter(|(_, e)| e.enabled).map(|(&id, e)| (id, e)).collect()
+}
+
+/// Hash of everything [`Structure`] depends on.
+pub fn structure_key(graph: &FactorGraph, layout: &Layout, factors: &[(FactorId, &FactorEntry)]) -> u64 {
+    let mut h = DefaultHasher::new();
+    layout.dim.hash(&mut h);
+    for (id, entry) in factors {
+        id.hash(&mut h);
+        entry.factor.residual_dim().hash(&mut h);
+        for v in entry.factor.variables() {
+            v.hash(&mut h);
+            layout.offsets.get(v).hash(&mut h);
+            graph.variables[v].domain.tangent_dim().hash(&mut h);
+        }
+    }
+    h.finish()
+}
+
+impl Structure {
+    pub fn build(graph: &FactorGraph, layout: &Layout, factors: &[(FactorId, &FactorEntry)], key: u64) -> Self {
+        let dim = layout.dim;
+        let mut dense: BTreeMap<VarId, usize> = BTreeMap::new();
+        for (_, entry) in factors {
+            for &v in entry.factor.variables() {
+                dense.insert(v, 0);
+            }
+        }
+        let variable_ids: Vec<VarId> = dense.keys().copied().collect();
+        for (i, v) in dense.values_mut().enumerate() {
+            *v = i;
+        }
+        let variable_offsets: Vec<Option<usize>> =
+            variable_ids.iter().map(|id| layout.offsets.get(id).copied()).collect();
+
+        // per factor: slots, local columns, and the global row of each local column
+        let mut plans = Vec::with_capacity(factors.len());
+        let mut slot_variables = Vec::new();
+        let mut slot_columns = Vec::new();
+        let mut gradient_destination = Vec::new();
+        let mut hessian_len = 0;
+        let (mut max_jacobian_len, mut max_residual_dim) = (0, 0);
+        for (id, entry) in factors {
+            let start = slot_variables.len();
+            let mut local_dim = 0;
+            let mut seen: Vec<(VarId, usize)> = Vec::new();
+            for &v in entry.factor.variables() {
+                let d = dense[&v];
+                slot_variables.push(d);
+                let column = variable_offsets[d].map(|offset| {
+                    if let Some(&(_, c)) = seen.iter().find(|(w, _)| *w == v) {
+                        return c;
+                    }
+                    let c = local_dim;
+                    let k = graph.variables[&v].domain.tangent_dim();
+                    seen.push((v, c));
+                    gradient_destination.extend(offset..offset + k);
+                    local_dim += k;
+                    c
+                });
+                slot_columns.push(column);
+            }
+            let residual_dim = entry.factor.residual_dim();
+            max_jacobian_len = max_jacobian_len.max(residual_dim * local_dim);
+            max_residual_dim = max_residual_dim.max(residual_dim);
+            plans.push(FactorPlan {
+                id: *id,
+                slots: start..slot_variables.len(),
+                residual_dim,
+                local_dim,
+                hessian_at: hessian_len,
+                gradient_at: gradient_destination.len() - local_dim,
+            });
+            hessian_len += local_dim * (local_dim + 1) / 2;
+        }
+
+        let (col_ptr, row_idx) = lower_pattern(layout, &plans, &gradient_destination);
+        let mut hessian_destination = Vec::with_capacity(hessian_len);
+        for plan in &plans {
+            let rows = &gradient_destination[plan.gradient_at..plan.gradient_at + plan.local_dim];
+            for q in 0..plan.local_dim {
+                for p in q..plan.local_dim {
+                    let (row, col) = if rows[p] >= rows[q] { (rows[p], rows[q]) } else { (rows[q], rows[p]) };
+                    let column = &row_idx[col_ptr[col]..col_ptr[col + 1]];
+                    let at = column.binary_search(&row).expect("the pattern holds every factor's entries");
+                    hessian_destination.push(col_ptr[col] + at);
+                }
+            }
+        }
+        let diagonal_at = col_ptr[..dim].to_vec();
+        let symbolic = SymbolicSparseColMat::new_checked(dim, dim, col_ptr, None, row_idx);
+        let cholesky = SymbolicLlt::try_new(symbolic.as_ref(), Side::Lower).expect("symbolic Cholesky");
+        let chunks = chunk_factors(&plans);
+        Self {
+            key,
+            dim,
+            variable_ids,
+            variable_offsets,
+            factors: plans,
+            slot_variables,
+            slot_columns,
+            hessian_destination,
+            gradient_destination,
+            max_jacobian_len,
+            max_residual_dim,
+            symbolic,
+            diagonal_at,
+            cholesky,
+            chunks,
+        }
+    }
+
+    /// Number of stored entries of the lower triangle.
+    pub fn nnz(&self) -> usize {
+        self.symbolic.row_idx().len()
+    }
+
+    /// Length of the flat per-factor Hessian buffer.
+    pub fn hessian_len(&self) -> usize {
+        self.hessian_destination.len()
+    }
+}
+
+/// CSC pattern of the lower triangle: block adjacency of the variables, expanded to scalars.
+fn lower_pattern(layout: &Layout, plans: &[FactorPlan], rows_of: &[usize]) -> (Vec<usize>, Vec<usize>) {
+    let dim = layout.dim;
+    let blocks = layout.blocks();
+    let mut block_of = vec![0usize; dim];
+    for (b, &(offset, size)) in blocks.iter().enumerate() {
+        block_of[offset..offset + size].fill(b);
+    }
+    // below[b]: the blocks at or below b's diagonal block that share a factor with it
+    let mut below: Vec<Vec<usize>> = (0..blocks.len()).map(|b| vec![b]).collect();
+    let mut touched = Vec::new();
+    for plan in plans {
+        touched.clear();
+        touched.extend(rows_of[plan.gradient_at..plan.gradient_at + plan.local_dim].iter().map(|&r| block_of[r]));
+        touched.dedup();
+        for &a in &touched {
+            for &b in &touched {
+                if a > b {
+                    below[b].push(a);
+                }
+            }
+        }
+    }
+    let mut col_ptr = Vec::with_capacity(dim + 1);
+    let mut row_idx = Vec::new();
+    col_ptr.push(0);
+    for (b, &(offset, size)) in blocks.iter().enumerate() {
+        let adjacent = &mut below[b];
+        adjacent.sort_unstable();
+        adjacent.dedup();
+        for c in offset..offset + size {
+            for &a in adjacent.iter() {
+                let (ro, rs) = blocks[a];
+                let first = if a == b { c } else { ro };
+                row_idx.extend(first..ro + rs);
+            }
+            col_ptr.push(row_idx.len());
+        }
+    }
+    (col_ptr, row_idx)
+}
+
+/// Contiguous ranges of factors of about equal work (∝ n_f m_f²), a few per thread; one range
+/// when the graph is too small to pay for parallelism.
+fn chunk_factors(plans: &[FactorPlan]) -> Vec<Range<usize>> {
+    if plans.len() < PARALLEL_MIN_FACTORS {
+        return vec![0..plans.len()];
+    }
+    let work = |p: &FactorPlan| (p.residual_dim.max(1) * (p.local_dim + 1) * (p.local_dim + 1)) as f64;
+    let total: f64 = plans.iter().map(work).sum();
+    let count = (rayon::current_num_threads() * CHUNKS_PER_THREAD).max(1);
+    let target = total / count as f64;
+    let mut chunks = Vec::with_capacity(count);
+    let (mut start, mut acc) = (0, 0.0);
+    for (i, p) in plans.iter().enumerate() {
+        acc += work(p);
+        if acc >= target {
+            chunks.push(start..i + 1);
+            start = i + 1;
+            acc = 0.0;
+        }
+    }
+    if start < plans.len() {
+        chunks.push(start..plans.len());
+    }
+    chunks
+}
