@@ -12,6 +12,12 @@ initial values. GTSAM's graph has no calibration parameters, so it is slightly s
 dense columns fewer); the comparison is of time per iteration of a sparse solve of the same
 size and sparsity, and is reported as a ratio.
 
+The per-iteration time is split as the solver's `SolveStats.timings` reports it: linearization
+(every factor's residual and Jacobians, one pass of vector duals each, in parallel), assembly
+(the scatter into the cached sparse pattern) and the linear solve (numeric Cholesky and
+triangular solves, or CG), plus the cost evaluations of the candidate steps; µs/edge is the
+whole iteration's time over the number of edges.
+
 Prints a markdown table; copy it into bench/RESULTS.md with the machine and the date.
 """
 
@@ -47,12 +53,13 @@ def run_roamfree(scenario, encoders, gps, method, iterations):
     t_build = time.perf_counter()
     RF = build_roamfree(scenario, encoders, gps, method)
     t_build = time.perf_counter() - t_build
-    RF.set_tolerances(0.0, 0.0)  # run the whole budget: time per iteration is what we measure
+    RF.set_tolerances(0.0, 0.0, 0.0, 0.0)  # run the whole budget: time per iteration is what we measure
     RF.estimate(iterations=iterations)
     s = RF.stats
     return {
         "build": t_build,
         "seconds": s.seconds,
+        "timings": s.timings,
         "iterations": s.iterations,
         "edges": s.edges,
         "cg_iterations": s.cg_iterations,
@@ -134,10 +141,11 @@ def main():
     )
     print()
     print(
-        "| run (s) | edges | unknowns | solver | iterations | CG iterations | ms/iteration (median) | r error (mm) "
+        "| run (s) | edges | unknowns | solver | iterations | CG iterations | ms/iteration (median) | µs/edge "
+        "| linearize / assembly / solve / cost (ms/iteration) | r error (mm) "
         "| L error (mm) | GTSAM LM ms/iteration | roamfree/GTSAM |"
     )
-    print("|---|---|---|---|---|---|---|---|---|---|---|")
+    print("|---|---|---|---|---|---|---|---|---|---|---|---|---|")
     for duration in args.durations:
         scenario = sim.DiffDriveScenario(duration=duration, seed=0)
         encoders, gps = scenario.encoders(), scenario.gps(rate=1.0, displacement=(0.3, 0.0, 0.0), std=0.02)
@@ -150,13 +158,19 @@ def main():
                 continue
             runs = [run_roamfree(scenario, encoders, gps, method, args.iterations) for _ in range(args.repeats)]
             per_it = statistics.median(r["seconds"] / r["iterations"] for r in runs)
+            split = {
+                k: statistics.median(r["timings"][k] / r["iterations"] for r in runs)
+                for k in ("linearize", "assembly", "factorize", "cost")
+            }
             r0 = runs[0]
+            split_col = " / ".join(f"{split[k] * 1000:.2f}" for k in ("linearize", "assembly", "factorize", "cost"))
             peer_cols = ("", "")
             if peer is not None and method == rf.SolverMethod.LEVENBERG_MARQUARDT:
                 peer_cols = (f"{peer * 1000:.1f}", f"{per_it / peer:.2f}")
             print(
                 f"| {duration:.0f} | {r0['edges']} | {r0['unknowns']} | {method.value} | {r0['iterations']} "
-                f"| {r0['cg_iterations'] or ''} | {per_it * 1000:.1f} | {(r0['r'] - 0.159) * 1000:+.3f} | {(r0['L'] - 0.545) * 1000:+.3f} "
+                f"| {r0['cg_iterations'] or ''} | {per_it * 1000:.1f} | {per_it / r0['edges'] * 1e6:.2f} | {split_col} "
+                f"| {(r0['r'] - 0.159) * 1000:+.3f} | {(r0['L'] - 0.545) * 1000:+.3f} "
                 f"| {peer_cols[0]} | {peer_cols[1]} |"
             )
 

@@ -122,7 +122,7 @@ def window_rmse(scenario, times, positions):
 def run_roamfree(scenario, groups, method, full_budget=False):
     RF = rf.FusionProblem(fixed_lag_length=LAG, t0=0.0, solver=method, keep_history=False)
     if full_budget:
-        RF.set_tolerances(0.0, 0.0)  # always run the 5 iterations
+        RF.set_tolerances(0.0, 0.0, 0.0, 0.0)  # always run the 5 iterations
     RF.add_sensor("Odo", type=rf.SensorType.DIFF_DRIVE_KINEMATIC, master=True)
     RF.add_parameter(rf.ParameterType.EUCLIDEAN_1D, "Odo_r", [R_TRUE], fixed=True)
     RF.add_parameter(rf.ParameterType.EUCLIDEAN_1D, "Odo_L", [L_TRUE], fixed=True)

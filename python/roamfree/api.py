@@ -19,7 +19,7 @@ from __future__ import annotations
 import enum
 import math
 from collections.abc import Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 
@@ -199,6 +199,11 @@ class SolveStats:
     symbolic_factorizations: int
     #: conjugate-gradient iterations summed over the linear solves (0 unless PCG)
     cg_iterations: int = 0
+    #: Gauss-Newton steps that raised the cost and were replaced by damped ones
+    damped_steps: int = 0
+    #: seconds spent in ``setup``, ``linearize`` (factor residuals and Jacobians), ``assembly``
+    #: (scatter into the sparse system), ``factorize`` (linear solves) and ``cost`` (step checks)
+    timings: dict = field(default_factory=dict)
 
 
 def rpy_degrees_to_quaternion(roll: float, pitch: float, yaw: float) -> np.ndarray:
@@ -627,9 +632,28 @@ class FusionProblem:
         self._solver = SolverMethod(solver)
         self._core.set_solver(self._solver.value)
 
-    def set_tolerances(self, function_tolerance: float = 1e-12, step_tolerance: float = 1e-12) -> None:
-        """Stop criteria: relative cost decrease and largest step component."""
-        self._core.set_tolerances(float(function_tolerance), float(step_tolerance))
+    def set_tolerances(
+        self,
+        function_tolerance: float = 1e-6,
+        step_tolerance: float = 1e-8,
+        absolute_function_tolerance: float = 1e-6,
+        gradient_tolerance: float = 1e-10,
+    ) -> None:
+        """Stop rules (``stats.termination`` names the one that stopped a solve; 0 disables one):
+
+        * ``function_tolerance``: relative cost decrease ``(F_prev - F) / F_prev`` of a step
+          (``"cost_converged"``; GTSAM's relative error tolerance is 1e-5, Ceres' 1e-6);
+        * ``absolute_function_tolerance``: absolute decrease ``F_prev - F``
+          (``"absolute_cost_converged"``; GTSAM 1e-5);
+        * ``step_tolerance``: ``|delta| <= tol (|x| + tol)`` (``"step_converged"``; Ceres 1e-8);
+        * ``gradient_tolerance``: ``max |J^T r|`` (``"gradient_converged"``; Ceres 1e-10).
+
+        ``estimate(iterations=k)`` stays a cap (``"max_iterations"``); with every tolerance at 0
+        the solver runs all k iterations.
+        """
+        self._core.set_tolerances(
+            float(function_tolerance), float(step_tolerance), float(absolute_function_tolerance), float(gradient_tolerance)
+        )
 
     def set_pcg_options(self, relative_tolerance: float = 1e-8, max_iterations: int | None = None) -> None:
         """:attr:`SolverMethod.PCG`'s stop rule per linear solve: relative residual

@@ -88,6 +88,8 @@ fn termination_name(t: Termination) -> &'static str {
     match t {
         Termination::MaxIterations => "max_iterations",
         Termination::CostConverged => "cost_converged",
+        Termination::AbsoluteCostConverged => "absolute_cost_converged",
+        Termination::GradientConverged => "gradient_converged",
         Termination::StepConverged => "step_converged",
         Termination::NothingToSolve => "nothing_to_solve",
         Termination::NoDescent => "no_descent",
@@ -156,11 +158,30 @@ impl Problem {
         })
     }
 
-    fn set_tolerances(&self, function_tolerance: f64, step_tolerance: f64) -> PyResult<()> {
+    /// The stop rules (see roamfree_core::solve::stopping); 0 disables a rule.
+    fn set_tolerances(
+        &self,
+        function_tolerance: f64,
+        step_tolerance: f64,
+        absolute_function_tolerance: f64,
+        gradient_tolerance: f64,
+    ) -> PyResult<()> {
+        for (name, v) in [
+            ("function_tolerance", function_tolerance),
+            ("step_tolerance", step_tolerance),
+            ("absolute_function_tolerance", absolute_function_tolerance),
+            ("gradient_tolerance", gradient_tolerance),
+        ] {
+            if !(v.is_finite() && v >= 0.0) {
+                return Err(PyValueError::new_err(format!("{name} must be a finite number >= 0, got {v}")));
+            }
+        }
         self.with(|p| {
             let o = p.solver_options_mut();
             o.function_tolerance = function_tolerance;
             o.step_tolerance = step_tolerance;
+            o.absolute_function_tolerance = absolute_function_tolerance;
+            o.gradient_tolerance = gradient_tolerance;
             Ok(())
         })
     }
@@ -471,6 +492,14 @@ impl Problem {
         d.set_item("tangent_dim", s.tangent_dim)?;
         d.set_item("symbolic_factorizations", s.symbolic_factorizations)?;
         d.set_item("cg_iterations", s.cg_iterations)?;
+        d.set_item("damped_steps", s.damped_steps)?;
+        let timings = PyDict::new(py);
+        timings.set_item("setup", s.timings.setup)?;
+        timings.set_item("linearize", s.timings.linearize)?;
+        timings.set_item("assembly", s.timings.assembly)?;
+        timings.set_item("factorize", s.timings.factorize)?;
+        timings.set_item("cost", s.timings.cost)?;
+        d.set_item("timings", timings)?;
         Ok(Some(d))
     }
 }
