@@ -40,9 +40,9 @@
 //! which is the tangent-space derivative the solver's update `x ← x ⊞ δ` needs; the truncation
 //! error is O(h²) and the rounding error O(ε |r| / h), so with h = 1e-6 an entry passes when
 //! `|J − J_fd| ≤ tol · max(1, |J_fd|)`. Fixed variables must get no block (`None`).
-//! The solver's fast path [`Factor::linearize_into`] (one pass of vector duals for
-//! [`AutoDiffFactor`](crate::solve::AutoDiffFactor)) must give the reference path's residual and
-//! blocks to rounding (`1e-12` relative): checked on the same call, and with a variable named
+//! The solver's path [`Factor::linearize_into`] (blocks written into one stacked buffer and
+//! whitened in place) must give [`Factor::linearize`]'s residual and blocks to rounding
+//! (`1e-12` relative): checked on the same call, and with a variable named
 //! twice (its blocks must add up) where the factor has two variables of one domain.
 //! A factor under a robust kernel is checked through
 //! [`Reweighted`](crate::solve::robust::Reweighted) inside the kernel's quadratic region only:
@@ -701,13 +701,8 @@ fn check_fast_linearization(factor: &dyn Factor, variables: &[&Variable], refere
     let mut jacobian = vec![0.0; n * m];
     factor.linearize_into(variables, &columns, &mut residual, &mut jacobian);
     let close = |a: f64, b: f64| (a - b).abs() <= 1e-12 * 1.0f64.max(b.abs());
-    for r in 0..n {
-        ensure!(
-            close(residual[r], reference.residual[r]),
-            "{kind}: fast-path residual[{r}] = {} but linearize() gives {}",
-            residual[r],
-            reference.residual[r]
-        );
+    for (r, (&fast, &want)) in residual.iter().zip(reference.residual.iter()).enumerate() {
+        ensure!(close(fast, want), "{kind}: fast-path residual[{r}] = {fast} but linearize() gives {want}");
     }
     for (i, (column, block)) in columns.iter().zip(&reference.jacobians).enumerate() {
         let (Some(first), Some(block)) = (column, block) else { continue };

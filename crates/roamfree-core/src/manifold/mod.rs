@@ -33,11 +33,10 @@ pub mod se3;
 pub mod so3;
 
 use nalgebra::RealField;
-use num_dual::{Dual64, DualSVec64};
+use num_dual::Dual64;
 use thiserror::Error;
 
-/// A real scalar the error functions are generic over: `f64` to evaluate, `Dual64` (one
-/// tangent direction) or `DualSVec64<N>` (N directions at once, the solver's fast path) to
+/// A real scalar the error functions are generic over: `f64` to evaluate, `Dual64` to
 /// differentiate. `re` gives the real part, for the branches (small-angle series) whose choice
 /// must not depend on the derivative part.
 pub trait Scalar: RealField + Copy + Send + Sync {
@@ -64,17 +63,6 @@ impl Scalar for Dual64 {
     #[inline]
     fn cst(v: f64) -> Self {
         Dual64::from_re(v)
-    }
-}
-
-impl<const N: usize> Scalar for DualSVec64<N> {
-    #[inline]
-    fn re(&self) -> f64 {
-        self.re
-    }
-    #[inline]
-    fn cst(v: f64) -> Self {
-        DualSVec64::from_re(v)
     }
 }
 

@@ -6,22 +6,21 @@
 //! derivative in the tangent space of the variable, which is what the update `x ← x ⊞ δ` needs.
 //!
 //! [`Residual`] is the one thing a model author writes: the error function, generic over the
-//! scalar. [`AutoDiffFactor`] turns it into a [`Factor`] by forward-mode AD with `num-dual`, in
-//! two ways that give the same numbers (the derivative parts go through the same operations):
+//! scalar. [`AutoDiffFactor`] turns it into a [`Factor`] by forward-mode AD with `num-dual`:
+//! one evaluation with `Dual64` scalars per tangent coordinate of each free variable, seeding
+//! the derivative of `δ_c` with 1, so that Jacobians are exact to machine precision.
+//! [`Factor::linearize`] returns the blocks as matrices; [`Factor::linearize_into`], what the
+//! solver calls, writes them into its stacked buffer and whitens in place (no matrix per block,
+//! no matrix product), with the same numbers to rounding.
 //!
-//! * [`Factor::linearize`], the reference: one evaluation with `Dual64` scalars per tangent
-//!   coordinate of each free variable, seeding the derivative of `δ_c` with 1;
-//! * [`Factor::linearize_into`], what the solver calls: **one** evaluation with vector duals
-//!   `DualSVec64<N>` whose N derivative slots are the factor's free tangent coordinates, stacked
-//!   (variable i's block of δ seeds slots `cᵢ … cᵢ + kᵢ − 1`). N is picked from
-//!   [`DUAL_SIZES`] as the smallest that holds the factor's free dimension m; past the largest,
-//!   the columns are covered in ⌈m / N⌉ passes. A variable named twice gets the same slots, so
-//!   the chain rule sums its two derivatives, as the solver needs.
-//!
-//! Jacobians are exact to machine precision either way.
+//! *Why not one pass of vector duals.* `num-dual`'s `DualSVec64<N>` carries N tangent
+//! directions at once, but measured on the diff-drive edge (14 free coordinates) one pass with
+//! N = 16 costs 1.6× the 14 `Dual64` passes, and N = 4, 8, 12 cost as much per column as
+//! `Dual64`: its derivative part is an `Option` of an N-vector moved by value through every
+//! operation, so the work per column does not shrink with N (bench/RESULTS.md).
 
 use nalgebra::{DMatrix, DVector};
-use num_dual::{Dual64, DualSVec64};
+use num_dual::Dual64;
 
 use crate::manifold::{lift, Scalar};
 
@@ -156,23 +155,28 @@ impl<R: Residual> Factor for AutoDiffFactor<R> {
         jacobian: &mut [f64],
     ) {
         let n = residual.len();
-        let m = if n == 0 { 0 } else { jacobian.len() / n };
-        let error = match m {
-            0 => self.error(variables),
-            1..=4 => dual_pass::<R, 4>(&self.residual, variables, columns, 0, jacobian),
-            5..=8 => dual_pass::<R, 8>(&self.residual, variables, columns, 0, jacobian),
-            9..=12 => dual_pass::<R, 12>(&self.residual, variables, columns, 0, jacobian),
-            13..=16 => dual_pass::<R, 16>(&self.residual, variables, columns, 0, jacobian),
-            17..=24 => dual_pass::<R, 24>(&self.residual, variables, columns, 0, jacobian),
-            _ => {
-                let mut error = None;
-                for first in (0..m).step_by(24) {
-                    let e = dual_pass::<R, 24>(&self.residual, variables, columns, first, jacobian);
-                    error.get_or_insert(e);
+        let mut x: Vec<Vec<Dual64>> = variables.iter().map(|v| lift(&v.value)).collect();
+        let mut error: Option<DVector<f64>> = None;
+        let mut delta: Vec<Dual64> = Vec::with_capacity(6);
+        for (i, (var, column)) in variables.iter().zip(columns).enumerate() {
+            let Some(first) = *column else { continue };
+            let k = var.domain.tangent_dim();
+            let at_x = std::mem::take(&mut x[i]);
+            for c in 0..k {
+                delta.clear();
+                delta.resize(k, Dual64::from_re(0.0));
+                delta[c].eps = 1.0;
+                x[i] = var.domain.plus(&at_x, &delta);
+                let e = self.residual.evaluate(&x);
+                // `+=`: a variable named twice shares its columns, and its blocks add up
+                for (out, v) in jacobian[(first + c) * n..(first + c + 1) * n].iter_mut().zip(e.iter()) {
+                    *out += v.eps;
                 }
-                error.expect("m > 0")
+                error.get_or_insert_with(|| e.map(|v| v.re));
             }
-        };
+            x[i] = at_x;
+        }
+        let error = error.unwrap_or_else(|| self.error(variables));
         residual.copy_from_slice(error.as_slice());
         self.whitener.whiten_in_place(residual);
         for column in jacobian.chunks_exact_mut(n.max(1)) {
@@ -183,56 +187,4 @@ impl<R: Residual> Factor for AutoDiffFactor<R> {
     fn kind(&self) -> &str {
         self.residual.name()
     }
-}
-
-/// The sizes of vector dual the fast path is compiled for (see the module docs).
-pub const DUAL_SIZES: [usize; 5] = [4, 8, 12, 16, 24];
-
-/// One evaluation of `residual` with `DualSVec64<N>` scalars whose slot `j` is the stacked
-/// tangent coordinate `first + j`; writes those columns of the (unwhitened) Jacobian and
-/// returns the error.
-fn dual_pass<R: Residual, const N: usize>(
-    residual: &R,
-    variables: &[&Variable],
-    columns: &[Option<usize>],
-    first: usize,
-    jacobian: &mut [f64],
-) -> DVector<f64> {
-    let window = first..first + N;
-    let x: Vec<Vec<DualSVec64<N>>> = variables
-        .iter()
-        .zip(columns)
-        .map(|(var, column)| {
-            let value = lift::<DualSVec64<N>>(&var.value);
-            let k = var.domain.tangent_dim();
-            match column {
-                Some(start) if *start < window.end && start + k > window.start => {
-                    let delta: Vec<DualSVec64<N>> = (*start..*start + k)
-                        .map(|g| {
-                            let zero = DualSVec64::from_re(0.0);
-                            if window.contains(&g) {
-                                zero.derivative(g - first)
-                            } else {
-                                zero
-                            }
-                        })
-                        .collect();
-                    var.domain.plus(&value, &delta)
-                }
-                _ => value,
-            }
-        })
-        .collect();
-    let e = residual.evaluate(&x);
-    let n = e.len();
-    let m = jacobian.len() / n.max(1);
-    let width = N.min(m.saturating_sub(first));
-    for (r, v) in e.iter().enumerate() {
-        if let Some(d) = &v.eps.0 {
-            for j in 0..width {
-                jacobian[(first + j) * n + r] = d[j];
-            }
-        }
-    }
-    e.map(|v| v.re)
 }

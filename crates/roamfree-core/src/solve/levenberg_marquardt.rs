@@ -10,6 +10,11 @@
 //!   steps from a poor start (dead reckoning) λ falls to full Gauss-Newton steps in a few
 //!   iterations rather than a dozen; bounded below by [`MIN_LAMBDA`], where the step is
 //!   Gauss-Newton's to working precision;
+//! * **λ to start** ([`super::SolverOptions::initial_lambda`], 1e-8) is small: relative to the
+//!   diagonal, a λ of Ceres' 1e-4 already damps the soft bending modes of a long pose chain
+//!   (eigenvalues ~(π/N)² of the diagonal) and costs pose graphs from dead reckoning twice
+//!   GTSAM's iterations (whose λ = 1e-5·I is ~1e-9 of their diagonal); a bad first step is
+//!   refused and λ climbs by ν in a few cheap re-solves (no re-linearization);
 //! * **λ on failure** grows by ν, which doubles on each consecutive failure (Nielsen), up to
 //!   [`MAX_RETRIES`] re-solves per linearization or λ > [`MAX_LAMBDA`]; a non-positive-definite
 //!   damped system counts as a failure;
@@ -32,10 +37,11 @@ use super::stopping::{decrease_converged, gradient_converged, step_converged};
 
 /// Upper limit of λ before Levenberg-Marquardt gives up on a linearization point.
 pub const MAX_LAMBDA: f64 = 1e16;
-/// Lower limit of λ: `λD` changes the curvature by a relative 1e-9, nothing.
-pub const MIN_LAMBDA: f64 = 1e-9;
+/// Lower limit of λ: `λD` changes the curvature by a relative 1e-12, nothing even for the
+/// softest mode of a long chain (whose eigenvalue is ~(π/N)² of the diagonal, N poses).
+pub const MIN_LAMBDA: f64 = 1e-12;
 /// Below this λ a step is Gauss-Newton's for the purpose of the stop rules.
-pub const NEGLIGIBLE_LAMBDA: f64 = 1e-4;
+pub const NEGLIGIBLE_LAMBDA: f64 = 1e-7;
 /// Smallest gain ratio of a step that is taken.
 pub const MIN_GAIN_RATIO: f64 = 1e-3;
 /// Fastest shrinking of λ after a successful step.

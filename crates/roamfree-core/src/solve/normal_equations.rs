@@ -83,23 +83,6 @@ pub struct LinearSystem {
     pub assembly_seconds: f64,
 }
 
-impl LinearSystem {
-    /// `½ δᵀ JᵀJ δ`, the curvature term of the quadratic model along δ.
-    pub fn half_curvature(&self, structure_of: &NormalEquations, delta: &DVector<f64>) -> f64 {
-        let s = structure_of.structure();
-        let (col_ptr, rows) = (s.symbolic.col_ptr(), s.symbolic.row_idx());
-        let mut sum = 0.0;
-        for j in 0..s.dim {
-            for idx in col_ptr[j]..col_ptr[j + 1] {
-                let i = rows[idx];
-                let term = self.values[idx] * delta[i] * delta[j];
-                sum += if i == j { term } else { 2.0 * term };
-            }
-        }
-        0.5 * sum
-    }
-}
-
 /// Normal-equation builder that keeps the structure (and its buffers) between solves.
 #[derive(Default)]
 pub struct NormalEquations {

@@ -84,7 +84,7 @@ impl Default for SolverOptions {
             absolute_function_tolerance: 1e-6,
             gradient_tolerance: 1e-10,
             step_tolerance: 1e-8,
-            initial_lambda: 1e-5,
+            initial_lambda: 1e-8,
             pcg: PcgOptions::default(),
         }
     }
@@ -358,7 +358,7 @@ fn gauss_newton(run: &mut Run<'_>) -> Result<(), SolveError> {
                 run.stats.termination = Termination::StepConverged;
                 return Ok(());
             }
-            damped_fallback(run, &system, cost)?
+            damped_fallback(run, &system, cost)
         };
         let Some((moved, new_cost, delta)) = step else {
             run.stats.termination = Termination::NoDescent;
@@ -380,13 +380,12 @@ fn gauss_newton(run: &mut Run<'_>) -> Result<(), SolveError> {
     Ok(())
 }
 
+/// A step taken: the moved values, their cost, and δ.
+type Step = (Vec<Variable>, f64, DVector<f64>);
+
 /// Gauss-Newton's answer to a full step that raised the cost: damped steps of growing λ until
 /// one lowers it (`None` if none does).
-fn damped_fallback(
-    run: &mut Run<'_>,
-    system: &LinearSystem,
-    cost: f64,
-) -> Result<Option<(Vec<Variable>, f64, DVector<f64>)>, SolveError> {
+fn damped_fallback(run: &mut Run<'_>, system: &LinearSystem, cost: f64) -> Option<Step> {
     let scaling = marquardt_scaling(system);
     let mut lambda = FALLBACK_LAMBDA;
     for _ in 0..MAX_RETRIES {
@@ -396,9 +395,9 @@ fn damped_fallback(
         let (moved, new_cost) = run.candidate(&delta);
         if new_cost.is_finite() && new_cost < cost {
             run.stats.damped_steps += 1;
-            return Ok(Some((moved, new_cost, delta)));
+            return Some((moved, new_cost, delta));
         }
         run.stats.rejected_steps += 1;
     }
-    Ok(None)
+    None
 }

@@ -36,7 +36,7 @@ pub fn decrease_converged(previous: f64, cost: f64, options: &SolverOptions) -> 
 
 /// Whether the gradient `Jᵀr` is small enough to call the point stationary.
 pub fn gradient_converged(gradient: &DVector<f64>, options: &SolverOptions) -> bool {
-    gradient.len() > 0 && gradient.amax() <= options.gradient_tolerance
+    !gradient.is_empty() && gradient.amax() <= options.gradient_tolerance
 }
 
 /// Whether the step δ is small relative to the free values `x` (Ceres' parameter tolerance).

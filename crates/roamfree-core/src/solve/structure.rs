@@ -249,7 +249,7 @@ fn lower_pattern(layout: &Layout, plans: &[FactorPlan], rows_of: &[usize]) -> (V
 /// when the graph is too small to pay for parallelism.
 fn chunk_factors(plans: &[FactorPlan]) -> Vec<Range<usize>> {
     if plans.len() < PARALLEL_MIN_FACTORS {
-        return vec![0..plans.len()];
+        return std::iter::once(0..plans.len()).collect();
     }
     let work = |p: &FactorPlan| (p.residual_dim.max(1) * (p.local_dim + 1) * (p.local_dim + 1)) as f64;
     let total: f64 = plans.iter().map(work).sum();
