@@ -652,7 +652,10 @@ class FusionProblem:
         the solver runs all k iterations.
         """
         self._core.set_tolerances(
-            float(function_tolerance), float(step_tolerance), float(absolute_function_tolerance), float(gradient_tolerance)
+            float(function_tolerance),
+            float(step_tolerance),
+            float(absolute_function_tolerance),
+            float(gradient_tolerance),
         )
 
     def set_pcg_options(self, relative_tolerance: float = 1e-8, max_iterations: int | None = None) -> None:

@@ -203,6 +203,37 @@ fn pcg_refuses_a_variable_that_is_undetermined_on_its_own_and_moves_nothing() {
     assert_eq!(before, after);
 }
 
+#[test]
+fn pcg_refuses_a_direction_no_reading_determines_even_when_each_block_is_determined() {
+    // two scalars seen only through their difference: each one's diagonal block of JᵀJ is 1
+    // (block-Jacobi is happy) but JᵀJ is singular along a = b; CG would converge anyway, since
+    // −Jᵀr lies in the range of JᵀJ, so only the definiteness check can tell
+    let build = || {
+        let mut problem = LinearProblem::new(6);
+        let a = problem.graph.add_variable(Variable::new(Domain::Euclidean(1), vec![3.0], false));
+        let b = problem.graph.add_variable(Variable::new(Domain::Euclidean(1), vec![-1.0], false));
+        let difference = LinearResidual {
+            blocks: vec![DMatrix::from_element(1, 1, 1.0), DMatrix::from_element(1, 1, -1.0)],
+            b: DVector::from_element(1, 0.5),
+        };
+        problem.graph.add_factor(Box::new(AutoDiffFactor::new(difference, vec![a, b], Whitener::identity(1))));
+        problem
+    };
+    for method in [SolverMethod::GaussNewton, SolverMethod::Pcg] {
+        let mut problem = build();
+        let before: Vec<Vec<f64>> = problem.graph.variables.values().map(|v| v.value.clone()).collect();
+        let err = optimize(&mut problem.graph, &options(method, 5)).unwrap_err();
+        assert_eq!(err, SolveError::NotPositiveDefinite, "{method:?}");
+        let after: Vec<Vec<f64>> = problem.graph.variables.values().map(|v| v.value.clone()).collect();
+        assert_eq!(before, after, "{method:?}: a failed solve must not move anything");
+    }
+    // without the check PCG "solves" it: what the check is there for
+    let mut problem = build();
+    let mut unchecked = options(SolverMethod::Pcg, 5);
+    unchecked.pcg.check_definiteness = false;
+    assert!(optimize(&mut problem.graph, &unchecked).is_ok());
+}
+
 /// Five poses around a loop, between factors (noisy), a loop closure and a diagonal; pose 0 fixed.
 fn pose_loop(seed: u64, noise: f64) -> (FactorGraph, Vec<VarId>, Vec<Vec<f64>>) {
     let mut rng = SampleRng::new(seed);
