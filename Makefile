@@ -1,7 +1,7 @@
 # roamfree — the two commands of the README, and their helpers.
-#   make demo   build and install roamfree, then run the built-in calibration demo
+#   make demo   build and install roamfree, then run the built-in demo (the paper's LURCH experiment)
 #   make test   build and install roamfree with its test tools, then run the Rust and Python tests
-#   make bench  the batch-solve benchmark (numbers go to bench/RESULTS.md by hand)
+#   make bench  the batch-solve, LURCH and pose-graph benchmarks (numbers go to bench/RESULTS.md by hand)
 #   make bench-online  the online benchmarks: estimate latency in a 10 s window, 1-hour streaming memory
 
 PYTHON ?= python3
@@ -18,9 +18,10 @@ install: check-toolchain
 	$(PIP) install --quiet .
 
 install-test: install
-	$(PIP) install --quiet "pytest>=7" "hypothesis>=6"
+	$(PIP) install --quiet "pytest>=7" "hypothesis>=6" "evo>=1.20" "gtsam>=4.2"
 
 demo: install
+	$(PIP) install --quiet matplotlib
 	$(PYTHON) -m roamfree demo
 
 rust-test: check-toolchain
@@ -42,6 +43,8 @@ lint: check-toolchain
 bench: install
 	$(PIP) install --quiet gtsam
 	$(PYTHON) bench/batch_solve.py
+	$(PYTHON) bench/lurch.py
+	$(PYTHON) bench/pose_graphs.py
 
 .PHONY: bench-online
 bench-online: install

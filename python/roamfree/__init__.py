@@ -5,7 +5,7 @@ trajectory and calibration parameters from a factor graph (after the ROAMFREE de
 Cucci & Matteucci, JOSER 2014). See :mod:`roamfree.api` for frames, units and conventions.
 """
 
-from . import sim, sim_tumbling
+from . import g2o, sim
 from .api import (
     ROAMFREE,
     FusionProblem,
@@ -13,7 +13,9 @@ from .api import (
     MeasurementStatus,
     ParameterType,
     ProcessModel,
+    RejectReason,
     RobustKernel,
+    SensorSpec,
     SensorType,
     SolverError,
     SolverMethod,
@@ -29,14 +31,16 @@ __all__ = [
     "MeasurementStatus",
     "ParameterType",
     "ProcessModel",
+    "RejectReason",
     "RobustKernel",
+    "SensorSpec",
     "SensorType",
     "SolverError",
     "SolverMethod",
     "SolveStats",
     "TimeDependency",
+    "g2o",
     "rpy_degrees_to_quaternion",
     "sim",
-    "sim_tumbling",
 ]
 __version__ = "0.1.0"

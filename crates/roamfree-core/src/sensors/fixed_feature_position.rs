@@ -10,19 +10,46 @@
 
 use nalgebra::{DVector, Vector3};
 
-use super::{ParameterScope, ParameterSpec, SensorState};
+use super::frame::SensorState;
+use super::model::{Evaluation, Order, ParameterSpec, SensorModel, SensorSpec};
 use crate::manifold::{so3, Domain, Scalar};
 
-pub const PARAMETERS: &[ParameterSpec] = &[ParameterSpec {
-    suffix: "Fposition",
-    domain: Domain::Euclidean(3),
-    nominal: None,
-    scope: ParameterScope::Sensor,
-    doc: "position of the feature in the world frame (m)",
-}];
+#[derive(Clone, Copy, Debug, Default)]
+pub struct FixedFeaturePosition;
 
-pub fn error<T: Scalar>(state: &SensorState<T>, params: &[&[T]], z: &[f64]) -> DVector<T> {
-    let f = Vector3::new(params[0][0], params[0][1], params[0][2]);
-    let predicted = so3::rotate_inverse(&state.orientation, &(f - state.position));
-    DVector::from_fn(3, |i, _| predicted[i] - T::cst(z[i]))
+const PARAMETERS: &[ParameterSpec] = &[ParameterSpec::required(
+    "Fposition",
+    Domain::Euclidean(3),
+    &[2.0, 1.0, 0.0],
+    "position of the feature in the world frame (m)",
+)
+.initialized_from_first_reading()];
+
+static SPEC: SensorSpec = SensorSpec::new(
+    "FIXED_FEATURE_POSITION",
+    "position of a world-fixed feature in the sensor frame (fiducial marker, stereo landmark)",
+    "[x, y, z] feature position in the sensor frame (m)",
+    &[3],
+    Order::Pose,
+)
+.with_parameters(PARAMETERS);
+
+impl SensorModel for FixedFeaturePosition {
+    fn spec(&self) -> &SensorSpec {
+        &SPEC
+    }
+
+    fn error<T: Scalar>(&self, r: &Evaluation<'_, T>) -> DVector<T> {
+        let f = r.parameters.vector3("Fposition");
+        let predicted = so3::rotate_inverse(&r.state.orientation, &(f - r.state.position));
+        DVector::from_fn(3, |i, _| predicted[i] - r.z(i))
+    }
+
+    /// `F = p_S + R_WS z`: the feature where the reading puts it.
+    fn initial_value(&self, suffix: &str, state: &SensorState<f64>, z: &[f64]) -> Option<Vec<f64>> {
+        (suffix == "Fposition").then(|| {
+            let f = state.position + so3::rotate(&state.orientation, &Vector3::new(z[0], z[1], z[2]));
+            f.as_slice().to_vec()
+        })
+    }
 }
