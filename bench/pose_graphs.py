@@ -191,7 +191,7 @@ def bench_file(path: pathlib.Path, args) -> dict:
     return row
 
 
-CONVERGED_RF = {"cost_converged", "step_converged", "no_descent"}
+CONVERGED_RF = {"cost_converged", "absolute_cost_converged", "gradient_converged", "step_converged", "no_descent"}
 CONVERGED_GT = {"relative_decrease", "absolute_decrease", "lambda_bound", "error_below_threshold"}
 
 
