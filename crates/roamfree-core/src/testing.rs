@@ -65,7 +65,7 @@ use nalgebra::{DMatrix, DVector};
 use num_dual::Dual64;
 
 use crate::manifold::{Domain, DomainError};
-use crate::solve::{Factor, Linearization, Variable};
+use crate::solve::{AutoDiffFactor, Factor, Linearization, Residual, Variable};
 
 /// A failed check, with a message that names what failed and the values involved.
 /// `Debug` prints the message as is, so that `.unwrap()` on a [`CheckResult`] reads well.
@@ -769,6 +769,57 @@ fn check_fast_linearization(factor: &dyn Factor, variables: &[&Variable], refere
                      of the blocks is {want}"
                 );
             }
+        }
+    }
+    Ok(())
+}
+
+/// A hand-written [`Residual::jacobian_into`] against the automatic derivative of the same
+/// residual ([`AutoDiffFactor::linearize_autodiff`]): the hand-written path must be taken (it
+/// returns `true`) and agree with the dual numbers entry by entry, `|J − J_AD| ≤ tol ·
+/// max(1, |J_AD|)`, residual included. Run it beside [`check_factor_jacobians`], which checks
+/// the same factor against central differences.
+pub fn check_hand_written_jacobian<R: Residual>(
+    factor: &AutoDiffFactor<R>,
+    variables: &[&Variable],
+    tol: f64,
+) -> CheckResult {
+    let kind = factor.kind().to_string();
+    let n = factor.residual_dim();
+    let mut columns = Vec::with_capacity(variables.len());
+    let mut m = 0;
+    for var in variables {
+        columns.push((!var.fixed).then_some(m));
+        m += if var.fixed { 0 } else { var.domain.tangent_dim() };
+    }
+    let values: Vec<&[f64]> = variables.iter().map(|v| v.value.as_slice()).collect();
+    let (mut error, mut jacobian) = (vec![0.0; n], vec![0.0; n * m]);
+    ensure!(
+        factor.residual.jacobian_into(&values, &columns, &mut error, &mut jacobian),
+        "{kind}: no hand-written Jacobian for this case (the automatic one would be used)"
+    );
+    let (hand, automatic) = (factor.linearize(variables), factor.linearize_autodiff(variables));
+    let close = |a: f64, b: f64| a.is_finite() && (a - b).abs() <= tol * 1.0f64.max(b.abs());
+    for (r, (&h, &a)) in hand.residual.iter().zip(automatic.residual.iter()).enumerate() {
+        ensure!(close(h, a), "{kind}: hand-written residual[{r}] = {h}, automatic {a}");
+    }
+    for (i, (h, a)) in hand.jacobians.iter().zip(&automatic.jacobians).enumerate() {
+        match (h, a) {
+            (None, None) => {}
+            (Some(h), Some(a)) => {
+                for c in 0..a.ncols() {
+                    for r in 0..n {
+                        ensure!(
+                            close(h[(r, c)], a[(r, c)]),
+                            "{kind}: variable {i} ({:?}), entry ({r}, {c}): hand-written {} but automatic {}",
+                            variables[i].domain,
+                            h[(r, c)],
+                            a[(r, c)]
+                        );
+                    }
+                }
+            }
+            _ => return Err(CheckError(format!("{kind}: variable {i}: a block on one side only"))),
         }
     }
     Ok(())

@@ -7,8 +7,9 @@
 //!
 //! The lever arm is the sensor's displacement `S`; there are no other parameters.
 
-use nalgebra::DVector;
+use nalgebra::{DMatrix, DVector};
 
+use super::jacobian::ErrorJacobian;
 use super::model::{Evaluation, Order, SensorModel, SensorSpec};
 use crate::manifold::Scalar;
 
@@ -31,5 +32,12 @@ impl SensorModel for AbsolutePosition {
 
     fn error<T: Scalar>(&self, r: &Evaluation<'_, T>) -> DVector<T> {
         DVector::from_fn(3, |i, _| r.state.position[i] - r.z(i))
+    }
+
+    /// `∂e/∂p_S = I`.
+    fn error_jacobian(&self, r: &Evaluation<'_, f64>) -> Option<ErrorJacobian> {
+        let mut de = ErrorJacobian::new(self.error(r), 0);
+        de.position = Some(DMatrix::identity(3, 3));
+        Some(de)
     }
 }

@@ -20,8 +20,9 @@
 //! reading's 2×2 covariance for the first two components and `diag(σ²)` of the constraint
 //! standard deviations (lateral and vertical speed, roll and pitch rate) for the others.
 
-use nalgebra::{DVector, Vector3};
+use nalgebra::{DMatrix, DVector, Vector3};
 
+use super::jacobian::ErrorJacobian;
 use super::model::{Evaluation, Order, ParameterSpec, ParameterValues, SensorModel, SensorSpec, Twist};
 use crate::manifold::{Domain, Scalar};
 
@@ -66,6 +67,36 @@ impl SensorModel for DiffDrive {
             w.x,
             w.y,
         ])
+    }
+
+    /// `∂e/∂v_S`, `∂e/∂ω_S` and `∂e/∂(r, L)` of the expression above.
+    fn error_jacobian(&self, r: &Evaluation<'_, f64>) -> Option<ErrorJacobian> {
+        let (radius, baseline) = (r.parameters.scalar("r"), r.parameters.scalar("L"));
+        let (v, w) = (&r.state.velocity, &r.state.angular_velocity);
+        let half_turn = w.z * baseline * 0.5;
+        let (left, right) = ((v.x - half_turn) / radius, (v.x + half_turn) / radius);
+        let error = DVector::from_vec(vec![left - r.z[0], right - r.z[1], v.y, v.z, w.x, w.y]);
+        let mut de = ErrorJacobian::new(error, 2);
+        let mut dv = DMatrix::zeros(6, 3);
+        dv[(0, 0)] = 1.0 / radius;
+        dv[(1, 0)] = 1.0 / radius;
+        dv[(2, 1)] = 1.0;
+        dv[(3, 2)] = 1.0;
+        let mut dw = DMatrix::zeros(6, 3);
+        dw[(0, 2)] = -0.5 * baseline / radius;
+        dw[(1, 2)] = 0.5 * baseline / radius;
+        dw[(4, 0)] = 1.0;
+        dw[(5, 1)] = 1.0;
+        let mut d_radius = DMatrix::zeros(6, 1);
+        d_radius[0] = -left / radius;
+        d_radius[1] = -right / radius;
+        let mut d_baseline = DMatrix::zeros(6, 1);
+        d_baseline[0] = -0.5 * w.z / radius;
+        d_baseline[1] = 0.5 * w.z / radius;
+        de.velocity = Some(dv);
+        de.angular_velocity = Some(dw);
+        de.parameters = vec![Some(d_radius), Some(d_baseline)];
+        Some(de)
     }
 
     fn sensor_twist(&self, p: &ParameterValues<'_, f64>, z: &[f64]) -> Option<Twist> {

@@ -29,6 +29,7 @@
 use nalgebra::DVector;
 
 use super::frame::{predict_sensor_state, SensorState};
+use super::jacobian::linearize_reading;
 use super::model::{Evaluation, Order, ParameterValues, SensorModel, SensorSpec, Twist};
 use crate::manifold::{Domain, Scalar};
 use crate::params::combine;
@@ -170,6 +171,10 @@ impl<M: SensorModel> Residual for SensorEdge<M> {
 
     fn evaluate<T: Scalar>(&self, x: &[Vec<T>]) -> DVector<T> {
         evaluate_reading(self.model.spec(), &self.layout, &self.z, x, |reading| self.model.error(reading))
+    }
+
+    fn jacobian_into(&self, x: &[&[f64]], columns: &[Option<usize>], error: &mut [f64], jacobian: &mut [f64]) -> bool {
+        linearize_reading(&self.model, &self.layout, &self.z, x, columns, error, jacobian)
     }
 
     fn name(&self) -> &'static str {

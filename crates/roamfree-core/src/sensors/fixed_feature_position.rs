@@ -8,9 +8,10 @@
 //! Parameter `<sensor>_Fposition`: the feature's position F in the world frame (no default:
 //! the user gives a guess, e.g. from the first sighting).
 
-use nalgebra::{DVector, Vector3};
+use nalgebra::{DMatrix, DVector, UnitQuaternion, Vector3};
 
 use super::frame::SensorState;
+use super::jacobian::ErrorJacobian;
 use super::model::{Evaluation, Order, ParameterSpec, SensorModel, SensorSpec};
 use crate::manifold::{so3, Domain, Scalar};
 
@@ -44,6 +45,19 @@ impl SensorModel for FixedFeaturePosition {
         let f = r.parameters.vector3("Fposition");
         let predicted = so3::rotate_inverse(&r.state.orientation, &(f - r.state.position));
         DVector::from_fn(3, |i, _| predicted[i] - r.z(i))
+    }
+
+    /// With `f = R_WSᵀ (F − p_S)`: `∂e/∂p_S = −R_WSᵀ`, `∂e/∂θ_S = [f]×`, `∂e/∂F = R_WSᵀ`.
+    fn error_jacobian(&self, r: &Evaluation<'_, f64>) -> Option<ErrorJacobian> {
+        let f = r.parameters.vector3("Fposition");
+        let predicted = so3::rotate_inverse(&r.state.orientation, &(f - r.state.position));
+        let mut de = ErrorJacobian::new(DVector::from_fn(3, |i, _| predicted[i] - r.z[i]), 1);
+        let to_sensor =
+            UnitQuaternion::new_unchecked(r.state.orientation).to_rotation_matrix().into_inner().transpose();
+        de.position = Some(DMatrix::from_fn(3, 3, |i, j| -to_sensor[(i, j)]));
+        de.orientation = Some(DMatrix::from_fn(3, 3, |i, j| so3::hat(&predicted)[(i, j)]));
+        de.parameters = vec![Some(DMatrix::from_fn(3, 3, |i, j| to_sensor[(i, j)]))];
+        Some(de)
     }
 
     /// `F = p_S + R_WS z`: the feature where the reading puts it.

@@ -32,9 +32,10 @@
 //! Both lengths of `z` are accepted; the covariance is 2×2 or 3×3 accordingly. Parameter
 //! `<sensor>_Fposition` (3, the feature's position F in the world frame, m; no nominal).
 
-use nalgebra::{DVector, Vector3};
+use nalgebra::{DMatrix, DVector, Matrix3, UnitQuaternion, Vector3};
 
 use super::frame::SensorState;
+use super::jacobian::ErrorJacobian;
 use super::model::{Evaluation, Order, ParameterSpec, SensorModel, SensorSpec};
 use super::residual_parts::wrap_angle;
 use crate::manifold::{so3, Domain, Scalar};
@@ -84,6 +85,38 @@ impl SensorModel for FixedFeatureRangeBearing {
         let bearing = wrap_angle(f.y.atan2(f.x) - r.z(1));
         let elevation = wrap_angle(f.z.atan2(across) - r.z(2));
         DVector::from_vec(vec![f.norm() - r.z(0), bearing, elevation])
+    }
+
+    /// Spatial form only (the planar one keeps the automatic derivative): with
+    /// `f = R_WSᵀ (F − p_S) = [x, y, z]`, `ρ = |f|`, `s = √(x² + y²)`,
+    /// `∂(ρ, β, ε)/∂f = [fᵀ/ρ; [−y, x, 0]/s²; [−x z, −y z, s²]/(ρ² s)]` chained with
+    /// `∂f/∂p_S = −R_WSᵀ`, `∂f/∂θ_S = [f]×`, `∂f/∂F = R_WSᵀ`.
+    fn error_jacobian(&self, r: &Evaluation<'_, f64>) -> Option<ErrorJacobian> {
+        if r.z.len() != SPATIAL_DIM {
+            return None;
+        }
+        let to_sensor =
+            UnitQuaternion::new_unchecked(r.state.orientation).to_rotation_matrix().into_inner().transpose();
+        let f = to_sensor * (r.parameters.vector3("Fposition") - r.state.position);
+        let (s2, range) = (f.x * f.x + f.y * f.y, f.norm());
+        let s = s2.sqrt();
+        let d_spherical = Matrix3::new(
+            f.x / range,
+            f.y / range,
+            f.z / range,
+            -f.y / s2,
+            f.x / s2,
+            0.0,
+            -f.x * f.z / (range * range * s),
+            -f.y * f.z / (range * range * s),
+            s2 / (range * range * s),
+        );
+        let to_dynamic = |m: Matrix3<f64>| DMatrix::from_fn(3, 3, |i, j| m[(i, j)]);
+        let mut de = ErrorJacobian::new(self.error(r), 1);
+        de.position = Some(to_dynamic(-d_spherical * to_sensor));
+        de.orientation = Some(to_dynamic(d_spherical * so3::hat(&f)));
+        de.parameters = vec![Some(to_dynamic(d_spherical * to_sensor))];
+        Some(de)
     }
 
     /// The feature at the reading's range and direction from the sensor: `F = p_S + R_WS f_S`

@@ -9,8 +9,9 @@
 //! It is a forward-kinematic sensor: as the master, its reading is the twist that predicts the
 //! next pose (moved from the sensor frame to the robot frame through S and q_OS).
 
-use nalgebra::{DVector, Vector3};
+use nalgebra::{DMatrix, DVector, Vector3};
 
+use super::jacobian::ErrorJacobian;
 use super::model::{Evaluation, Order, ParameterValues, SensorModel, SensorSpec, Twist};
 use crate::manifold::Scalar;
 
@@ -35,6 +36,14 @@ impl SensorModel for GenericOdometer {
     fn error<T: Scalar>(&self, r: &Evaluation<'_, T>) -> DVector<T> {
         let (v, w) = (&r.state.velocity, &r.state.angular_velocity);
         DVector::from_fn(6, |i, _| if i < 3 { v[i] } else { w[i - 3] } - r.z(i))
+    }
+
+    /// `∂e/∂v_S = [I; 0]`, `∂e/∂ω_S = [0; I]`.
+    fn error_jacobian(&self, r: &Evaluation<'_, f64>) -> Option<ErrorJacobian> {
+        let mut de = ErrorJacobian::new(self.error(r), 0);
+        de.velocity = Some(DMatrix::from_fn(6, 3, |i, j| f64::from(i == j)));
+        de.angular_velocity = Some(DMatrix::from_fn(6, 3, |i, j| f64::from(i == j + 3)));
+        Some(de)
     }
 
     fn sensor_twist(&self, _: &ParameterValues<'_, f64>, z: &[f64]) -> Option<Twist> {

@@ -30,6 +30,7 @@ pub mod fixed_feature_position;
 pub mod fixed_feature_range_bearing;
 pub mod frame;
 pub mod generic_odometer;
+pub mod jacobian;
 pub mod linear_acceleration;
 pub mod linear_velocity;
 pub mod model;
@@ -44,6 +45,7 @@ use crate::manifold::Domain;
 
 pub use edge::{evaluate_reading, EdgeLayout, PoseInputs, SensorEdge, SensorKind, Slot};
 pub use frame::{predict_sensor_state, SensorState};
+pub use jacobian::ErrorJacobian;
 pub use model::{Evaluation, Order, ParameterScope, ParameterSpec, ParameterValues, SensorModel, SensorSpec, Twist};
 pub use numeric::{ErrorFunction, NumericSensor};
 pub use registry::SensorKindRef;

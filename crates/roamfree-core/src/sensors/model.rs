@@ -28,6 +28,7 @@ use std::borrow::Cow;
 use nalgebra::{DMatrix, DVector, Quaternion, Vector3};
 
 use super::frame::SensorState;
+use super::jacobian::ErrorJacobian;
 use crate::manifold::{so3, Domain, Scalar};
 
 /// Whose parameter it is: the sensor's own (`<sensor>_<suffix>`) or the world's (`<suffix>`,
@@ -334,6 +335,16 @@ pub trait SensorModel: Send + Sync + 'static {
     /// given parameter values. The generic tests check that a model gives one exactly when its
     /// spec says it is kinematic.
     fn sensor_twist(&self, _parameters: &ParameterValues<'_, f64>, _z: &[f64]) -> Option<Twist> {
+        None
+    }
+
+    /// Optionally, `e` with its derivatives with respect to the sensor state and the
+    /// parameters, written by hand (see [`jacobian`](super::jacobian) for the frames): the
+    /// edge chains them with the abstract sensor's derivatives instead of differentiating
+    /// [`SensorModel::error`] automatically. It must equal the automatic derivative (the generic
+    /// Jacobian suites and `tests/analytic_jacobians.rs` check every model that gives one);
+    /// `None` (the default): automatic differentiation.
+    fn error_jacobian(&self, _reading: &Evaluation<'_, f64>) -> Option<ErrorJacobian> {
         None
     }
 

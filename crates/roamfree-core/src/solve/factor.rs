@@ -13,6 +13,10 @@
 //! solver calls, writes them into its stacked buffer and whitens in place (no matrix per block,
 //! no matrix product), with the same numbers to rounding.
 //!
+//! A [`Residual`] may also give its Jacobian by hand ([`Residual::jacobian_into`]); then
+//! [`AutoDiffFactor`] uses it and keeps the dual-number passes as the fallback for the cases it
+//! declines ([`AutoDiffFactor::linearize_autodiff`] is the reference the tests compare it with).
+//!
 //! *Why not one pass of vector duals.* `num-dual`'s `DualSVec64<N>` carries N tangent
 //! directions at once, but measured on the diff-drive edge (14 free coordinates) one pass with
 //! N = 16 costs 1.6× the 14 `Dual64` passes, and N = 4, 8, 12 cost as much per column as
@@ -82,6 +86,21 @@ pub trait Residual: Send + Sync + 'static {
     fn evaluate<T: Scalar>(&self, x: &[Vec<T>]) -> DVector<T>;
     /// A short name, for reports.
     fn name(&self) -> &'static str;
+    /// An optional hand-written Jacobian, which must equal the automatic one. At the ambient
+    /// values `x`, write `e(x)` into `error` and add `∂e/∂δ_i` (the tangent-space Jacobian of
+    /// variable i, as [`Factor::linearize_into`] lays it out: n × m column-major, `+=`) at
+    /// column `columns[i]` for every variable with `Some`. Return `false`, having written
+    /// nothing, where there is none for this instance: the factor then differentiates
+    /// [`Residual::evaluate`] automatically.
+    fn jacobian_into(
+        &self,
+        _x: &[&[f64]],
+        _columns: &[Option<usize>],
+        _error: &mut [f64],
+        _jacobian: &mut [f64],
+    ) -> bool {
+        false
+    }
 }
 
 /// A [`Residual`] with its variables and noise, linearized by automatic differentiation.
@@ -118,36 +137,54 @@ impl<R: Residual> Factor for AutoDiffFactor<R> {
     }
 
     fn linearize(&self, variables: &[&Variable]) -> Linearization {
+        // one layout per free variable (no shared columns), then split into blocks
         let n = self.residual.dim();
-        let mut x: Vec<Vec<Dual64>> = variables.iter().map(|v| lift(&v.value)).collect();
-        let mut error: Option<DVector<f64>> = None;
-        let mut jacobians = Vec::with_capacity(variables.len());
-        for (i, var) in variables.iter().enumerate() {
-            if var.fixed {
-                jacobians.push(None);
-                continue;
-            }
-            let k = var.domain.tangent_dim();
-            let mut block = DMatrix::zeros(n, k);
-            let at_x = x[i].clone();
-            for c in 0..k {
-                let mut delta = vec![Dual64::from_re(0.0); k];
-                delta[c].eps = 1.0;
-                x[i] = var.domain.plus(&at_x, &delta);
-                let e = self.residual.evaluate(&x);
-                for r in 0..n {
-                    block[(r, c)] = e[r].eps;
-                }
-                error.get_or_insert_with(|| e.map(|v| v.re));
-            }
-            x[i] = at_x;
-            jacobians.push(Some(self.whitener.whiten_matrix(&block)));
+        let mut columns = Vec::with_capacity(variables.len());
+        let mut m = 0;
+        for var in variables {
+            columns.push((!var.fixed).then_some(m));
+            m += if var.fixed { 0 } else { var.domain.tangent_dim() };
         }
-        let error = error.unwrap_or_else(|| self.error(variables));
-        Linearization { residual: self.whitener.whiten_vector(&error), jacobians }
+        let mut residual = DVector::zeros(n);
+        let mut jacobian = vec![0.0; n * m];
+        self.linearize_into(variables, &columns, residual.as_mut_slice(), &mut jacobian);
+        let jacobians = variables
+            .iter()
+            .zip(&columns)
+            .map(|(var, column)| {
+                column.map(|first| {
+                    let k = var.domain.tangent_dim();
+                    DMatrix::from_column_slice(n, k, &jacobian[first * n..(first + k) * n])
+                })
+            })
+            .collect();
+        Linearization { residual, jacobians }
     }
 
     fn linearize_into(
+        &self,
+        variables: &[&Variable],
+        columns: &[Option<usize>],
+        residual: &mut [f64],
+        jacobian: &mut [f64],
+    ) {
+        let values: Vec<&[f64]> = variables.iter().map(|v| v.value.as_slice()).collect();
+        if self.residual.jacobian_into(&values, columns, residual, jacobian) {
+            self.whiten_into(residual, jacobian);
+        } else {
+            self.autodiff_into(variables, columns, residual, jacobian);
+        }
+    }
+
+    fn kind(&self) -> &str {
+        self.residual.name()
+    }
+}
+
+impl<R: Residual> AutoDiffFactor<R> {
+    /// [`Factor::linearize_into`] by automatic differentiation only (one `Dual64` pass per free
+    /// tangent coordinate), whatever [`Residual::jacobian_into`] offers.
+    pub fn autodiff_into(
         &self,
         variables: &[&Variable],
         columns: &[Option<usize>],
@@ -178,13 +215,45 @@ impl<R: Residual> Factor for AutoDiffFactor<R> {
         }
         let error = error.unwrap_or_else(|| self.error(variables));
         residual.copy_from_slice(error.as_slice());
-        self.whitener.whiten_in_place(residual);
-        for column in jacobian.chunks_exact_mut(n.max(1)) {
-            self.whitener.whiten_in_place(column);
-        }
+        self.whiten_into(residual, jacobian);
     }
 
-    fn kind(&self) -> &str {
-        self.residual.name()
+    /// [`Factor::linearize`] by automatic differentiation only: the reference a hand-written
+    /// [`Residual::jacobian_into`] is tested against.
+    pub fn linearize_autodiff(&self, variables: &[&Variable]) -> Linearization {
+        let n = self.residual.dim();
+        let mut x: Vec<Vec<Dual64>> = variables.iter().map(|v| lift(&v.value)).collect();
+        let mut error: Option<DVector<f64>> = None;
+        let mut jacobians = Vec::with_capacity(variables.len());
+        for (i, var) in variables.iter().enumerate() {
+            if var.fixed {
+                jacobians.push(None);
+                continue;
+            }
+            let k = var.domain.tangent_dim();
+            let mut block = DMatrix::zeros(n, k);
+            let at_x = x[i].clone();
+            for c in 0..k {
+                let mut delta = vec![Dual64::from_re(0.0); k];
+                delta[c].eps = 1.0;
+                x[i] = var.domain.plus(&at_x, &delta);
+                let e = self.residual.evaluate(&x);
+                for r in 0..n {
+                    block[(r, c)] = e[r].eps;
+                }
+                error.get_or_insert_with(|| e.map(|v| v.re));
+            }
+            x[i] = at_x;
+            jacobians.push(Some(self.whitener.whiten_matrix(&block)));
+        }
+        let error = error.unwrap_or_else(|| self.error(variables));
+        Linearization { residual: self.whitener.whiten_vector(&error), jacobians }
+    }
+
+    fn whiten_into(&self, residual: &mut [f64], jacobian: &mut [f64]) {
+        self.whitener.whiten_in_place(residual);
+        for column in jacobian.chunks_exact_mut(residual.len().max(1)) {
+            self.whitener.whiten_in_place(column);
+        }
     }
 }

@@ -23,6 +23,9 @@ pub enum CovarianceError {
 pub struct Whitener {
     /// `L⁻¹`, lower triangular.
     inverse_factor: DMatrix<f64>,
+    /// The same, row-major: row r is `rows[r n..r n + r + 1]` (contiguous dot products in
+    /// [`Whitener::whiten_in_place`], the hot loop of every linearization).
+    rows: Vec<f64>,
     /// Whether `L⁻¹` is diagonal (independent components: whitening is a scaling).
     diagonal: bool,
 }
@@ -63,7 +66,8 @@ impl Whitener {
     fn from_inverse_factor(inverse_factor: DMatrix<f64>) -> Self {
         let n = inverse_factor.nrows();
         let diagonal = (0..n).all(|c| (c + 1..n).all(|r| inverse_factor[(r, c)] == 0.0));
-        Self { inverse_factor, diagonal }
+        let rows = inverse_factor.transpose().as_slice().to_vec();
+        Self { inverse_factor, rows, diagonal }
     }
 
     /// Unit covariance.
@@ -85,20 +89,18 @@ impl Whitener {
 
     /// `v ← L⁻¹ v` for one vector (a residual or a Jacobian column), without allocating.
     pub fn whiten_in_place(&self, v: &mut [f64]) {
-        let l = &self.inverse_factor;
+        let n = v.len();
+        debug_assert_eq!(n, self.dim());
         if self.diagonal {
             for (i, x) in v.iter_mut().enumerate() {
-                *x *= l[(i, i)];
+                *x *= self.rows[i * n + i];
             }
             return;
         }
         // row r of L⁻¹ v reads v[..=r] only: going up, nothing is read after it is overwritten
-        for r in (0..v.len()).rev() {
-            let mut sum = 0.0;
-            for (c, x) in v.iter().enumerate().take(r + 1) {
-                sum += l[(r, c)] * x;
-            }
-            v[r] = sum;
+        for r in (0..n).rev() {
+            let row = &self.rows[r * n..r * n + r + 1];
+            v[r] = row.iter().zip(&v[..=r]).map(|(l, x)| l * x).sum();
         }
     }
 }
