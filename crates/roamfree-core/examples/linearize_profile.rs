@@ -1,5 +1,6 @@
 //! Where one factor's linearization time goes, single-threaded, for the hot edge kinds of the
-//! demo chain and the LURCH run: the whitened residual alone (`f64`), the hand-written
+//! demo chain and the LURCH run: the error through the generic function (`evaluate::<f64>`),
+//! the whitened residual (through the hand-written path where there is one), the hand-written
 //! linearization (`linearize_into`, through `SensorModel::error_jacobian`) and the automatic one
 //! (`autodiff_into`, one `Dual64` pass per free tangent coordinate), timed alternately in the
 //! same run. The placement is fixed and the poses and calibration parameters free, as in the
@@ -59,7 +60,7 @@ fn profile<M: SensorModel + Clone>(model: M, hand_only: bool) {
         m += if v.fixed { 0 } else { v.domain.tangent_dim() };
     }
     let (mut residual, mut jacobian) = (vec![0.0; n], vec![0.0; n * m]);
-    let mut best = [f64::INFINITY; 3];
+    let mut best = [f64::INFINITY; 4];
     for _ in 0..ROUNDS {
         if hand_only {
             best[1] = best[1].min(round_us(&mut || {
@@ -70,6 +71,7 @@ fn profile<M: SensorModel + Clone>(model: M, hand_only: bool) {
             continue;
         }
         best[0] = best[0].min(round_us(&mut || drop(black_box(factor.residual(black_box(&refs))))));
+        best[3] = best[3].min(round_us(&mut || drop(black_box(factor.error(black_box(&refs))))));
         best[1] = best[1].min(round_us(&mut || {
             jacobian.fill(0.0);
             factor.linearize_into(black_box(&refs), &columns, &mut residual, &mut jacobian);
@@ -84,15 +86,18 @@ fn profile<M: SensorModel + Clone>(model: M, hand_only: bool) {
             black_box(&jacobian);
         }));
     }
-    let [res, hand, auto] = best;
-    println!("| {} | {m} | {res:.3} | {hand:.3} | {auto:.3} | {:.2} |", spec.name, hand / auto);
+    let [res, hand, auto, generic] = best;
+    println!("| {} | {m} | {generic:.3} | {res:.3} | {hand:.3} | {auto:.3} | {:.2} |", spec.name, hand / auto);
 }
 
 fn main() {
     println!("fastest of {ROUNDS} rounds of {CALLS} calls, µs per call");
     println!();
-    println!("| sensor | free columns | residual | hand-written linearization | automatic linearization | hand / automatic |");
-    println!("|---|---|---|---|---|---|");
+    println!(
+        "| sensor | free columns | error, generic `f64` | whitened residual | hand-written linearization \
+         | automatic linearization | hand / automatic |"
+    );
+    println!("|---|---|---|---|---|---|---|");
     // `--hand-only`: time the hand-written path alone (for a profiler)
     let hand_only = std::env::args().any(|a| a == "--hand-only");
     profile(DiffDrive, hand_only);

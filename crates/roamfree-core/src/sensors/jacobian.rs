@@ -175,7 +175,8 @@ pub fn linearize_reading<M: SensorModel>(
     }
     // the twist of an order-1 pair
     let twist_rows = de.velocity.is_some() || de.angular_velocity.is_some();
-    if spec.order == Order::Velocity && twist_rows {
+    let twist_columns = spec.order == Order::Velocity && columns[..=n_poses].iter().any(Option::is_some);
+    if twist_rows && twist_columns {
         let dt = times[1] - times[0];
         let (q0, q1) = (se3::orientation(x[0]), se3::orientation(x[1]));
         let r0_t = rotation_matrix(&q0).transpose();

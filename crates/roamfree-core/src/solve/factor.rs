@@ -133,6 +133,14 @@ impl<R: Residual> Factor for AutoDiffFactor<R> {
     }
 
     fn residual(&self, variables: &[&Variable]) -> DVector<f64> {
+        // the hand-written path with no free column is the error alone, and cheaper to evaluate
+        // than the generic error function where it exists
+        let values: Vec<&[f64]> = variables.iter().map(|v| v.value.as_slice()).collect();
+        let mut residual = DVector::zeros(self.residual.dim());
+        if self.residual.jacobian_into(&values, &vec![None; values.len()], residual.as_mut_slice(), &mut []) {
+            self.whitener.whiten_in_place(residual.as_mut_slice());
+            return residual;
+        }
         self.whitener.whiten_vector(&self.error(variables))
     }
 
