@@ -13,7 +13,8 @@ dense columns fewer); the comparison is of time per iteration of a sparse solve 
 size and sparsity, and is reported as a ratio.
 
 The per-iteration time is split as the solver's `SolveStats.timings` reports it: linearization
-(every factor's residual and Jacobians, one pass of vector duals each, in parallel), assembly
+(every factor's residual and Jacobians — hand-written for the diff-drive and GPS edges,
+see ``sensors/jacobian.rs`` — in parallel over chunks of factors), assembly
 (the scatter into the cached sparse pattern) and the linear solve (numeric Cholesky and
 triangular solves, or CG), plus the cost evaluations of the candidate steps; µs/edge is the
 whole iteration's time over the number of edges.
