@@ -3,7 +3,7 @@
 #   make test   build and install roamfree with its test tools, then run the Rust and Python tests
 #               (with ROS 2 from the ros-* wheels: tests/test_ros2_node.py runs real ROS 2 processes
 #               in a loopback-only network namespace, which needs root)
-#   make bench  the batch-solve, LURCH and pose-graph benchmarks (numbers go to bench/RESULTS.md by hand)
+#   make bench  the batch-solve, LURCH, pose-graph and real-log benchmarks (numbers go to bench/RESULTS.md by hand)
 #   make bench-online  the online benchmarks: estimate latency in a 10 s window, 1-hour streaming memory
 
 PYTHON ?= python3
@@ -62,6 +62,7 @@ bench: install
 	$(PYTHON) bench/batch_solve.py
 	$(PYTHON) bench/lurch.py
 	$(PYTHON) bench/pose_graphs.py
+	$(PYTHON) bench/real_logs.py
 
 .PHONY: bench-online
 bench-online: install
