@@ -245,6 +245,15 @@ class SolveStats:
     cg_iterations: int = 0
     #: Gauss-Newton steps that raised the cost and were replaced by damped ones
     damped_steps: int = 0
+    #: fixed lag: poses marginalized at the start of this estimate (the window's slide)
+    marginalized_poses: int = 0
+    #: fixed lag: the slide waited because the update before stopped at its iteration cap
+    slide_postponed: bool = False
+    #: fixed lag: poses were marginalized although the update before stopped at its iteration
+    #: cap (the window had stretched to twice its length)
+    marginalized_unconverged: bool = False
+    #: fixed lag: poses out of the window waiting for a landmark they read to be determined
+    deferred_poses: int = 0
     #: seconds spent in ``setup``, ``linearize`` (factor residuals and Jacobians), ``assembly``
     #: (scatter into the sparse system), ``factorize`` (linear solves) and ``cost`` (step checks)
     timings: dict = field(default_factory=dict)
@@ -802,6 +811,23 @@ class FusionProblem:
     def marginalizations(self) -> int:
         """How many times old nodes were marginalized."""
         return self._core.window_info()[1]
+
+    def set_deferred_marginalization(self, std_threshold: float | None = 0.01, max_poses: int = 1000) -> None:
+        """Fixed lag: a pose leaving the window waits, unmarginalized, while it reads a free
+        constant parameter (e.g. a landmark position) whose standard deviation given the other
+        variables is above ``std_threshold`` along some direction (its tangent units: metres for
+        a position). At most ``max_poses`` wait, the oldest marginalized first
+        (``docs/online.md``). ``None``: every pose is marginalized as it leaves. On by default,
+        at 0.01 and 1000."""
+        if isinstance(max_poses, bool) or int(max_poses) != max_poses or max_poses < 0:
+            raise ValueError(f"max_poses must be a whole number >= 0, got {max_poses!r}")
+        std = None if std_threshold is None else float(std_threshold)
+        self._core.set_deferred_marginalization(std, int(max_poses))
+
+    @property
+    def deferred_poses(self) -> int:
+        """Poses out of the window waiting for a parameter they read to be determined."""
+        return self._core.deferred_poses()
 
 
 #: The paper's name for the same class.

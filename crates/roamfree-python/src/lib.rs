@@ -481,6 +481,16 @@ impl Problem {
         Ok(PyArray1::from_vec(py, pose))
     }
 
+    /// Poses that read an undetermined parameter wait outside the window (None: never).
+    #[pyo3(signature = (std_threshold, max_poses))]
+    fn set_deferred_marginalization(&self, std_threshold: Option<f64>, max_poses: usize) -> PyResult<()> {
+        self.with(|p| p.set_deferred_marginalization(std_threshold, max_poses))
+    }
+
+    fn deferred_poses(&self) -> PyResult<usize> {
+        self.with(|p| Ok(p.graph().deferred_poses()))
+    }
+
     fn window_info(&self) -> PyResult<(f64, usize, usize)> {
         self.with(|p| Ok((p.graph().window_start(), p.graph().marginalizations(), p.graph().pose_count())))
     }
@@ -503,9 +513,14 @@ impl Problem {
     }
 
     fn stats<'py>(&self, py: Python<'py>) -> PyResult<Option<Bound<'py, PyDict>>> {
-        let s = self.with(|p| Ok(p.last_stats().cloned()))?;
+        let (s, slide, deferred) =
+            self.with(|p| Ok((p.last_stats().cloned(), p.graph().last_slide(), p.graph().deferred_poses())))?;
         let Some(s) = s else { return Ok(None) };
         let d = PyDict::new(py);
+        d.set_item("marginalized_poses", slide.marginalized_poses)?;
+        d.set_item("slide_postponed", slide.postponed)?;
+        d.set_item("marginalized_unconverged", slide.unconverged)?;
+        d.set_item("deferred_poses", deferred)?;
         d.set_item("method", method_name(s.method))?;
         d.set_item("iterations", s.iterations)?;
         d.set_item("rejected_steps", s.rejected_steps)?;

@@ -18,6 +18,7 @@
 
 pub mod attach;
 pub mod controls;
+pub mod deferred;
 pub mod outcome;
 pub mod parameters;
 pub mod predict;
@@ -35,12 +36,14 @@ use crate::solve::{AutoDiffFactor, FactorGraph, FactorId, RobustKernel, VarId, V
 
 pub use attach::Reading;
 pub use controls::SetPoints;
+use deferred::Deferral;
 pub use outcome::{Outcome, RejectReason, SensorCounts};
 pub use parameters::ParameterTable;
 pub use sensors::{Sensor, SensorId, SensorTable};
 pub use time::Time;
 pub use timeline::{Node, Timeline};
 use window::Window;
+pub use window::{Slide, MAX_STRETCH};
 
 /// What the solution of an estimate is written back against: the newest pose when the solve's
 /// snapshot was taken.
@@ -62,6 +65,8 @@ pub struct PoseGraph {
     /// Factors an outlier rule (consensus) has taken out of the cost.
     outliers: BTreeSet<FactorId>,
     window: Window,
+    /// Poses out of the window that wait to be marginalized.
+    deferral: Deferral,
     /// Readings further than this ahead of the newest pose are rejected (s).
     max_time_gap: Option<f64>,
     /// The master's reading that created the newest pose.
@@ -84,6 +89,7 @@ impl PoseGraph {
             origins: HashMap::new(),
             outliers: BTreeSet::new(),
             window: Window::default(),
+            deferral: Deferral::default(),
             max_time_gap: None,
             last_master_reading: None,
             user_edits: BTreeSet::new(),

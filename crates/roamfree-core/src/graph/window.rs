@@ -2,6 +2,8 @@
 //! samples of time-varying parameters no reading in the window can reach, into a linear prior on
 //! what they were connected to (see [`crate::solve::marginalize`]); reject the waiting readings
 //! that fell out of it. Runs at the start of an estimate ([`PoseGraph::prepare_estimate`]).
+//! A pose that reads a parameter not yet determined waits outside the window before it is
+//! marginalized ([`super::deferred`]).
 
 use std::collections::BTreeSet;
 
@@ -19,11 +21,37 @@ pub(super) struct Window {
     /// Marginalized poses (their last estimate), if kept.
     pub(super) history: Option<Vec<(f64, Vec<f64>)>>,
     pub(super) marginalizations: usize,
+    /// Whether the last update's solve stopped by a stop rule (not at its iteration cap).
+    pub(super) last_update_converged: bool,
+    /// What the last slide did.
+    pub(super) last_slide: Slide,
 }
+
+/// What the slide at the start of an estimate did.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub struct Slide {
+    /// Poses marginalized.
+    pub marginalized_poses: usize,
+    /// The slide was held back: the update before ran out of its iteration budget.
+    pub postponed: bool,
+    /// Poses were marginalized although the update before ran out of its budget (the window
+    /// had stretched to [`MAX_STRETCH`] times its length).
+    pub unconverged: bool,
+}
+
+/// How far (× the lag) the window may stretch while its slide waits for a converged update.
+pub const MAX_STRETCH: f64 = 2.0;
 
 impl Default for Window {
     fn default() -> Self {
-        Self { lag: None, start: f64::NEG_INFINITY, history: Some(Vec::new()), marginalizations: 0 }
+        Self {
+            lag: None,
+            start: f64::NEG_INFINITY,
+            history: Some(Vec::new()),
+            marginalizations: 0,
+            last_update_converged: true,
+            last_slide: Slide::default(),
+        }
     }
 }
 
@@ -52,9 +80,26 @@ impl PoseGraph {
         self.window.marginalizations
     }
 
-    /// Marginalized poses (if kept) followed by the poses in the window, oldest first.
+    /// What the slide at the start of the last estimate did.
+    pub fn last_slide(&self) -> Slide {
+        self.window.last_slide
+    }
+
+    /// Record whether the update just solved converged (stopped by a stop rule rather than its
+    /// iteration cap): the next slide marginalizes only after a converged one.
+    pub fn set_last_update_converged(&mut self, converged: bool) {
+        self.window.last_update_converged = converged;
+    }
+
+    /// Marginalized poses (if kept) and the deferred ones, then the poses in the window, oldest
+    /// first.
     pub fn full_trajectory(&self) -> (Vec<f64>, Vec<Vec<f64>>) {
-        let (mut t, mut x): (Vec<f64>, Vec<Vec<f64>>) = self.window.history.iter().flatten().cloned().unzip();
+        let mut old: Vec<(f64, Vec<f64>)> = self.window.history.iter().flatten().cloned().collect();
+        if self.window.history.is_some() && !self.deferral.poses.is_empty() {
+            old.extend(self.deferral.poses.iter().map(|&(t, id)| (t, self.factors.variable(id).value.clone())));
+            old.sort_by(|a, b| a.0.total_cmp(&b.0));
+        }
+        let (mut t, mut x): (Vec<f64>, Vec<Vec<f64>>) = old.into_iter().unzip();
         let (tw, xw) = self.trajectory();
         t.extend(tw);
         x.extend(xw);
@@ -64,18 +109,36 @@ impl PoseGraph {
     /// Slide the window to end at the newest pose: marginalize the poses older than
     /// `newest − lag` and the samples no reading in the window can reach; reject the waiting
     /// readings that fell out of it.
+    ///
+    /// The slide waits while the update before it ran out of its iteration budget (its poses'
+    /// estimates have not converged, and a marginal prior would freeze them), unless the window
+    /// has stretched to [`MAX_STRETCH`] × `lag`: then it slides and says so ([`Slide`]).
     pub(super) fn slide_window(&mut self) -> Option<Marginalization> {
+        self.window.last_slide = Slide::default();
         let lag = self.window.lag?;
         let start = self.newest().0 - lag;
         if start <= self.window.start {
             return None;
         }
+        if !self.window.last_update_converged {
+            if self.newest().0 - self.first_time() < MAX_STRETCH * lag {
+                self.window.last_slide.postponed = true;
+                return None;
+            }
+            self.window.last_slide.unconverged = true;
+        }
         self.window.start = start;
-        let old_nodes = self.timeline.split_off_before(start);
+        let leaving = self.timeline.split_off_before(start);
+        let old_nodes = self.poses_to_marginalize(leaving);
+        self.window.last_slide.marginalized_poses = old_nodes.len();
         let mut old: BTreeSet<VarId> = old_nodes.iter().map(|n| n.1).collect();
         old.extend(self.parameters.split_off_samples_before(start));
         if let Some(history) = &mut self.window.history {
-            history.extend(old_nodes.iter().map(|&(t, id)| (t, self.factors.variable(id).value.clone())));
+            for &(t, id) in &old_nodes {
+                // a deferred pose is older than some already kept: insert it in time order
+                let at = history.partition_point(|h| h.0 <= t);
+                history.insert(at, (t, self.factors.variable(id).value.clone()));
+            }
         }
         for reading in std::mem::take(&mut self.pending) {
             if self.outside_window(&reading) {

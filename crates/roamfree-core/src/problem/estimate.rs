@@ -14,7 +14,7 @@ use super::{Error, FusionProblem, Result};
 use crate::consensus::{self, ConsensusChange, ConsensusEdge};
 use crate::graph::SnapshotAnchor;
 use crate::solve::optimizer::Solver;
-use crate::solve::{FactorGraph, SolveStats, SolverOptions};
+use crate::solve::{FactorGraph, SolveStats, SolverOptions, Termination};
 
 /// A solve in progress on a snapshot of the graph (see [`FusionProblem::begin_estimate`]).
 pub struct EstimateJob {
@@ -108,6 +108,9 @@ impl FusionProblem {
     /// (see [`crate::graph::PoseGraph::apply_solution`]); consensus decisions are recorded.
     pub fn finish_estimate(&mut self, job: EstimateJob, result: Result<SolveStats>) -> Result<Vec<f64>> {
         self.solver = job.solver;
+        // a failed solve moved nothing: its poses have not converged either
+        let converged = result.as_ref().is_ok_and(|s| s.termination != Termination::MaxIterations);
+        self.graph.set_last_update_converged(converged);
         let stats = result?;
         self.graph.apply_solution(&job.graph, &job.anchor);
         for change in &job.changes {
@@ -124,6 +127,22 @@ impl FusionProblem {
         self.consensus_events.drain(..excess);
         self.last_stats = Some(stats);
         Ok(self.graph.newest_pose())
+    }
+
+    /// Hold back from marginalization the poses that read a parameter the readings do not
+    /// determine yet (its standard deviation given the other variables above `std_threshold`),
+    /// at most `max_poses` of them; `None`: marginalize every pose as it leaves the window
+    /// ([`crate::graph::deferred`]).
+    pub fn set_deferred_marginalization(&mut self, std_threshold: Option<f64>, max_poses: usize) -> Result<()> {
+        if let Some(s) = std_threshold.filter(|s| !(s.is_finite() && *s > 0.0)) {
+            return Err(Error::OutOfRange {
+                what: "deferred marginalization std_threshold".into(),
+                expected: "a positive, finite standard deviation (None: never defer)".into(),
+                value: s,
+            });
+        }
+        self.graph.set_deferred_marginalization(std_threshold, max_poses);
+        Ok(())
     }
 
     /// What consensus disabled and enabled, oldest first.
