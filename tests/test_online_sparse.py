@@ -21,7 +21,7 @@ directions (pose to landmark) stay wrong for good: the map is biased and the pos
 follow it. The fixed-lag smoother therefore keeps such poses out of the prior until the landmark
 is determined (``roamfree_core::graph::deferred``). With that turned off
 (``set_deferred_marginalization(None)``, the behaviour before it existed) the two accuracy tests
-below fail: the online error is 2.0 × batch on seed 3, and 1.4-2.2 × the full-history one on
+below fail: the online error is 2.0 × batch on seed 3, and 1.36-2.24 × the full-history one on
 seeds 0, 1, 2, 3 and 5; with it on they pass (1.34 ×, and 0.99-1.01 ×).
 
 The online estimate cannot use the readings after it, so it is worse than the batch one by what
