@@ -14,8 +14,9 @@ Methods (``--methods``):
   most 100 iterations, stopped at a relative cost decrease of 1e-5 (GTSAM's default rule;
   roamfree ``set_tolerances(1e-5)``).
 * ``rf-fls``: roamfree's fixed-lag smoother, 10 s window, one ``estimate(iterations=5)`` per
-  0.1 s of log (Gauss-Newton; ``--variant`` adds other configurations, e.g.
-  ``--variant solver=LM iterations=20``).
+  0.1 s of log (Gauss-Newton, deferred marginalization at its default 1 cm; ``--variant``
+  replaces it by other configurations, e.g. ``--variant solver=LM iterations=20``,
+  ``--variant iterations=5 --variant defer=none`` for the default beside no deferral).
 * ``gtsam-bfls``: ``BatchFixedLagSmoother`` (10 s, LM to GTSAM's default convergence every
   update); ``gtsam-ifls``: ``IncrementalFixedLagSmoother`` (iSAM2, default parameters);
   ``gtsam-full`` (diagnosis): iSAM2 without marginalization, relinearized every update, the
