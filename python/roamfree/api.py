@@ -743,5 +743,66 @@ class FusionProblem:
         return self._core.window_info()[1]
 
 
+    # --- diagnostics: read-only queries for reports and observability checks ----------------
+
+    def get_sensor_residuals(self, sensor: str) -> SensorEdgeResiduals:
+        """The edges of ``sensor`` at the current estimate, in reading time order: their reading
+        times, whitened residuals ``r = L⁻¹ e`` (Σ = L Lᵀ; each component N(0, 1) when the
+        sensor's covariance is right), whether each is in the cost, whether consensus took it
+        out, and the robust kernel's weight ``ρ'(‖r‖²)`` (1 without a kernel). Raises
+        ``KeyError`` for an unknown sensor."""
+        t, residuals, active, outlier, weight = self._core.sensor_residuals(str(sensor))
+        dims = {len(r) for r in residuals}
+        r = np.array(residuals, dtype=float) if len(dims) <= 1 else [np.asarray(x, dtype=float) for x in residuals]
+        if len(dims) == 0:
+            r = np.zeros((0, 0))
+        return SensorEdgeResiduals(
+            str(sensor), t, r, np.array(active, dtype=bool), np.array(outlier, dtype=bool), weight
+        )
+
+    def get_joint_parameter_covariance(self, names: Sequence[str]) -> JointParameterCovariance:
+        """Joint marginal covariance of the constant parameters ``names`` at the current
+        estimate, in their tangent coordinates (as :meth:`get_parameter_covariance`, with the
+        cross-covariances). If the information matrix is singular it is computed from a
+        slightly damped one and ``regularized`` is set: a huge variance is then a direction the
+        readings do not determine. Free parameters no edge reads are listed in
+        ``unconstrained`` (zero rows). One factorization for all the names."""
+        names = [str(n) for n in names]
+        blocks, cov, regularized, unconstrained = self._core.joint_parameter_covariance(names)
+        return JointParameterCovariance(
+            names, {n: slice(o, o + k) for n, (o, k) in zip(names, blocks)}, cov, regularized, list(unconstrained)
+        )
+
+
+@dataclass(frozen=True, eq=False)
+class SensorEdgeResiduals:
+    """One sensor's edges at the current estimate (:meth:`FusionProblem.get_sensor_residuals`).
+
+    ``t`` (M,) reading times; ``residuals`` (M, d) whitened residuals (a list of arrays if the
+    edges differ in dimension); ``active`` (M,) in the cost; ``outlier`` (M,) taken out by
+    consensus; ``weight`` (M,) robust-kernel weight ρ'(‖r‖²).
+    """
+
+    sensor: str
+    t: np.ndarray
+    residuals: np.ndarray | list
+    active: np.ndarray
+    outlier: np.ndarray
+    weight: np.ndarray
+
+
+@dataclass(frozen=True, eq=False)
+class JointParameterCovariance:
+    """:meth:`FusionProblem.get_joint_parameter_covariance`: ``covariance[blocks[name],
+    blocks[name]]`` is one parameter's marginal covariance, the off-diagonal blocks their
+    cross-covariances."""
+
+    names: list
+    blocks: dict
+    covariance: np.ndarray
+    regularized: bool
+    unconstrained: list
+
+
 #: The paper's name for the same class.
 ROAMFREE = FusionProblem

@@ -482,6 +482,43 @@ impl Problem {
         d.set_item("cg_iterations", s.cg_iterations)?;
         Ok(Some(d))
     }
+
+    // --- diagnostics (roamfree-core problem/diagnostics.rs): read-only queries for reports
+    // and observability checks ------------------------------------------------------------
+
+    /// The edges of a sensor at the current estimate, in reading time order: (t (M,), whitened
+    /// residuals [M lists], active [M], outlier [M], robust weight ρ'(‖r‖²) (M,)).
+    #[allow(clippy::type_complexity)]
+    fn sensor_residuals<'py>(
+        &self,
+        py: Python<'py>,
+        sensor: &str,
+    ) -> PyResult<(Bound<'py, PyArray1<f64>>, Vec<Vec<f64>>, Vec<bool>, Vec<bool>, Bound<'py, PyArray1<f64>>)> {
+        let edges = py.detach(|| self.with(|p| p.sensor_residuals(sensor)))?;
+        let t = edges.iter().map(|e| e.t).collect();
+        let weight = edges.iter().map(|e| e.weight).collect();
+        let active = edges.iter().map(|e| e.active).collect();
+        let outlier = edges.iter().map(|e| e.outlier).collect();
+        let residuals = edges.into_iter().map(|e| e.residual).collect();
+        Ok((PyArray1::from_vec(py, t), residuals, active, outlier, PyArray1::from_vec(py, weight)))
+    }
+
+    /// Joint marginal covariance of constant parameters: (blocks [(offset, dim)], covariance,
+    /// regularized, unconstrained names).
+    #[allow(clippy::type_complexity)]
+    fn joint_parameter_covariance<'py>(
+        &self,
+        py: Python<'py>,
+        names: Vec<String>,
+    ) -> PyResult<(Vec<(usize, usize)>, Bound<'py, PyArray2<f64>>, bool, Vec<String>)> {
+        let joint = py.detach(|| self.with(|p| p.joint_parameter_covariance(&names)))?;
+        let cov = if joint.covariance.nrows() == 0 {
+            PyArray2::zeros(py, [0, 0], false)
+        } else {
+            to_numpy(py, &joint.covariance)?
+        };
+        Ok((joint.blocks, cov, joint.regularized, joint.unconstrained))
+    }
 }
 
 /// The sensor models: for each, a dict with its name, summary, reading, reading sizes, order,
@@ -536,6 +573,7 @@ fn domain_name(domain: Domain) -> &'static str {
         Domain::Euclidean(_) => "EUCLIDEAN",
         Domain::SO3 => "QUATERNION",
         Domain::SE3 => "SE3",
+        Domain::SE2 => "SE2",
     }
 }
 

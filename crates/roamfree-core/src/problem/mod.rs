@@ -13,6 +13,7 @@
 //! (prediction, trajectories, covariances).
 
 pub mod config;
+pub mod diagnostics;
 pub mod error;
 pub mod estimate;
 pub mod parameters;
