@@ -19,11 +19,12 @@ from __future__ import annotations
 import enum
 import math
 from collections.abc import Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 
 from . import _core
+from .custom_sensor import CustomSensorType
 
 SolverError = _core.SolverError
 
@@ -45,6 +46,8 @@ class ParameterSpec:
     #: shared by every sensor that reads it (e.g. ``gravity``)
     world: bool
     doc: str
+    #: if not added, set from the sensor's first reading (a feature's position seen once)
+    from_first_reading: bool = False
 
 
 @dataclass(frozen=True)
@@ -55,6 +58,8 @@ class SensorSpec:
     summary: str
     #: what a reading ``z`` holds, with units and frame
     reading: str
+    #: the error function, in one line
+    equation: str
     #: the lengths ``z`` may have (the first is the usual one)
     reading_dims: tuple[int, ...]
     #: ``POSE`` (order 0), ``VELOCITY`` (1), ``ACCELERATION`` (2) or ``RELATIVE``
@@ -80,6 +85,7 @@ def _sensor_specs() -> dict[str, SensorSpec]:
                 tuple(p["typical"]),
                 p["world"],
                 p["doc"],
+                p["from_first_reading"],
             )
             for p in d["parameters"]
         )
@@ -87,6 +93,7 @@ def _sensor_specs() -> dict[str, SensorSpec]:
             d["name"],
             d["summary"],
             d["reading"],
+            d["equation"],
             tuple(d["reading_dims"]),
             d["order"],
             d["kinematic"],
@@ -236,6 +243,11 @@ class SolveStats:
     symbolic_factorizations: int
     #: conjugate-gradient iterations summed over the linear solves (0 unless PCG)
     cg_iterations: int = 0
+    #: Gauss-Newton steps that raised the cost and were replaced by damped ones
+    damped_steps: int = 0
+    #: seconds spent in ``setup``, ``linearize`` (factor residuals and Jacobians), ``assembly``
+    #: (scatter into the sparse system), ``factorize`` (linear solves) and ``cost`` (step checks)
+    timings: dict = field(default_factory=dict)
 
 
 def rpy_degrees_to_quaternion(roll: float, pitch: float, yaw: float) -> np.ndarray:
@@ -323,22 +335,33 @@ class FusionProblem:
             keep_history=bool(keep_history),
             max_time_gap=None if max_time_gap is None else float(max_time_gap),
         )
-        self._sensor_types: dict[str, SensorType] = {}
+        self._sensor_types: dict[str, SensorType | CustomSensorType] = {}
+        self._custom_types: dict[str, CustomSensorType] = {}
 
     # --- sensors ---------------------------------------------------------------------------
 
-    def add_sensor(self, name: str, type: SensorType, master: bool = False) -> None:
+    def add_sensor(self, name: str, type: SensorType | CustomSensorType, master: bool = False) -> None:
         """Add a logical sensor. The ``master`` (one, kinematic) creates pose nodes.
 
-        It starts with zero displacement and identity misalignment, both fixed; its own
+        ``type`` is a :class:`SensorType` (or its name) or a :class:`CustomSensorType` defined in
+        Python. It starts with zero displacement and identity misalignment, both fixed; its own
         parameters (e.g. ``<name>_r``) are added with :meth:`add_parameter`.
         """
-        try:
-            stype = SensorType(type)
-        except ValueError:
-            raise ValueError(
-                f"sensor '{name}': unknown type {type!r}; one of {[t.value for t in SensorType]}"
-            ) from None
+        if isinstance(type, CustomSensorType):
+            known = self._custom_types.get(type.name)
+            if known is None:
+                type._register(self._core)
+                self._custom_types[type.name] = type
+            elif known is not type:
+                raise ValueError(f"sensor '{name}': another custom sensor type is already named '{type.name}'")
+            stype = type
+        else:
+            try:
+                stype = SensorType(type)
+            except ValueError:
+                raise ValueError(
+                    f"sensor '{name}': unknown type {type!r}; one of {[t.value for t in SensorType]}"
+                ) from None
         self._core.add_sensor(str(name), stype.value, bool(master))
         self._sensor_types[str(name)] = stype
 
@@ -509,7 +532,12 @@ class FusionProblem:
         if stype is None:
             raise KeyError(f"unknown sensor '{sensor}'")
         z = _vector(z, f"sensor '{sensor}' at t={t}: z")
-        cov = _covariance(cov, _core.covariance_dim(stype.value, z.shape[0]), f"sensor '{sensor}' at t={t}: cov")
+        n = (
+            stype.covariance_dim(z.shape[0])
+            if isinstance(stype, CustomSensorType)
+            else _core.covariance_dim(stype.value, z.shape[0])
+        )
+        cov = _covariance(cov, n, f"sensor '{sensor}' at t={t}: cov")
         if isinstance(t, bool):
             raise ValueError(f"sensor '{sensor}': timestamp {t!r} is not a number")
         try:
@@ -667,15 +695,48 @@ class FusionProblem:
         """
         if isinstance(iterations, bool) or not isinstance(iterations, (int, np.integer)) or iterations < 1:
             raise ValueError(f"iterations must be a whole number of at least 1, got {iterations!r}")
-        return self._core.estimate(int(iterations))
+        for custom in self._custom_types.values():
+            custom.last_error = None
+        try:
+            return self._core.estimate(int(iterations))
+        except SolverError as e:
+            # a custom sensor's function that raised shows as a non-finite cost: say which one
+            failed = [c for c in self._custom_types.values() if c.last_error is not None]
+            if failed:
+                raise SolverError(
+                    f"{e} (custom sensor type '{failed[0].name}' raised: {failed[0].last_error!r})"
+                ) from (failed[0].last_error)
+            raise
 
     def set_solver(self, solver: SolverMethod) -> None:
         self._solver = SolverMethod(solver)
         self._core.set_solver(self._solver.value)
 
-    def set_tolerances(self, function_tolerance: float = 1e-12, step_tolerance: float = 1e-12) -> None:
-        """Stop criteria: relative cost decrease and largest step component."""
-        self._core.set_tolerances(float(function_tolerance), float(step_tolerance))
+    def set_tolerances(
+        self,
+        function_tolerance: float = 1e-6,
+        step_tolerance: float = 1e-8,
+        absolute_function_tolerance: float = 1e-6,
+        gradient_tolerance: float = 1e-10,
+    ) -> None:
+        """Stop rules (``stats.termination`` names the one that stopped a solve; 0 disables one):
+
+        * ``function_tolerance``: relative cost decrease ``(F_prev - F) / F_prev`` of a step
+          (``"cost_converged"``; GTSAM's relative error tolerance is 1e-5, Ceres' 1e-6);
+        * ``absolute_function_tolerance``: absolute decrease ``F_prev - F``
+          (``"absolute_cost_converged"``; GTSAM 1e-5);
+        * ``step_tolerance``: ``|delta| <= tol (|x| + tol)`` (``"step_converged"``; Ceres 1e-8);
+        * ``gradient_tolerance``: ``max |J^T r|`` (``"gradient_converged"``; Ceres 1e-10).
+
+        ``estimate(iterations=k)`` stays a cap (``"max_iterations"``); with every tolerance at 0
+        the solver runs all k iterations.
+        """
+        self._core.set_tolerances(
+            float(function_tolerance),
+            float(step_tolerance),
+            float(absolute_function_tolerance),
+            float(gradient_tolerance),
+        )
 
     def set_pcg_options(self, relative_tolerance: float = 1e-8, max_iterations: int | None = None) -> None:
         """:attr:`SolverMethod.PCG`'s stop rule per linear solve: relative residual
