@@ -23,9 +23,11 @@ from .api import (
     TimeDependency,
     rpy_degrees_to_quaternion,
 )
+from .config import ConfigError, load_config
 from .custom_sensor import CustomParameter, CustomSensorType
 
 __all__ = [
+    "ConfigError",
     "CustomParameter",
     "CustomSensorType",
     "ROAMFREE",
@@ -43,6 +45,7 @@ __all__ = [
     "SolveStats",
     "TimeDependency",
     "g2o",
+    "load_config",
     "rpy_degrees_to_quaternion",
     "sim",
 ]

@@ -803,7 +803,6 @@ class FusionProblem:
         """How many times old nodes were marginalized."""
         return self._core.window_info()[1]
 
-
     # --- diagnostics: read-only queries for reports and observability checks ----------------
 
     def get_sensor_residuals(self, sensor: str) -> SensorEdgeResiduals:
