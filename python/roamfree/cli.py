@@ -1,4 +1,5 @@
-"""The ``roamfree`` command line: ``roamfree demo``, ``roamfree posegraph`` (more sub-commands follow the roadmap)."""
+"""The ``roamfree`` command line: ``calibrate`` and ``track`` (a configuration on a log,
+:mod:`roamfree.commands.execute`), ``demo`` (the paper's LURCH experiment) and ``posegraph``."""
 
 from __future__ import annotations
 
@@ -66,6 +67,8 @@ def posegraph_main(argv: Sequence[str]) -> int:
 def main(argv: Sequence[str] | None = None) -> int:
     argv = list(sys.argv[1:] if argv is None else argv)
     commands = {
+        "calibrate": "calibrate offline from a log: batch estimate of trajectory and parameters with 1σ",
+        "track": "track online: replay a log through the fixed-lag smoother",
         "demo": "the paper's LURCH experiment, simulated: calibration, then online tracking",
         "posegraph": "optimize a g2o pose graph (2-D or 3-D) and print the solver's statistics",
     }
@@ -73,8 +76,17 @@ def main(argv: Sequence[str] | None = None) -> int:
         print("usage: roamfree COMMAND [options]\n\ncommands:")
         for name, text in commands.items():
             print(f"  {name:<11}{text}")
+        print("\n'roamfree COMMAND --help' explains each.")
         return 0 if argv else 2
     command, rest = argv[0], argv[1:]
+    if command in ("calibrate", "track"):
+        try:
+            from .commands.execute import run
+
+            return run(command, rest)
+        except KeyboardInterrupt:
+            print(f"roamfree {command}: interrupted", file=sys.stderr)
+            return 130
     if command == "demo":
         from .demo import main as demo_main
 
