@@ -116,9 +116,11 @@ def build_problem(
     x0: Sequence[float],
     x0_fixed: bool,
     source: str = "configuration",
+    problem_class=FusionProblem,
 ) -> tuple[FusionProblem, dict[str, list[tuple[str, str]]]]:
-    """The problem (module comment) and, per logical sensor, its parameters to add at first sight."""
-    problem = FusionProblem(
+    """The problem (module comment) and, per logical sensor, its parameters to add at first sight;
+    ``problem_class``: what makes the problem (a :class:`FusionProblem` subclass for the live node)."""
+    problem = problem_class(
         fixed_lag_length=solver.window,
         t0=t0,
         x0=x0,

@@ -161,6 +161,25 @@ class Share(Model):
     same_as: str
 
 
+class NodeOptions(Model):
+    """The live ROS 2 node's own options (``roamfree-ros2 --config``; docs/ros2.md): where the
+    pose is taken (``now``: predicted to the node's clock, ``newest``: the newest pose node),
+    the frames and topics it publishes, the subscriptions' QoS, and where it writes the
+    calibrated configuration at shutdown. Its rate and iterations are the ``track:`` section's."""
+
+    publish_at: Literal["now", "newest"] = "now"
+    world_frame: str = "world"
+    base_frame: str = "base_link"
+    tf_topic: str = "/tf"
+    odometry_topic: str = "~/odometry"
+    parameters_topic: str = "~/parameters"
+    counts_topic: str = "~/counts"
+    publish_covariance: bool = True
+    reliable: bool = True
+    qos_depth: PositiveInt = 1000
+    calibrated_path: str | None = None
+
+
 class RoamfreeConfig(Model):
     """A whole configuration (module comment)."""
 
@@ -182,6 +201,7 @@ class RoamfreeConfig(Model):
     ground_truth: GroundTruth | None = None
     reference_features: ReferenceFeatures | None = None
     observability: Observability = Field(default_factory=Observability)
+    node: NodeOptions = Field(default_factory=NodeOptions)
 
     @model_validator(mode="after")
     def _consistent(self):
