@@ -178,3 +178,22 @@ def test_ctrl_c_stops_and_keeps_the_part_done(log, tmp_path):
     assert summary["interrupted"].startswith("reading the log")
     t, _ = read_tum(out / "trajectory.tum")
     assert 0.5 < t[-1] - t[0] < 19.0  # some of the 20 s log, not all of it
+
+
+def test_the_trajectory_error_skips_ground_truth_gaps_and_a_planar_truth_has_no_height():
+    """A motion-capture gap is not bridged by the chord between its ends, and a planar ground
+    truth (no z column) scores the horizontal error only."""
+    from roamfree.commands.metrics import trajectory_error
+
+    gt_t = np.r_[np.arange(0.0, 5.0, 0.1), np.arange(8.0, 10.0, 0.1)]  # lost from 5 to 8 s
+    gt = np.zeros((len(gt_t), 7))
+    gt[:, 0], gt[:, 3] = gt_t, 1.0  # x = t, along a straight line
+    t = np.arange(0.0, 10.0, 0.1)
+    est = np.zeros((len(t), 7))
+    est[:, 0], est[:, 3] = t, 1.0
+    est[(t > 5.0) & (t < 8.0), 1] = 3.0  # far off the line in the gap: not to be scored
+    est[:, 2] = 0.4  # a height the planar truth does not have
+    planar = trajectory_error(t, est, (gt_t, gt), None, planar=True)
+    # the 3 m off the line in the gap would show in the RMS if the gap were bridged
+    assert planar["rmse"] == pytest.approx(0.0, abs=1e-9) and planar["poses"] >= 65
+    assert trajectory_error(t, est, (gt_t, gt), None)["rmse"] == pytest.approx(0.4, abs=1e-9)

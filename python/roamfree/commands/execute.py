@@ -261,13 +261,16 @@ def _solver_text(session) -> str:
 
 def _metrics(session, state, t, X, dr, ground_truth, features) -> dict:
     m = {}
-    alignment = None if session.config.ground_truth is None else session.config.ground_truth.alignment
+    gt = session.config.ground_truth
+    alignment = None if gt is None else gt.alignment
+    planar = gt is not None and gt.z is None
     if ground_truth is not None:
-        m["ate"] = trajectory_error(t, X, ground_truth, alignment)
-        m["ate_dead_reckoning"] = trajectory_error(dr[0], dr[1], ground_truth, alignment)
+        m["ate"] = trajectory_error(t, X, ground_truth, alignment, planar)
+        m["ate_dead_reckoning"] = trajectory_error(dr[0], dr[1], ground_truth, alignment, planar)
         if state.online and session.mode == "track":
             ot = np.array([o[0] for o in state.online])
-            m["ate_online"] = trajectory_error(ot, np.array([o[1] for o in state.online]), ground_truth, alignment)
+            online = np.array([o[1] for o in state.online])
+            m["ate_online"] = trajectory_error(ot, online, ground_truth, alignment, planar)
     for name, (ts, zs) in state.absolute.items():
         lever = session.problem.get_parameter(f"{name}_displacement")
         m[f"distance_to_{name}"] = distance_to_fixes(t, X, ts, zs, lever)

@@ -2,7 +2,9 @@
 (GNSS fixes), feature errors against surveyed positions, and per-sensor residual statistics.
 
 * **ATE** (:func:`roamfree.report.absolute_trajectory_error`): position error at the estimate's
-  times against the ground truth interpolated there, after the configured alignment.
+  times against the ground truth interpolated there, after the configured alignment; times in a
+  gap of the ground truth (more than twice its median spacing) are left out, and against a planar
+  ground truth (no ``z`` column) the error is horizontal.
 * **Distance to fixes**: for each ``ABSOLUTE_POSITION`` reading, the distance from the
   estimated antenna position ``p + R S`` at its time (position interpolated linearly between the
   bracketing poses, orientation of the nearer one) to the fix — horizontal (x, y: a GNSS
@@ -65,11 +67,32 @@ def distance_to_fixes(t, poses, fix_t, fix_z, lever_arm) -> dict | None:
     return out
 
 
-def trajectory_error(t, poses, ground_truth, alignment) -> dict | None:
+def inside_ground_truth(t, gt_t) -> np.ndarray:
+    """Mask of the times ``t`` whose bracketing ground-truth samples are at most twice the median
+    spacing apart: ground truth is not interpolated across its gaps (a motion-capture system
+    losing track), where the chord between two samples is not where the robot was."""
+    t = np.asarray(t, dtype=float)
+    gt_t = np.asarray(gt_t, dtype=float)
+    if len(gt_t) < 2:
+        return np.zeros(len(t), dtype=bool)
+    j = np.clip(np.searchsorted(gt_t, t), 1, len(gt_t) - 1)
+    spacing = gt_t[j] - gt_t[j - 1]
+    return (t >= gt_t[0]) & (t <= gt_t[-1]) & (spacing <= 2.0 * np.median(np.diff(gt_t)))
+
+
+def trajectory_error(t, poses, ground_truth, alignment, planar: bool = False) -> dict | None:
+    """The ATE (module comment) at the estimate's times inside the ground truth (not in its gaps);
+    ``planar``: the ground truth has no height, so the estimate's is not compared either."""
     if ground_truth is None or len(t) == 0:
         return None
+    keep = inside_ground_truth(t, ground_truth[0])
+    if not keep.any():
+        return None
+    poses = np.array(poses, dtype=float)[keep]
+    if planar:
+        poses[:, 2] = 0.0
     try:
-        e = absolute_trajectory_error(t, poses, *ground_truth, alignment=alignment)
+        e = absolute_trajectory_error(np.asarray(t)[keep], poses, *ground_truth, alignment=alignment)
     except ValueError:
         return None
     return {"rmse": e.rmse, "max": e.max, "mean": e.mean, "median": e.median, "poses": int(len(e.errors)),
