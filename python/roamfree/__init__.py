@@ -23,7 +23,6 @@ from .api import (
     TimeDependency,
     rpy_degrees_to_quaternion,
 )
-from .config import ConfigError, load_config
 from .custom_sensor import CustomParameter, CustomSensorType
 
 __all__ = [
@@ -50,3 +49,12 @@ __all__ = [
     "sim",
 ]
 __version__ = "0.1.0"
+
+
+def __getattr__(name: str):
+    # the configuration layer (pydantic) loads on first use: ``import roamfree`` stays light
+    if name in ("ConfigError", "load_config"):
+        from . import config
+
+        return getattr(config, name)
+    raise AttributeError(f"module 'roamfree' has no attribute '{name}'")

@@ -30,6 +30,10 @@ class Progress:
         self._progress = None
 
     def __enter__(self) -> Progress:
+        try:
+            import rich  # noqa: F401  (a dependency; without it, no bars rather than no run)
+        except ImportError:
+            self.enabled = False
         if self.enabled:
             from rich.console import Console
             from rich.progress import (
