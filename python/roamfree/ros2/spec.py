@@ -5,7 +5,7 @@ place (``roamfree.config``): a factory that makes the configured :class:`roamfre
 for a start time ``t0``, the topics to read with their conversions
 (:class:`roamfree.io.TopicSpec`, the same as for bags) and message types, and the node's own
 options (rate, frames, topics it publishes, what it writes at shutdown). :func:`load_node_spec`
-makes one from a YAML configuration through ``roamfree.load_config`` when that is installed, or
+makes one from a YAML configuration (:func:`roamfree.config.node_spec_from_config`), or
 from a Python factory ``module:function`` returning a :class:`NodeSpec`.
 
 Conventions are roamfree's (SI, quaternions (w, x, y, z), world frame W, robot frame O =
@@ -110,7 +110,7 @@ def load_node_spec(config: str | None = None, factory: str | None = None) -> Nod
     if factory is not None:
         return _from_factory(factory)
     try:
-        from ..config import node_spec_from_config  # lands with the configuration schema
+        from ..config import node_spec_from_config  # pydantic, imported only for --config
     except ImportError:
         raise ValueError(
             f"{config}: reading a YAML configuration needs roamfree.config (not in this installation); "
