@@ -105,6 +105,37 @@ def test_woods_calibration_recovers_the_laser_lever_arm_and_the_speed_scale(wood
     assert calibrated.sensors["Laser"].displacement.sigma == pytest.approx(lever["sigma"], rel=0.01)
 
 
+def test_evo_reads_the_woods_trajectory_and_agrees_with_vicon(woods_calibration, tmp_path):
+    """``evo_ape`` on the calibrated trajectory (TUM) against Vicon (written as TUM from
+    groundtruth.csv, its valid rows), projected on the plane as the ground truth is planar: its
+    RMSE is the one roamfree reports."""
+    import shutil
+    import subprocess
+    import sys
+
+    from roamfree.io import write_tum
+
+    evo_ape = shutil.which("evo_ape") or str(Path(sys.executable).parent / "evo_ape")
+    if not Path(evo_ape).exists():
+        pytest.skip("evo is not installed (pip install evo)")
+    folder, out = woods_calibration
+    g = np.genfromtxt(folder / "groundtruth.csv", delimiter=",", names=True)
+    g = g[g["valid"] == 1]
+    poses = np.zeros((len(g), 7))
+    poses[:, 0], poses[:, 1] = g["x_m"], g["y_m"]
+    poses[:, 3], poses[:, 6] = np.cos(g["theta_rad"] / 2), np.sin(g["theta_rad"] / 2)
+    write_tum(tmp_path / "vicon.tum", g["t_s"], poses)
+    result = subprocess.run(
+        [evo_ape, "tum", str(tmp_path / "vicon.tum"), str(out / "trajectory.tum"), "--project_to_plane", "xy",
+         "--no_warnings"],  # fmt: skip
+        capture_output=True, text=True, timeout=300, env={**os.environ, "MPLBACKEND": "Agg"},
+    )  # fmt: skip
+    assert result.returncode == 0, result.stderr
+    rmse = float(next(line.split()[-1] for line in result.stdout.splitlines() if line.strip().startswith("rmse")))
+    ours = json.loads((out / "summary.json").read_text())["metrics"]["ate"]["rmse"]
+    assert rmse == pytest.approx(ours, rel=0.02) and rmse < 0.1, (rmse, ours)
+
+
 def test_woods_tracking_online_with_the_calibrated_sensors(woods_calibration, capsys, tmp_path):
     """The online smoother (10 s window) on the first 120 s (a shortened segment, for the suite's
     time), with the lever arm and the odometry scales of the calibration held, and the landmarks
