@@ -247,11 +247,11 @@ def test_samples_of_a_time_varying_parameter_leave_the_window_with_the_poses():
             times = RF.get_parameter_samples("Gyro_bias")[0]
             sample_counts.append(len(times))
             start = RF.window_start
-            if start > 3.0 and start != math.floor(start):
-                # samples are 1 s apart (t_k = k) and a reading at t weighs k = ⌊t⌋ − 1 … ⌊t⌋ + 2
-                # (a = 2): the oldest the window can still reach, at its start, is ⌊start⌋ − 1;
-                # older ones (t_k + a Δ < start) were marginalized, none earlier than that
-                assert times.min() == math.floor(start) - 1, (start, times.min())
+            if start > 3.0:
+                # samples are 1 s apart (t_k = k) and the support of sample k is t_k ± a Δ (a = 2,
+                # Δ = 1 s): the oldest a reading at or after the window start can still weigh is
+                # the first k with t_k + 2 ≥ start; older ones were marginalized, none newer
+                assert times.min() == math.ceil(start - 2.0), (start, times.min())
             next_estimate += 1.0
         RF.add_measurement(*item)
     # one sample a second (bandwidth 0.5 Hz): a 5 s window reaches ~5 + 2a of them, never 60
