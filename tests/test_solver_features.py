@@ -267,3 +267,17 @@ def test_an_undetermined_or_time_varying_parameter_has_no_covariance(fed_problem
     )
     with pytest.raises(NotImplementedError, match="'Drift'"):
         fed_problem.get_parameter_covariance("Drift")
+
+
+def test_gauss_newton_names_the_parameter_the_readings_leave_undetermined():
+    # standing still, the wheel radius changes no error: its column of J is zero, and the
+    # Cholesky factorization of JᵀJ breaks down there
+    RF = rf.FusionProblem(t0=0.0, solver=rf.SolverMethod.GAUSS_NEWTON)
+    RF.add_sensor("Odo", type=rf.SensorType.DIFF_DRIVE_KINEMATIC, master=True)
+    RF.add_parameter(rf.ParameterType.EUCLIDEAN_1D, "Odo_r", [0.1], fixed=False)
+    RF.add_parameter(rf.ParameterType.EUCLIDEAN_1D, "Odo_L", [0.5], fixed=True)
+    for k in range(1, 6):
+        RF.add_measurement("Odo", 0.1 * k, [0.0, 0.0], np.eye(2) * 1e-4)
+    with pytest.raises(rf.SolverError, match="parameter 'Odo_r' is not determined by the readings"):
+        RF.estimate(iterations=5)
+    assert RF.get_parameter("Odo_r")[0] == 0.1

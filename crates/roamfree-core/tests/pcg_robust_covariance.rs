@@ -197,7 +197,7 @@ fn pcg_refuses_a_variable_that_is_undetermined_on_its_own_and_moves_nothing() {
     problem.graph.add_factor(Box::new(AutoDiffFactor::new(residual, vec![loose], Whitener::identity(1))));
     let before: Vec<Vec<f64>> = problem.graph.variables.values().map(|v| v.value.clone()).collect();
     let err = optimize(&mut problem.graph, &options(SolverMethod::Pcg, 5)).unwrap_err();
-    assert_eq!(err, SolveError::NotPositiveDefinite);
+    assert_eq!(err, SolveError::NotPositiveDefinite { variable: Some(loose) });
     let after: Vec<Vec<f64>> = problem.graph.variables.values().map(|v| v.value.clone()).collect();
     assert_eq!(before, after);
 }
@@ -216,18 +216,22 @@ fn pcg_refuses_a_direction_no_reading_determines_even_when_each_block_is_determi
             b: DVector::from_element(1, 0.5),
         };
         problem.graph.add_factor(Box::new(AutoDiffFactor::new(difference, vec![a, b], Whitener::identity(1))));
-        problem
+        (problem, a, b)
     };
     for method in [SolverMethod::GaussNewton, SolverMethod::Pcg] {
-        let mut problem = build();
+        let (mut problem, a, b) = build();
         let before: Vec<Vec<f64>> = problem.graph.variables.values().map(|v| v.value.clone()).collect();
         let err = optimize(&mut problem.graph, &options(method, 5)).unwrap_err();
-        assert_eq!(err, SolveError::NotPositiveDefinite, "{method:?}");
+        // the breakdown is at whichever of the two is eliminated second
+        assert!(
+            matches!(err, SolveError::NotPositiveDefinite { variable: Some(v) } if v == a || v == b),
+            "{method:?}: {err:?}"
+        );
         let after: Vec<Vec<f64>> = problem.graph.variables.values().map(|v| v.value.clone()).collect();
         assert_eq!(before, after, "{method:?}: a failed solve must not move anything");
     }
     // without the check PCG "solves" it: what the check is there for
-    let mut problem = build();
+    let (mut problem, _, _) = build();
     let mut unchecked = options(SolverMethod::Pcg, 5);
     unchecked.pcg.check_definiteness = false;
     assert!(optimize(&mut problem.graph, &unchecked).is_ok());

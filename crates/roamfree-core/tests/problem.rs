@@ -524,7 +524,9 @@ fn an_unobservable_free_parameter_is_a_solve_error_with_gauss_newton_and_fine_wi
     }
     let before = snapshot(&p);
     let error = p.estimate(5).unwrap_err();
-    assert_eq!(error, Error::Solve(roamfree_core::solve::SolveError::NotPositiveDefinite));
+    // named by the variable where the factorization broke down: the zero column is r's
+    assert_eq!(error, Error::NotDetermined { what: "parameter 'odo_r'".to_string() });
+    assert!(error.to_string().contains("parameter 'odo_r' is not determined"), "{error}");
     assert_eq!(snapshot(&p), before, "a failed first iteration must not move anything");
     p.set_solver_method(SolverMethod::LevenbergMarquardt);
     p.estimate(5).unwrap();

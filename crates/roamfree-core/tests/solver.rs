@@ -477,7 +477,8 @@ fn an_undetermined_variable_fails_gauss_newton_cleanly_and_lm_still_solves_the_r
         problem.graph.add_factor(Box::new(AutoDiffFactor::new(residual, vars, Whitener::identity(1))));
         let before = values(&problem.graph);
         let err = optimize(&mut problem.graph, &options(SolverMethod::GaussNewton, 5)).unwrap_err();
-        assert_eq!(err, SolveError::NotPositiveDefinite, "{undetermined}");
+        // x₀ − x₁ of `loose` is what no factor determines: the factorization breaks down there
+        assert_eq!(err, SolveError::NotPositiveDefinite { variable: Some(loose) }, "{undetermined}");
         assert_eq!(values(&problem.graph), before, "{undetermined}: a failed solve must not move the variables");
 
         let stats = optimize(&mut problem.graph, &options(SolverMethod::LevenbergMarquardt, 100)).unwrap();
@@ -593,4 +594,28 @@ fn noisy_loop_measurements_give_a_stationary_point_of_the_cost() {
         values(&problem.graph).iter().zip(&x_before).map(|(a, b)| common::pose_difference(a, b)).fold(0.0, f64::max);
     assert!(moved < 1e-9, "the optimum moved by {moved}");
     let _ = random_point(Domain::SE3, &mut SampleRng::new(0));
+}
+
+#[test]
+fn gauss_newton_names_the_undetermined_variable_of_a_dense_system() {
+    // one factor over 120 three-dimensional variables makes JᵀJ dense (a supernodal
+    // factorization, unlike the small banded systems above); variable 77's columns are zero
+    let mut rng = SampleRng::new(5);
+    let mut graph = FactorGraph::new();
+    let vars: Vec<VarId> =
+        (0..120).map(|_| graph.add_variable(Variable::new(Domain::Euclidean(3), vec![0.0; 3], false))).collect();
+    let rows = 3 * vars.len();
+    let blocks: Vec<DMatrix<f64>> = (0..vars.len())
+        .map(|i| {
+            if i == 77 {
+                DMatrix::zeros(rows, 3)
+            } else {
+                DMatrix::from_vec(rows, 3, rng.normal_vector(rows * 3, 1.0))
+            }
+        })
+        .collect();
+    let residual = LinearResidual { blocks, b: DVector::from_vec(rng.normal_vector(rows, 1.0)) };
+    graph.add_factor(Box::new(AutoDiffFactor::new(residual, vars.clone(), Whitener::identity(rows))));
+    let err = optimize(&mut graph, &options(SolverMethod::GaussNewton, 5)).unwrap_err();
+    assert_eq!(err, SolveError::NotPositiveDefinite { variable: Some(vars[77]) });
 }

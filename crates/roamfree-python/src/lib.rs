@@ -34,7 +34,9 @@ fn to_py(err: Error) -> PyErr {
     let msg = err.to_string();
     match err {
         Error::UnknownSensor { .. } | Error::UnknownParameter { .. } => PyKeyError::new_err(msg),
-        Error::Solve(_) | Error::CovarianceUnavailable { .. } => SolverError::new_err(msg),
+        Error::Solve(_) | Error::NotDetermined { .. } | Error::CovarianceUnavailable { .. } => {
+            SolverError::new_err(msg)
+        }
         Error::TimeVaryingCovariance { .. } => PyNotImplementedError::new_err(msg),
         _ => PyValueError::new_err(msg),
     }

@@ -346,6 +346,18 @@ impl PoseGraph {
 
     /// A user's change of a variable: remembered, so that a solve running meanwhile does not
     /// write its older estimate over it.
+    /// What a variable stands for, in the user's terms (for error messages).
+    pub fn describe_variable(&self, id: VarId) -> String {
+        if let Some((t, _)) = self.timeline.iter().find(|&(_, v)| v == id) {
+            return format!("the pose at t={t}");
+        }
+        match self.parameters.owner_of(id) {
+            Some((name, None)) => format!("parameter '{name}'"),
+            Some((name, Some(t))) => format!("parameter '{name}' (its sample at t={t})"),
+            None => format!("variable {id}"),
+        }
+    }
+
     fn edit_variable(&mut self, id: VarId, edit: impl FnOnce(&mut Variable)) {
         edit(self.factors.variable_mut(id));
         self.user_edits.insert(id);

@@ -61,6 +61,18 @@ impl ParameterTable {
         }
     }
 
+    /// The parameter a variable belongs to (the first of its names, when shared), with the
+    /// time of the sample for a time-varying one.
+    pub fn owner_of(&self, id: VarId) -> Option<(String, Option<f64>)> {
+        if let Some((name, _)) = self.constants.iter().find(|&(_, &v)| v == id) {
+            return Some((name.clone(), None));
+        }
+        self.varying_names.iter().find_map(|(name, &k)| {
+            let p = &self.varying[k];
+            p.samples.iter().find(|&(_, &v)| v == id).map(|(&j, _)| (name.clone(), Some(p.sample_time(j))))
+        })
+    }
+
     /// The domain of a parameter, if it exists.
     pub fn domain(&self, name: &str, factors: &FactorGraph) -> Option<Domain> {
         match (self.constants.get(name), self.time_varying(name)) {

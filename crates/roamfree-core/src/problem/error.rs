@@ -44,6 +44,11 @@ pub enum Error {
     MissingParameter { sensor: String, parameter: String },
     #[error("parameter '{parameter}' has domain {expected:?}, not {got:?}")]
     ParameterDomain { parameter: String, expected: Domain, got: Domain },
+    #[error(
+        "the normal equations are not positive definite: {what} is not determined by the readings (fix it, add \
+         a prior, or use Levenberg-Marquardt)"
+    )]
+    NotDetermined { what: String },
     #[error("{0}")]
     Solve(#[from] SolveError),
     #[error("estimate: iterations must be at least 1, got {iterations}")]

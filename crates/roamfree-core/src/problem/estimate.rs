@@ -14,7 +14,7 @@ use super::{Error, FusionProblem, Result};
 use crate::consensus::{self, ConsensusChange, ConsensusEdge};
 use crate::graph::SnapshotAnchor;
 use crate::solve::optimizer::Solver;
-use crate::solve::{FactorGraph, SolveStats, SolverOptions};
+use crate::solve::{FactorGraph, SolveError, SolveStats, SolverOptions};
 
 /// A solve in progress on a snapshot of the graph (see [`FusionProblem::begin_estimate`]).
 pub struct EstimateJob {
@@ -108,7 +108,12 @@ impl FusionProblem {
     /// (see [`crate::graph::PoseGraph::apply_solution`]); consensus decisions are recorded.
     pub fn finish_estimate(&mut self, job: EstimateJob, result: Result<SolveStats>) -> Result<Vec<f64>> {
         self.solver = job.solver;
-        let stats = result?;
+        let stats = result.map_err(|error| match error {
+            Error::Solve(SolveError::NotPositiveDefinite { variable: Some(id) }) => {
+                Error::NotDetermined { what: self.graph.describe_variable(id) }
+            }
+            other => other,
+        })?;
         self.graph.apply_solution(&job.graph, &job.anchor);
         for change in &job.changes {
             self.graph.set_outlier(change.factor, change.disabled);

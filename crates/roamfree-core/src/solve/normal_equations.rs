@@ -24,8 +24,11 @@
 use std::collections::{BTreeMap, BTreeSet};
 use std::time::Instant;
 
+use faer::linalg::cholesky::llt::factor::LltError as NumericLltError;
 use faer::linalg::solvers::Solve;
+use faer::sparse::linalg::cholesky::{factorize_symbolic_cholesky, SymbolicCholeskyRaw};
 use faer::sparse::linalg::solvers::Llt;
+use faer::sparse::linalg::LltError;
 use faer::sparse::{SparseColMat, SparseColMatRef};
 use faer::{Mat, Side};
 use nalgebra::DVector;
@@ -94,8 +97,17 @@ pub struct NormalEquations {
     costs: Vec<f64>,
 }
 
+/// The normal equations are not positive definite. `column`: the column of δ (in the layout's
+/// order) where the Cholesky factorization met a non-positive pivot, when one did; the variable
+/// it belongs to is the first, in the elimination order, that the readings leave undetermined.
 #[derive(Debug)]
-pub struct NotPositiveDefinite;
+pub struct NotPositiveDefinite {
+    pub column: Option<usize>,
+}
+
+impl NotPositiveDefinite {
+    pub const SOMEWHERE: Self = Self { column: None };
+}
 
 /// One rayon task's share of the flat per-factor buffers.
 struct Task<'a> {
@@ -268,7 +280,8 @@ impl NormalEquations {
         let s = self.structure();
         let values = self.damped_values(system, damping);
         let h = SparseColMatRef::new(s.symbolic.as_ref(), &values);
-        Llt::try_new_with_symbolic(s.cholesky.clone(), h, Side::Lower).map_err(|_| NotPositiveDefinite)
+        Llt::try_new_with_symbolic(s.cholesky.clone(), h, Side::Lower)
+            .map_err(|error| NotPositiveDefinite { column: pivot_column(&h, &error) })
     }
 
     /// Solve `(JᵀJ + diag(damping)) δ = −Jᵀr`.
@@ -281,8 +294,35 @@ impl NormalEquations {
         if delta.iter().all(|v| v.is_finite()) {
             Ok(delta)
         } else {
-            Err(NotPositiveDefinite)
+            Err(NotPositiveDefinite::SOMEWHERE)
         }
+    }
+
+    /// The free variable whose block of δ holds `column`.
+    pub fn variable_at(&self, column: usize) -> Option<VarId> {
+        let s = self.structure();
+        let block = s.variable_offsets.iter().enumerate().filter_map(|(i, o)| o.map(|o| (o, i)));
+        block.filter(|&(offset, _)| offset <= column).max().map(|(_, i)| s.variable_ids[i])
+    }
+}
+
+/// The column of `h` at which the factorization failed. The numeric factorization runs on
+/// `P h Pᵀ` (P: the fill-reducing ordering of the symbolic analysis) and reports the pivot in
+/// that order: as the count of columns done when it failed (1-based) in the simplicial
+/// factorization, as the column itself (0-based) in the supernodal one. Row i of `P h Pᵀ` is row
+/// `perm_fwd[i]` of `h`. The wrapper does not expose its analysis, so it is run again (the same
+/// defaults, deterministic): only on this failure path.
+fn pivot_column(h: &SparseColMatRef<'_, usize, f64>, error: &LltError) -> Option<usize> {
+    let LltError::Numeric(NumericLltError::NonPositivePivot { index }) = error else { return None };
+    let analysis =
+        factorize_symbolic_cholesky(h.symbolic(), Side::Lower, Default::default(), Default::default()).ok()?;
+    let pivot = match analysis.raw() {
+        SymbolicCholeskyRaw::Simplicial(_) => index.checked_sub(1)?,
+        SymbolicCholeskyRaw::Supernodal(_) => *index,
+    };
+    match analysis.perm() {
+        Some(perm) => perm.arrays().0.get(pivot).copied(),
+        None => (pivot < h.ncols()).then_some(pivot),
     }
 }
 

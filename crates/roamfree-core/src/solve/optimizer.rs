@@ -148,10 +148,14 @@ pub struct SolveStats {
 #[derive(Debug, Error, PartialEq)]
 pub enum SolveError {
     #[error(
-        "the normal equations are not positive definite: some free variable is not determined by the \
-         readings (fix it, add a prior, or use Levenberg-Marquardt)"
+        "the normal equations are not positive definite: {} is not determined by the readings (fix it, add a \
+         prior, or use Levenberg-Marquardt)",
+        variable.map_or_else(|| "some free variable".to_string(), |id| format!("variable {id}"))
     )]
-    NotPositiveDefinite,
+    NotPositiveDefinite {
+        /// The variable where the Cholesky factorization broke down, when it did.
+        variable: Option<VarId>,
+    },
     #[error("the cost became non-finite; check the readings and the initial guesses")]
     NonFiniteCost,
     #[error("the solve ended at a higher cost ({final_cost}) than it began ({initial}); the values were kept")]
@@ -191,6 +195,11 @@ impl Run<'_> {
         self.stats.timings.linearize += system.linearize_seconds;
         self.stats.timings.assembly += system.assembly_seconds;
         system
+    }
+
+    /// The error for a failed factorization, naming the variable at fault.
+    pub fn not_positive_definite(&self, error: NotPositiveDefinite) -> SolveError {
+        SolveError::NotPositiveDefinite { variable: error.column.and_then(|c| self.normal_equations.variable_at(c)) }
     }
 
     /// Solve `(JᵀJ + diag(damping)) δ = −Jᵀr`, by CG for [`SolverMethod::Pcg`].
@@ -336,12 +345,12 @@ fn gauss_newton(run: &mut Run<'_>) -> Result<(), SolveError> {
         if iteration == 0 && options.method == SolverMethod::Pcg && options.pcg.check_definiteness {
             // CG cannot see a singular JᵀJ (see the module docs): ask the Cholesky once
             let start = Instant::now();
-            run.normal_equations.factorize(&system, &zero).map_err(|_| SolveError::NotPositiveDefinite)?;
+            run.normal_equations.factorize(&system, &zero).map_err(|e| run.not_positive_definite(e))?;
             run.stats.timings.factorize += start.elapsed().as_secs_f64();
         }
         // solved before the gradient test, so that an undetermined variable is an error even
         // where the gradient happens to vanish
-        let delta = run.solve(&system, &zero).map_err(|_| SolveError::NotPositiveDefinite)?;
+        let delta = run.solve(&system, &zero).map_err(|e| run.not_positive_definite(e))?;
         if gradient_converged(&system.gradient, options) {
             run.stats.termination = Termination::GradientConverged;
             return Ok(());

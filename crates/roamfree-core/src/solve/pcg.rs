@@ -119,7 +119,7 @@ impl BlockJacobi {
                     }
                 }
             }
-            let inverse = block.cholesky().ok_or(NotPositiveDefinite)?.inverse();
+            let inverse = block.cholesky().ok_or(NotPositiveDefinite { column: Some(offset) })?.inverse();
             inverses.push((offset, inverse));
         }
         Ok(Self { inverses })
@@ -164,7 +164,7 @@ pub fn solve(
         let hp = symmetric_product(lower, &p);
         let curvature = p.dot(&hp);
         if curvature.is_nan() || curvature <= 0.0 || !rz.is_finite() {
-            return Err(NotPositiveDefinite);
+            return Err(NotPositiveDefinite::SOMEWHERE);
         }
         let alpha = rz / curvature;
         delta.axpy(alpha, &p, 1.0);
@@ -177,7 +177,7 @@ pub fn solve(
     }
     let relative_residual = residual.norm() / b_norm;
     if !delta.iter().all(|v| v.is_finite()) {
-        return Err(NotPositiveDefinite);
+        return Err(NotPositiveDefinite::SOMEWHERE);
     }
     Ok(PcgSolution { delta, iterations, relative_residual, converged: relative_residual <= options.relative_tolerance })
 }
