@@ -3,7 +3,10 @@
 # rotated (sensor_msgs/Imu: gyroscope and accelerometer) and a GPS (sensor_msgs/NavSatFix → local ENU).
 #
 #   roamfree calibrate examples/husky.yaml ../shared/data/robot_localization_bags/husky_test1/test1.bag --out out/husky-calib
-#   roamfree track     examples/husky.yaml ../shared/data/robot_localization_bags/husky_test1/test1.bag --out out/husky-track
+#   roamfree track     out/husky-calib/calibrated.yaml ../shared/data/robot_localization_bags/husky_test1/test1.bag --out out/husky-track --hold-parameters
+#
+# Track with the calibrated file, its parameters held: calibrating inside the tracking window from
+# the guesses here is not stable (docs/real-data.md).
 #
 # Calibrated: the IMU's mount rotation, started from identity (the README's launch file says
 # roll +90°, yaw −90°: rpy_deg [90, 0, -90]), the gyroscope and accelerometer biases.

@@ -2,7 +2,10 @@
 # front steering angle (Ackermann), and a failing GPS receiver (jumps and gaps: robust kernel).
 #
 #   roamfree calibrate examples/victoria_park.yaml ../shared/data/victoria_park --out out/vp-calib
-#   roamfree track     examples/victoria_park.yaml ../shared/data/victoria_park --out out/vp-track
+#   roamfree track     out/vp-calib/calibrated.yaml ../shared/data/victoria_park --out out/vp-track --hold-parameters
+#
+# Track with the calibrated file, its parameters held: calibrating inside the tracking window from
+# the guesses here is not stable (docs/real-data.md).
 #
 # Calibrated: the speed gain kv, the steering offset delta0 and the wheelbase (the README's geometry:
 # L = 2.83 m; the steering gain ks is held at 1, since only ks/wheelbase is observable at moderate

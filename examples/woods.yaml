@@ -2,7 +2,10 @@
 # odometry and a laser measuring range and bearing to 17 thin vertical tubes, Vicon ground truth.
 #
 #   roamfree calibrate examples/woods.yaml ../shared/data/utias_lost_in_the_woods --out out/woods-calib
-#   roamfree track     examples/woods.yaml ../shared/data/utias_lost_in_the_woods --out out/woods-track
+#   roamfree track     out/woods-calib/calibrated.yaml ../shared/data/utias_lost_in_the_woods --out out/woods-track --hold-parameters
+#
+# Track with the calibrated file, its parameters held: calibrating inside the tracking window from
+# the guesses here is not stable (docs/real-data.md).
 #
 # Calibrated: the laser's lever arm (README: d = 0.219 m ahead of the centre, started here from 0),
 # the odometry's speed scale and yaw-rate scale, and the 17 landmark positions (unknown at start:

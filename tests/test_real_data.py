@@ -193,20 +193,18 @@ def test_victoria_park_calibration_of_the_ackermann_parameters(victoria_calibrat
 
 
 def test_victoria_park_tracking_online_with_the_calibrated_car(victoria_calibration, capsys, tmp_path):
-    """The online smoother (20 s window) on the first 200 s (shortened segment), with the
-    calibrated Ackermann parameters held. (Estimating them inside the window from the start is
-    not stable: docs/real-data.md.)"""
+    """``roamfree track --hold-parameters`` with the calibrated file, on the first 200 s
+    (shortened segment): the online smoother (20 s window) with the calibrated Ackermann
+    parameters held. (Estimating them inside the window is not stable: docs/real-data.md.)"""
     folder, out = victoria_calibration
-    calibrated = read_config(out / "calibrated.yaml")
-    raw, _ = read_yaml(EXAMPLES / "victoria_park.yaml")
-    for name in ("kv", "delta0", "wheelbase"):
-        raw["sensors"]["Car"]["parameters"][name] = calibrated.sensors["Car"].parameters[name].value
-    config = tmp_path / "victoria_park_calibrated.yaml"
-    config.write_text(dump_yaml(raw))
-    code = main(["track", str(config), str(folder), "--out", str(tmp_path / "t"), "--quiet", "--no-report",
-                 "--duration", "200"])  # fmt: skip
+    code = main(["track", str(out / "calibrated.yaml"), str(folder), "--out", str(tmp_path / "t"), "--quiet",
+                 "--no-report", "--duration", "200", "--hold-parameters"])  # fmt: skip
     assert code == 0, capsys.readouterr().err
     s = json.loads((tmp_path / "t" / "summary.json").read_text())
+    before, after = read_config(out / "calibrated.yaml"), read_config(tmp_path / "t" / "calibrated.yaml")
+    for name in ("kv", "delta0", "wheelbase"):  # held: as calibrated
+        held = after.sensors["Car"].parameters[name].value
+        assert held == pytest.approx(before.sensors["Car"].parameters[name].value, rel=1e-9)
     fused = s["metrics"]["distance_to_GPS"]["horizontal_median"]
     dr = s["metrics"]["distance_to_GPS_dead_reckoning"]["horizontal_median"]
     # the receiver's σ is about 2 m (the median is robust to its jumps)

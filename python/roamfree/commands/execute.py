@@ -9,7 +9,9 @@ They differ in the solver section they use and in how they estimate:
   log while reading, if a rate is set);
 * ``track`` — the ``track:`` section (default: a 10 s fixed-lag window, Gauss-Newton, 5
   iterations at 10 Hz of log time): the online smoother, replayed as fast as it goes or at
-  ``--realtime-factor``.
+  ``--realtime-factor``; ``--hold-parameters`` holds the configured parameters (a calibrated
+  file's) fixed, since estimating calibration parameters inside a short window from a poor
+  start is not stable (docs/real-data.md).
 
 After the estimate, the observability check (:mod:`roamfree.config.observability`) names the
 estimated parameters the data did not determine. Exit status: 0; 2 for a configuration or log
@@ -65,6 +67,8 @@ def parser(mode: str) -> argparse.ArgumentParser:
         p.add_argument("--rate", type=float, help="estimates per second of log time")
         p.add_argument("--realtime-factor", type=float, help="replay at this many times real time (default: as fast "
                        "as possible)")  # fmt: skip
+        p.add_argument("--hold-parameters", action="store_true", help="hold every configured parameter at its value "
+                       "(e.g. a calibrated file's); features first seen in the log are still estimated")  # fmt: skip
     p.add_argument("--no-report", action="store_true", help="do not draw the HTML report")
     p.add_argument("--quiet", action="store_true", help="no progress bars")
     return p
@@ -167,6 +171,9 @@ def run(mode: str, argv) -> int:
         if args.duration is not None and not args.duration > 0:
             raise ConfigError(f"--duration: must be positive, got {args.duration}")
         session = Session(config, log, mode, config_path=args.config, duration=args.duration, start=args.start)
+        if getattr(args, "hold_parameters", False):
+            for name in session.problem.parameters:
+                session.problem.set_parameter_fixed(name, True)
         ground_truth = (
             None if config.ground_truth is None else read_ground_truth(config.ground_truth, session.sources.folder)
         )
