@@ -14,7 +14,7 @@ use super::{Error, FusionProblem, Result};
 use crate::consensus::{self, ConsensusChange, ConsensusEdge};
 use crate::graph::SnapshotAnchor;
 use crate::solve::optimizer::Solver;
-use crate::solve::{FactorGraph, SolveStats, SolverOptions, Termination};
+use crate::solve::{FactorGraph, SolveError, SolveStats, SolverOptions, Termination};
 
 /// A solve in progress on a snapshot of the graph (see [`FusionProblem::begin_estimate`]).
 pub struct EstimateJob {
@@ -111,7 +111,12 @@ impl FusionProblem {
         // a failed solve moved nothing: its poses have not converged either
         let converged = result.as_ref().is_ok_and(|s| s.termination != Termination::MaxIterations);
         self.graph.set_last_update_converged(converged);
-        let stats = result?;
+        let stats = result.map_err(|error| match error {
+            Error::Solve(SolveError::NotPositiveDefinite { variable: Some(id) }) => {
+                Error::NotDetermined { what: self.graph.describe_variable(id) }
+            }
+            other => other,
+        })?;
         self.graph.apply_solution(&job.graph, &job.anchor);
         for change in &job.changes {
             self.graph.set_outlier(change.factor, change.disabled);
