@@ -813,10 +813,10 @@ class FusionProblem:
         return self._core.window_info()[1]
 
     def set_deferred_marginalization(self, std_threshold: float | None = 0.01, max_poses: int = 1000) -> None:
-        """Fixed lag: a pose leaving the window waits, unmarginalized, while it reads a free
-        constant parameter (e.g. a landmark position) whose standard deviation given the other
-        variables is above ``std_threshold`` along some direction (its tangent units: metres for
-        a position). At most ``max_poses`` wait, the oldest marginalized first
+        """Fixed lag: a pose leaving the window waits, unmarginalized, while it reads a feature
+        (a free ``FIXED_FEATURE_*`` parameter, e.g. a landmark position) whose standard deviation
+        given the other variables is above ``std_threshold`` along some direction (its tangent
+        units: metres for a position). At most ``max_poses`` wait, the oldest marginalized first
         (``docs/online.md``). ``None``: every pose is marginalized as it leaves. On by default,
         at 0.01 and 1000."""
         if isinstance(max_poses, bool) or int(max_poses) != max_poses or max_poses < 0:

@@ -1,6 +1,9 @@
-//! Deferred marginalization: a pose that leaves the window while it holds a reading of a
-//! parameter the readings do not determine yet (typically a landmark first seen a moment ago)
-//! stays in the graph, with its factors, until that parameter is determined.
+//! Deferred marginalization: a pose that leaves the window while it holds a reading of a feature
+//! the readings do not determine yet (a landmark first seen a moment ago) stays in the graph, with
+//! its factors, until that feature is determined. Features are the free constant parameters a
+//! sensor's first reading can place (the `FIXED_FEATURE_*` positions and poses); calibration
+//! parameters read by every reading (biases, gains, placements) are not: holding poses back for
+//! them would hold back every pose.
 //!
 //! *Why.* Marginalizing a pose linearizes its factors once, at the estimate of that moment
 //! ([`crate::solve::marginalize`]): the prior keeps those Jacobians for good. For a reading
@@ -10,8 +13,8 @@
 //! reading is relinearized at every iteration until ℓ is known well enough for its Jacobian to
 //! stay put.
 //!
-//! *When a parameter is determined.* For a free constant parameter ℓ, its information given the
-//! other variables at their estimates, from every enabled factor f touching it (whitened,
+//! *When a feature is determined.* For a free feature parameter ℓ, its information given the other
+//! variables at their estimates, from every enabled factor f touching it (whitened,
 //! robust-weighted as the solver sees it, marginal priors included):
 //!
 //! ```text
@@ -32,9 +35,9 @@
 //! candidates.
 //!
 //! *What waits.* At each slide, a pose leaving the window is deferred if one of its enabled
-//! factors touches an undetermined free constant; a deferred pose is marginalized at the first
+//! factors touches an undetermined feature; a deferred pose is marginalized at the first
 //! slide at which none does, or — the oldest first — when more than [`Deferral::max_poses`] wait,
-//! so that memory stays bounded when a parameter never becomes determined. A deferred pose is no
+//! so that memory stays bounded when a feature never becomes determined. A deferred pose is no
 //! longer in the timeline: no new reading attaches to it, only its existing factors keep it.
 
 use std::collections::{BTreeMap, BTreeSet};
@@ -93,11 +96,12 @@ impl PoseGraph {
         let Some(threshold) = self.deferral.std_threshold.filter(|_| !candidates.is_empty()) else {
             return candidates;
         };
+        // features: the free constants a sensor's first reading can place (FIXED_FEATURE_*)
         let constants: BTreeSet<VarId> = self
-            .parameters
-            .names()
+            .sensors
             .iter()
-            .filter_map(|n| self.parameters.constant(n))
+            .flat_map(|s| s.spec().parameters.iter().filter(|p| p.from_first_reading).map(|p| p.name_for(s.name())))
+            .filter_map(|n| self.parameters.constant(&n))
             .filter(|id| !self.factors.variable(*id).fixed)
             .collect();
         // the free constants each candidate pose's enabled factors touch
