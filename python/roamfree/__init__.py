@@ -26,6 +26,7 @@ from .api import (
 from .custom_sensor import CustomParameter, CustomSensorType
 
 __all__ = [
+    "ConfigError",
     "CustomParameter",
     "CustomSensorType",
     "ROAMFREE",
@@ -43,7 +44,17 @@ __all__ = [
     "SolveStats",
     "TimeDependency",
     "g2o",
+    "load_config",
     "rpy_degrees_to_quaternion",
     "sim",
 ]
 __version__ = "0.1.0"
+
+
+def __getattr__(name: str):
+    # the configuration layer (pydantic) loads on first use: ``import roamfree`` stays light
+    if name in ("ConfigError", "load_config"):
+        from . import config
+
+        return getattr(config, name)
+    raise AttributeError(f"module 'roamfree' has no attribute '{name}'")
