@@ -48,6 +48,10 @@ impl EstimateJob {
     }
 }
 
+/// The most iterations one estimate may run: a cap on a typo's cost (each iteration is a
+/// linearization and a sparse solve of the whole window).
+pub const MAX_ITERATIONS: usize = 1_000_000;
+
 /// How many consensus decisions the report keeps (memory stays bounded while streaming).
 pub const MAX_CONSENSUS_EVENTS: usize = 100_000;
 
@@ -74,7 +78,7 @@ impl FusionProblem {
     /// (factors are shared, values copied) and the solver with its cached symbolic analysis.
     /// One estimate at a time: the caller finishes a job before beginning the next.
     pub fn begin_estimate(&mut self, iterations: usize) -> Result<EstimateJob> {
-        if iterations == 0 {
+        if !(1..=MAX_ITERATIONS).contains(&iterations) {
             return Err(Error::InvalidIterations { iterations });
         }
         self.graph.prepare_estimate();

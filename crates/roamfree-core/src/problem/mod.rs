@@ -28,10 +28,17 @@ use crate::solve::optimizer::Solver;
 use crate::solve::{RobustKernel, SolveStats, SolverMethod, SolverOptions};
 
 pub use config::ProblemConfig;
-pub use error::{Error, Result};
-pub use estimate::{ConsensusEvent, EstimateJob, MAX_CONSENSUS_EVENTS};
+pub use error::{Error, Result, CONSTRAINT_STD_RANGE};
+pub use estimate::{ConsensusEvent, EstimateJob, MAX_CONSENSUS_EVENTS, MAX_ITERATIONS};
 
 use error::positive;
+
+/// Window lengths (s): below a millisecond every pose but the newest would be marginalized at
+/// each estimate; above 1e9 s (30 years) the window is batch estimation, which `None` asks for.
+pub const WINDOW_RANGE: (f64, f64) = (1e-3, 1e9);
+/// The smallest maximum time gap (s): a master reading further ahead of the newest pose than
+/// the gap is rejected, so a gap shorter than the master's period (1 ms at 1 kHz) rejects them all.
+pub const MIN_TIME_GAP: f64 = 1e-3;
 
 pub struct FusionProblem {
     /// Timestamp of the first pose (the window may have marginalized it since).
@@ -54,15 +61,17 @@ impl FusionProblem {
             return Err(Error::InvalidStartTime { t0: config.t0 });
         }
         if let Some(lag) = config.fixed_lag_length {
-            if !(lag.is_finite() && lag > 0.0) {
+            if !(WINDOW_RANGE.0..=WINDOW_RANGE.1).contains(&lag) {
                 return Err(Error::InvalidWindow { lag });
             }
         }
         let gap = match config.max_time_gap {
-            Some(gap) if gap.is_nan() || gap <= 0.0 => {
+            Some(gap) if !(gap >= MIN_TIME_GAP) => {
                 return Err(Error::OutOfRange {
-                    what: "max_time_gap".into(),
-                    expected: "a positive number of seconds (inf: no limit)".into(),
+                    what: "max_time_gap (s)".into(),
+                    expected: format!(
+                        "at least {MIN_TIME_GAP:e} s, more than the master's reading period (inf: no limit)"
+                    ),
                     value: gap,
                 })
             }
@@ -214,7 +223,8 @@ impl FusionProblem {
     pub fn set_constraint_std(&mut self, sensor: &str, std: &[f64]) -> Result<()> {
         let id = self.sensor(sensor)?;
         let expected = self.graph.sensors().get(id).spec().constraint_std.len();
-        if std.len() != expected || std.iter().any(|s| !(s.is_finite() && *s > 0.0)) {
+        let (lo, hi) = CONSTRAINT_STD_RANGE;
+        if std.len() != expected || std.iter().any(|s| !(lo..=hi).contains(s)) {
             return Err(Error::InvalidConstraintStd { sensor: sensor.into(), expected, got: std.to_vec() });
         }
         self.graph.set_constraint_std(id, std.to_vec());

@@ -21,16 +21,18 @@ impl FusionProblem {
         if t < newest {
             return self.interpolate(t);
         }
+        self.check_horizon(t)?;
         let name = self.graph.sensors().get(master).name().to_string();
         if let Some(parameter) = self.graph.missing_parameters(master).into_iter().next() {
             return Err(Error::MissingParameter { sensor: name, parameter });
         }
-        match self.graph.predict_beyond_newest(t) {
-            Some(x) => Ok(x),
+        let x = match self.graph.predict_beyond_newest(t) {
+            Some(x) => x,
             // neither a set-point nor a reading of the master: extrapolate the estimates
-            None if self.graph.pose_count() >= 2 => Ok(self.graph.extrapolate_constant_acceleration(t)),
-            None => Err(Error::NothingToPredictWith { sensor: name, from: newest }),
-        }
+            None if self.graph.pose_count() >= 2 => self.graph.extrapolate_constant_acceleration(t),
+            None => return Err(Error::NothingToPredictWith { sensor: name, from: newest }),
+        };
+        finite_prediction(t, x)
     }
 
     /// The pose at `t` ≥ the newest pose by constant-acceleration extrapolation of the latest
@@ -42,7 +44,17 @@ impl FusionProblem {
         if t < self.graph.newest().0 {
             return self.interpolate(t);
         }
-        Ok(self.graph.extrapolate_constant_acceleration(t))
+        self.check_horizon(t)?;
+        finite_prediction(t, self.graph.extrapolate_constant_acceleration(t))
+    }
+
+    /// A prediction reaches no further ahead of the newest pose than a reading may be.
+    fn check_horizon(&self, t: f64) -> Result<()> {
+        let newest = self.graph.newest().0;
+        match self.graph.max_time_gap() {
+            Some(gap) if t - newest > gap => Err(Error::PredictTooFarAhead { t, newest, gap }),
+            _ => Ok(()),
+        }
     }
 
     fn interpolate(&self, t: f64) -> Result<Vec<f64>> {
@@ -94,5 +106,15 @@ impl FusionProblem {
             Error::CovarianceUnavailable { what: what.into(), reason: reason.into() }
         })?;
         Ok(blocks.remove(0))
+    }
+}
+
+/// A prediction far ahead (with no time gap limit) or from a huge set-point may overflow: an
+/// error, not NaN.
+fn finite_prediction(t: f64, x: Vec<f64>) -> Result<Vec<f64>> {
+    if x.iter().all(|v| v.is_finite()) {
+        Ok(x)
+    } else {
+        Err(Error::NonFinitePrediction { t })
     }
 }
