@@ -6,6 +6,14 @@
 //! A reading newer than the newest pose, or needing a pose that does not exist yet, waits; the
 //! waiting readings are attached at the start of the next estimate ([`PoseGraph::prepare_estimate`]),
 //! so that inserting a reading is constant work.
+//!
+//! A panic while building a factor (a bug in a sensor model) leaves the graph as it was: the
+//! pose a master reading created is taken back and a relative sensor's reference restored
+//! before the panic goes on to the caller (the binding reports it as an internal error), and a
+//! waiting reading whose attachment panics is rejected as [`RejectReason::InternalError`], so
+//! that the other waiting readings and every count stay right.
+
+use std::panic::{self, AssertUnwindSafe};
 
 use super::outcome::{Outcome, RejectReason};
 use super::sensors::SensorId;
@@ -40,27 +48,39 @@ impl Reading {
 
 impl PoseGraph {
     /// Route a validated reading: create a pose (master), attach, or keep it waiting.
-    pub fn add_reading(&mut self, mut reading: Reading) -> Outcome {
+    pub fn add_reading(&mut self, reading: Reading) -> Outcome {
         let sensor = reading.sensor;
-        let relative = self.sensors.get(sensor).spec().order == Order::Relative;
-        let outcome = if self.too_far_ahead(reading.t) {
-            Outcome::Rejected(RejectReason::TooFarAhead)
-        } else {
-            if relative {
-                reading.previous_t = self.sensors.get_mut(sensor).last_relative_time.replace(reading.t);
-            }
-            if self.outside_window(&reading) {
-                Outcome::Rejected(RejectReason::OlderThanWindow)
-            } else if relative && reading.previous_t.is_none() {
-                Outcome::Rejected(RejectReason::RelativeReference)
-            } else if self.sensors.get(sensor).master {
-                self.add_master_reading(reading)
-            } else {
-                self.attach_or_wait(reading)
+        let reference = self.sensors.get(sensor).last_relative_time;
+        let outcome = match panic::catch_unwind(AssertUnwindSafe(|| self.route(reading))) {
+            Ok(outcome) => outcome,
+            Err(payload) => {
+                // the reading is not counted, so it must not have moved the reference either
+                self.sensors.get_mut(sensor).last_relative_time = reference;
+                panic::resume_unwind(payload)
             }
         };
         self.sensors.get_mut(sensor).counts.record(&outcome);
         outcome
+    }
+
+    fn route(&mut self, mut reading: Reading) -> Outcome {
+        let sensor = reading.sensor;
+        let relative = self.sensors.get(sensor).spec().order == Order::Relative;
+        if self.too_far_ahead(reading.t) {
+            return Outcome::Rejected(RejectReason::TooFarAhead);
+        }
+        if relative {
+            reading.previous_t = self.sensors.get_mut(sensor).last_relative_time.replace(reading.t);
+        }
+        if self.outside_window(&reading) {
+            Outcome::Rejected(RejectReason::OlderThanWindow)
+        } else if relative && reading.previous_t.is_none() {
+            Outcome::Rejected(RejectReason::RelativeReference)
+        } else if self.sensors.get(sensor).master {
+            self.add_master_reading(reading)
+        } else {
+            self.attach_or_wait(reading)
+        }
     }
 
     /// Whether `t` is further ahead of the newest pose than the maximum time gap.
@@ -81,11 +101,22 @@ impl PoseGraph {
         let pose = self.factors.add_variable(Variable::new(Domain::SE3, guess, false));
         self.timeline.insert(reading.t, pose);
         let (t, z) = (reading.t, reading.z.clone());
-        let outcome = self.attach(reading, vec![(t_newest, newest), (t, pose)]);
+        let attached =
+            panic::catch_unwind(AssertUnwindSafe(|| self.attach(reading, vec![(t_newest, newest), (t, pose)])));
+        let take_back_pose = |graph: &mut Self| {
+            graph.timeline.remove(t);
+            graph.factors.remove_variable(pose);
+        };
+        let outcome = match attached {
+            Ok(outcome) => outcome,
+            Err(payload) => {
+                take_back_pose(self);
+                panic::resume_unwind(payload)
+            }
+        };
         if let Outcome::Rejected(_) = outcome {
             // the pose exists only for this reading: take it back
-            self.timeline.remove(t);
-            self.factors.remove_variable(pose);
+            take_back_pose(self);
         } else {
             self.last_master_reading = Some(z);
             for id in 0..self.sensors.len() {
@@ -112,7 +143,10 @@ impl PoseGraph {
             match self.poses_for_reading(&reading) {
                 Some(poses) => {
                     let sensor = reading.sensor;
-                    let outcome = self.attach(reading, poses);
+                    // no caller to hand a panic to here: the reading is rejected for it (the
+                    // panic hook has printed what went wrong) and the others still attach
+                    let outcome = panic::catch_unwind(AssertUnwindSafe(|| self.attach(reading, poses)))
+                        .unwrap_or(Outcome::Rejected(RejectReason::InternalError));
                     self.sensors.get_mut(sensor).counts.resolve_waiting(&outcome);
                 }
                 None => self.pending.push(reading),

@@ -27,10 +27,13 @@ pub enum RejectReason {
     /// Further ahead of the newest pose than the problem's maximum time gap: a clock jump or a
     /// sensor whose clock is far off, which must not move the window or wait forever.
     TooFarAhead,
+    /// Building its factor failed inside the core (a bug in a sensor model: please report). Only
+    /// a waiting reading is rejected for this; a new reading's call raises the error instead.
+    InternalError,
 }
 
 impl RejectReason {
-    pub const ALL: [RejectReason; 7] = [
+    pub const ALL: [RejectReason; 8] = [
         RejectReason::MasterNotNewer,
         RejectReason::NonFiniteResidual,
         RejectReason::RelativeReference,
@@ -38,6 +41,7 @@ impl RejectReason {
         RejectReason::Gated,
         RejectReason::OlderThanWindow,
         RejectReason::TooFarAhead,
+        RejectReason::InternalError,
     ];
 
     /// The stable name, e.g. `OLDER_THAN_WINDOW`.
@@ -50,6 +54,7 @@ impl RejectReason {
             RejectReason::Gated => "GATED",
             RejectReason::OlderThanWindow => "OLDER_THAN_WINDOW",
             RejectReason::TooFarAhead => "TOO_FAR_AHEAD",
+            RejectReason::InternalError => "INTERNAL_ERROR",
         }
     }
 }
@@ -74,6 +79,9 @@ impl std::fmt::Display for RejectReason {
             RejectReason::OlderThanWindow => "older than the fixed-lag window",
             RejectReason::TooFarAhead => {
                 "further ahead of the newest pose than the maximum time gap (a clock jump, or a sensor clock far off)"
+            }
+            RejectReason::InternalError => {
+                "building its factor failed inside roamfree-core (a bug in a sensor model: please report it)"
             }
         })
     }
