@@ -4,8 +4,13 @@
 //! releases the GIL while the solver runs. Argument checks live in the core, so that they hold
 //! for every front end; the Python package on top adds the user-facing conveniences (enums,
 //! degrees, variances instead of matrices) and the documentation.
+//!
+//! Every call that solves (estimate, covariances, pose-graph optimization) runs on the thread
+//! pool of [`thread_pool`], which a forked child rebuilds: a problem used before `fork` keeps
+//! working in the child.
 
 mod posegraph;
+mod thread_pool;
 
 use std::sync::Mutex;
 
@@ -206,13 +211,13 @@ impl Problem {
     }
 
     fn parameter_covariance<'py>(&self, py: Python<'py>, name: &str) -> PyResult<Bound<'py, PyArray2<f64>>> {
-        let cov = py.detach(|| self.with(|p| p.parameter_covariance(name)))?;
+        let cov = py.detach(|| thread_pool::install(|| self.with(|p| p.parameter_covariance(name))))?;
         to_numpy(py, &cov)
     }
 
     /// (time of the nearest pose node, 6×6 covariance on [δp world, δθ body]).
     fn pose_covariance<'py>(&self, py: Python<'py>, t: f64) -> PyResult<(f64, Bound<'py, PyArray2<f64>>)> {
-        let (node, cov) = py.detach(|| self.with(|p| p.pose_covariance(t)))?;
+        let (node, cov) = py.detach(|| thread_pool::install(|| self.with(|p| p.pose_covariance(t))))?;
         Ok((node, to_numpy(py, &cov)?))
     }
 
@@ -433,12 +438,14 @@ impl Problem {
     /// other threads keep adding readings meanwhile; returns the newest pose.
     fn estimate<'py>(&self, py: Python<'py>, iterations: usize) -> PyResult<Bound<'py, PyArray1<f64>>> {
         let pose = py.detach(|| {
-            // one estimate at a time; readings keep coming in meanwhile under `inner`
-            let _turn = self.estimating.lock().unwrap_or_else(|poisoned| poisoned.into_inner());
-            let mut job = self.with(|p| p.begin_estimate(iterations))?;
-            let result = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| job.run()))
-                .map_err(|_| PyRuntimeError::new_err("internal error in roamfree-core's solver (please report)"))?;
-            self.with(|p| p.finish_estimate(job, result))
+            thread_pool::install(|| {
+                // one estimate at a time; readings keep coming in meanwhile under `inner`
+                let _turn = self.estimating.lock().unwrap_or_else(|poisoned| poisoned.into_inner());
+                let mut job = self.with(|p| p.begin_estimate(iterations))?;
+                let result = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| job.run()))
+                    .map_err(|_| PyRuntimeError::new_err("internal error in roamfree-core's solver (please report)"))?;
+                self.with(|p| p.finish_estimate(job, result))
+            })
         })?;
         Ok(PyArray1::from_vec(py, pose))
     }
@@ -536,6 +543,7 @@ fn domain_name(domain: Domain) -> &'static str {
         Domain::Euclidean(_) => "EUCLIDEAN",
         Domain::SO3 => "QUATERNION",
         Domain::SE3 => "SE3",
+        Domain::SE2 => "SE2",
     }
 }
 
@@ -555,6 +563,22 @@ fn covariance_dim(sensor_type: &str, z_len: usize) -> PyResult<usize> {
     Ok(kind.spec().covariance_dim(z_len))
 }
 
+/// The core's limits on the sizes a user sets, for the Python layer's checks and messages:
+/// name -> (lowest, highest).
+#[pyfunction]
+fn limits(py: Python<'_>) -> PyResult<Bound<'_, PyDict>> {
+    use roamfree_core::problem::{parameters, CONSTRAINT_STD_RANGE, MAX_ITERATIONS, MIN_TIME_GAP, WINDOW_RANGE};
+    let d = PyDict::new(py);
+    d.set_item("lanczos_size", (1usize, parameters::MAX_LANCZOS_SIZE))?;
+    d.set_item("bandwidth", parameters::BANDWIDTH_RANGE)?;
+    d.set_item("spacing", parameters::SPACING_RANGE)?;
+    d.set_item("fixed_lag_length", WINDOW_RANGE)?;
+    d.set_item("max_time_gap", (MIN_TIME_GAP, f64::INFINITY))?;
+    d.set_item("iterations", (1usize, MAX_ITERATIONS))?;
+    d.set_item("constraint_std", CONSTRAINT_STD_RANGE)?;
+    Ok(d)
+}
+
 #[pymodule]
 fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_class::<Problem>()?;
@@ -562,6 +586,7 @@ fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(sensor_types, m)?)?;
     m.add_function(wrap_pyfunction!(covariance_dim, m)?)?;
     m.add_function(wrap_pyfunction!(reject_reasons, m)?)?;
+    m.add_function(wrap_pyfunction!(limits, m)?)?;
     m.add("SolverError", m.py().get_type::<SolverError>())?;
     Ok(())
 }

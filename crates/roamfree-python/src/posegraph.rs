@@ -72,6 +72,11 @@ impl PyPoseGraph {
         f(&mut guard)
     }
 
+    /// [`Self::with`] on the solver's thread pool, which survives a fork (see [`crate::thread_pool`]).
+    fn solve_with<R: Send>(&self, f: impl FnOnce(&mut PoseGraph) -> R + Send) -> R {
+        crate::thread_pool::install(|| self.with(f))
+    }
+
     fn solver_options(
         method: &str,
         max_iterations: usize,
@@ -118,7 +123,7 @@ impl PyPoseGraph {
         let options = Self::solver_options(method, max_iterations, function_tolerance, step_tolerance)?;
         let stats = py
             .detach(|| {
-                std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| self.with(|p| p.optimize(&options))))
+                std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| self.solve_with(|p| p.optimize(&options))))
                     .map_err(|_| PyRuntimeError::new_err("internal error in roamfree-core's solver (please report)"))
             })?
             .map_err(|e| SolverError::new_err(e.to_string()))?;
@@ -126,7 +131,7 @@ impl PyPoseGraph {
     }
 
     fn cost(&self) -> f64 {
-        self.with(|p| p.cost())
+        self.solve_with(|p| p.cost())
     }
 
     /// `(ids (N,), poses (N, 3) or (N, 7))` in file order.
@@ -175,7 +180,7 @@ impl PyPoseGraph {
     ) -> PyResult<Vec<TraceTuple>> {
         let options = Self::solver_options(method, max_iterations, function_tolerance, step_tolerance)?;
         let rows: Vec<TraceRow> = py
-            .detach(|| self.with(|p| diagnostics::trace(p, &options)))
+            .detach(|| self.solve_with(|p| diagnostics::trace(p, &options)))
             .map_err(|e| SolverError::new_err(e.to_string()))?;
         Ok(rows
             .into_iter()
@@ -187,7 +192,7 @@ impl PyPoseGraph {
     /// iteration at the current poses.
     fn time_parts<'py>(&self, py: Python<'py>, repeats: usize) -> PyResult<Bound<'py, PyDict>> {
         let t: IterationTimes = py
-            .detach(|| self.with(|p| diagnostics::time_parts(p, repeats)))
+            .detach(|| self.solve_with(|p| diagnostics::time_parts(p, repeats)))
             .map_err(|e| SolverError::new_err(e.to_string()))?;
         let d = PyDict::new(py);
         d.set_item("linearize", t.linearize)?;
