@@ -24,6 +24,13 @@ from dataclasses import dataclass
 import numpy as np
 
 from . import _core
+from ._validate import covariance as _covariance
+from ._validate import flag as _flag
+from ._validate import integer as _integer
+from ._validate import name as _name
+from ._validate import optional_real as _optional_real
+from ._validate import real as _real
+from ._validate import vector as _vector
 
 SolverError = _core.SolverError
 
@@ -240,7 +247,11 @@ class SolveStats:
 
 def rpy_degrees_to_quaternion(roll: float, pitch: float, yaw: float) -> np.ndarray:
     """Quaternion (w, x, y, z) of R = Rz(yaw) Ry(pitch) Rx(roll), angles in degrees."""
-    r, p, y = (math.radians(a) * 0.5 for a in (roll, pitch, yaw))
+    angles = [_real(a, f"the {axis} angle (degrees)") for a, axis in zip((roll, pitch, yaw), ("roll", "pitch", "yaw"))]
+    for a, axis in zip(angles, ("roll", "pitch", "yaw")):
+        if not math.isfinite(a):
+            raise ValueError(f"the {axis} angle (degrees) must be finite, got {a}")
+    r, p, y = (math.radians(a) * 0.5 for a in angles)
     cr, sr, cp, sp, cy, sy = math.cos(r), math.sin(r), math.cos(p), math.sin(p), math.cos(y), math.sin(y)
     return np.array(
         [
@@ -252,34 +263,17 @@ def rpy_degrees_to_quaternion(roll: float, pitch: float, yaw: float) -> np.ndarr
     )
 
 
-def _vector(value, what: str) -> np.ndarray:
-    try:
-        v = np.asarray(value, dtype=np.float64)
-    except (TypeError, ValueError) as e:
-        raise ValueError(f"{what}: expected a sequence of numbers ({e})") from None
-    if v.ndim == 0:
-        v = v.reshape(1)
-    if v.ndim != 1:
-        raise ValueError(f"{what}: expected a flat sequence of numbers, got shape {v.shape}")
-    return np.ascontiguousarray(v)
+#: The core's limits on the sizes a user sets: name -> (lowest, highest).
+LIMITS: dict[str, tuple] = dict(_core.limits())
 
+#: A cap on PCG's iterations per linear solve: conjugate gradients end in n iterations in exact
+#: arithmetic, so a cap above any n that fits in memory is never reached.
+MAX_PCG_ITERATIONS = 10**9
 
-def _covariance(cov, n: int, what: str) -> np.ndarray:
-    try:
-        c = np.asarray(cov, dtype=np.float64)
-    except (TypeError, ValueError) as e:
-        raise ValueError(f"{what}: expected an {n}x{n} matrix or {n} variances ({e})") from None
-    if c.ndim == 0:
-        raise ValueError(f"{what}: expected an {n}x{n} matrix or {n} variances, got a scalar")
-    if c.ndim == 1:
-        if c.shape[0] != n:
-            raise ValueError(f"{what}: expected {n} variances, got {c.shape[0]}")
-        if np.any(~np.isfinite(c)) or np.any(c <= 0):
-            raise ValueError(f"{what}: variances must be finite and positive, got {c.tolist()}")
-        c = np.diag(c)
-    if c.ndim != 2:
-        raise ValueError(f"{what}: expected an {n}x{n} matrix or {n} variances, got shape {c.shape}")
-    return np.ascontiguousarray(c)
+_STATUSES = {m.value: m for m in MeasurementStatus}
+_REASONS_BY_NAME = {m.value: m for m in RejectReason}
+_WAITING = MeasurementResult(MeasurementStatus.WAITING)
+_REJECTED = {m: MeasurementResult(MeasurementStatus.REJECTED, m) for m in RejectReason}
 
 
 class FusionProblem:
@@ -313,17 +307,19 @@ class FusionProblem:
         keep_history: bool = True,
         max_time_gap: float | None = None,
     ):
-        self._solver = SolverMethod(solver)
+        self._solver = _solver_method(solver)
         self._core = _core.Problem(
-            float(t0),
+            _real(t0, "t0 (the time of the first pose, s)"),
             _vector(x0, "x0").tolist(),
             self._solver.value,
-            x0_fixed=bool(x0_fixed),
-            fixed_lag_length=None if fixed_lag_length is None else float(fixed_lag_length),
-            keep_history=bool(keep_history),
-            max_time_gap=None if max_time_gap is None else float(max_time_gap),
+            x0_fixed=_flag(x0_fixed, "x0_fixed"),
+            fixed_lag_length=_optional_real(fixed_lag_length, "fixed_lag_length (s, or None for batch)"),
+            keep_history=_flag(keep_history, "keep_history"),
+            max_time_gap=_optional_real(max_time_gap, "max_time_gap (s, or None for the default)"),
         )
         self._sensor_types: dict[str, SensorType] = {}
+        #: per sensor: 1 if its readings hold a quaternion (its covariance has one axis fewer)
+        self._quaternion_readings: dict[str, int] = {}
 
     # --- sensors ---------------------------------------------------------------------------
 
@@ -333,19 +329,24 @@ class FusionProblem:
         It starts with zero displacement and identity misalignment, both fixed; its own
         parameters (e.g. ``<name>_r``) are added with :meth:`add_parameter`.
         """
+        name = _name(name, "sensor name")
         try:
             stype = SensorType(type)
         except ValueError:
             raise ValueError(
                 f"sensor '{name}': unknown type {type!r}; one of {[t.value for t in SensorType]}"
             ) from None
-        self._core.add_sensor(str(name), stype.value, bool(master))
-        self._sensor_types[str(name)] = stype
+        self._core.add_sensor(name, stype.value, _flag(master, f"sensor '{name}': master"))
+        self._sensor_types[name] = stype
+        self._quaternion_readings[name] = int(stype.spec.quaternion_at is not None)
 
     def set_sensor_displacement(self, sensor: str, displacement: Sequence[float], fixed: bool = True) -> None:
         """Origin of the sensor frame in the robot frame, ``[x y z]`` in metres."""
+        sensor = _name(sensor, "sensor name")
         self._core.set_sensor_displacement(
-            sensor, _vector(displacement, f"{sensor} displacement").tolist(), bool(fixed)
+            sensor,
+            _vector(displacement, f"{sensor} displacement").tolist(),
+            _flag(fixed, f"{sensor} displacement: fixed"),
         )
 
     def set_sensor_misalignment(self, sensor: str, misalignment: Sequence[float], fixed: bool = True) -> None:
@@ -354,19 +355,24 @@ class FusionProblem:
         Either ``[roll, pitch, yaw]`` in **degrees** (R = Rz(yaw) Ry(pitch) Rx(roll)) or a unit
         quaternion ``[w, x, y, z]``.
         """
+        sensor = _name(sensor, "sensor name")
         v = _vector(misalignment, f"{sensor} misalignment")
         if v.shape[0] == 3:
+            if not np.all(np.isfinite(v)):
+                raise ValueError(
+                    f"{sensor} misalignment: roll, pitch and yaw (degrees) must be finite, got {v.tolist()}"
+                )
             v = rpy_degrees_to_quaternion(*v)
         elif v.shape[0] != 4:
             raise ValueError(
                 f"{sensor} misalignment: expected [roll, pitch, yaw] in degrees or a quaternion [w, x, y, z], "
                 f"got {v.shape[0]} values"
             )
-        self._core.set_sensor_misalignment(sensor, v.tolist(), bool(fixed))
+        self._core.set_sensor_misalignment(sensor, v.tolist(), _flag(fixed, f"{sensor} misalignment: fixed"))
 
     def share_geometric_parameters(self, sensor: str, from_sensor: str) -> None:
         """Make ``sensor`` use the displacement and misalignment of ``from_sensor``."""
-        self._core.share_geometric_parameters(sensor, from_sensor)
+        self._core.share_geometric_parameters(_name(sensor, "sensor name"), _name(from_sensor, "from_sensor"))
 
     def set_constraint_std(self, sensor: str, std: Sequence[float]) -> None:
         """Standard deviations of the kinematic constraints a sensor adds.
@@ -375,6 +381,7 @@ class FusionProblem:
         default 0.01 each; ``SKID_STEER_KINEMATIC``: the same, default [0.02, 0.01, 0.01, 0.01];
         ``OMNIDIRECTIONAL_KINEMATIC``: [v_z (m/s), omega_x, omega_y (rad/s)], default 0.01 each.
         """
+        sensor = _name(sensor, "sensor name")
         self._core.set_constraint_std(sensor, _vector(std, f"{sensor} constraint std").tolist())
 
     @property
@@ -406,10 +413,13 @@ class FusionProblem:
         ``process_cov`` (tangent-space covariance, matrix or variances; per second for a random
         walk, stationary for Gauss-Markov) and ``tau`` (s) for Gauss-Markov.
         """
+        name = _name(name, "parameter name")
         try:
             ptype = ParameterType(ptype)
         except ValueError:
-            raise ValueError(f"parameter '{name}': unknown type {ptype!r}") from None
+            raise ValueError(
+                f"parameter '{name}': unknown type {ptype!r}; one of {[p.value for p in ParameterType]}"
+            ) from None
         try:
             time = TimeDependency(time)
             process = ProcessModel(process)
@@ -421,78 +431,94 @@ class FusionProblem:
             dim = v.shape[0]
         if dim is not None and v.shape[0] != dim:
             raise ValueError(f"parameter '{name}': {ptype.value} needs {dim} values, got {v.shape[0]}")
+        fixed = _flag(fixed, f"parameter '{name}': fixed")
         if time == TimeDependency.CONSTANT:
             if process != ProcessModel.NONE:
                 raise ValueError(f"parameter '{name}': a process model needs a time-varying parameter")
-            self._core.add_parameter(str(name), domain, dim, v.tolist(), bool(fixed))
+            self._core.add_parameter(name, domain, dim, v.tolist(), fixed)
             return
         if time == TimeDependency.LIMITED_BANDWIDTH:
             if bandwidth is None:
                 raise ValueError(f"parameter '{name}': LIMITED_BANDWIDTH needs bandwidth (Hz)")
-            rate = float(bandwidth)
+            lo, hi = LIMITS["lanczos_size"]
+            a = _integer(a, f"parameter '{name}': the Lanczos kernel size a", lo, hi)
+            rate = _real(bandwidth, f"parameter '{name}': the bandwidth (Hz)")
         else:
             if spacing is None:
                 raise ValueError(f"parameter '{name}': LINEAR_INTERPOLATION needs spacing (s)")
-            rate = float(spacing)
+            rate = _real(spacing, f"parameter '{name}': the spacing (s)")
         tangent = {"EUCLIDEAN": dim, "QUATERNION": 3, "SE3": 6}[domain]
         cov = None if process_cov is None else _covariance(process_cov, tangent, f"parameter '{name}': process_cov")
         self._core.add_time_varying_parameter(
-            str(name),
+            name,
             domain,
             dim,
             v.tolist(),
-            bool(fixed),
+            fixed,
             time.value,
             rate,
-            int(a),
+            a,
             process.value,
             cov,
-            None if tau is None else float(tau),
+            _optional_real(tau, f"parameter '{name}': the Gauss-Markov time constant tau (s)"),
         )
 
     def get_parameter(self, name: str, t: float | None = None) -> np.ndarray:
         """Current value of a parameter (after :meth:`estimate`, the estimate); at time ``t``
         (s) for a time-varying one."""
-        return self._core.get_parameter(name, None if t is None else float(t))
+        name = _name(name, "parameter name")
+        return self._core.get_parameter(name, _optional_real(t, f"parameter '{name}': the time t (s)"))
 
     def get_parameter_samples(self, name: str) -> tuple[np.ndarray, np.ndarray]:
         """Sample times (N,) and values (N, n) of a time-varying parameter."""
-        return self._core.parameter_samples(name)
+        return self._core.parameter_samples(_name(name, "parameter name"))
 
     def is_time_varying(self, name: str) -> bool:
-        return self._core.is_time_varying(name)
+        return self._core.is_time_varying(_name(name, "parameter name"))
 
     def add_prior(self, name: str, value: Sequence[float], cov, t: float | None = None) -> None:
         """A prior on parameter ``name``: ``value`` with covariance ``cov`` in its tangent space
         (matrix or variances), at time ``t`` for a time-varying parameter."""
+        name = _name(name, "parameter name")
         v = _vector(value, f"prior on '{name}'")
         cov = _covariance(cov, self._core.parameter_tangent_dim(name), f"prior on '{name}': cov")
-        self._core.add_parameter_prior(name, v.tolist(), cov, None if t is None else float(t))
+        self._core.add_parameter_prior(name, v.tolist(), cov, _optional_real(t, f"prior on '{name}': the time t (s)"))
 
     def add_pose_prior(self, t: float, pose: Sequence[float], cov) -> float:
         """A prior on the pose node nearest to ``t``: ``pose`` [x y z qw qx qy qz] with a 6×6
         covariance (or 6 variances) on [δp (world, m), δθ (body, rad)]. Returns the node's time."""
         return self._core.add_pose_prior(
-            float(t), _vector(pose, "pose prior").tolist(), _covariance(cov, 6, "pose prior: cov")
+            _real(t, "pose prior: the time t (s)"),
+            _vector(pose, "pose prior").tolist(),
+            _covariance(cov, 6, "pose prior: cov"),
         )
 
     def share_parameter(self, from_name: str, to_name: str) -> None:
         """Make parameter name ``to_name`` denote the parameter ``from_name``."""
-        self._core.share_parameter(from_name, to_name)
+        self._core.share_parameter(_name(from_name, "from_name"), _name(to_name, "to_name"))
 
     def set_parameter(self, name: str, value: Sequence[float]) -> None:
+        name = _name(name, "parameter name")
         self._core.set_parameter(name, _vector(value, f"parameter '{name}'").tolist())
 
     def set_parameter_fixed(self, name: str, fixed: bool) -> None:
         """Hold a parameter (``True``) or estimate it (``False``) from the next estimate on."""
-        self._core.set_parameter_fixed(name, bool(fixed))
+        name = _name(name, "parameter name")
+        self._core.set_parameter_fixed(name, _flag(fixed, f"parameter '{name}': fixed"))
 
     def is_parameter_fixed(self, name: str) -> bool:
-        return self._core.is_parameter_fixed(name)
+        return self._core.is_parameter_fixed(_name(name, "parameter name"))
 
     @property
     def parameters(self) -> dict[str, np.ndarray]:
-        return {n: self._core.get_parameter(n) for n in self._core.parameter_names()}
+        """Every parameter's current value; a time-varying one's at the newest pose's time
+        (:meth:`get_parameter` with ``t`` for another time, :meth:`get_parameter_samples` for its
+        samples)."""
+        newest = self._core.newest_pose()[0]
+        return {
+            n: self._core.get_parameter(n, newest if self._core.is_time_varying(n) else None)
+            for n in self._core.parameter_names()
+        }
 
     # --- readings --------------------------------------------------------------------------
 
@@ -505,21 +531,25 @@ class FusionProblem:
         :class:`MeasurementResult`; bad input raises (``ValueError``, or ``KeyError`` for an
         unknown sensor) and leaves the problem unchanged.
         """
-        stype = self._sensor_types.get(sensor)
-        if stype is None:
+        # the hot path: float64 arrays and a float t pass without a copy or a formatted message
+        quaternion = self._quaternion_readings.get(sensor) if type(sensor) is str else None
+        if quaternion is None:
+            if not isinstance(sensor, str):
+                raise ValueError(f"sensor name must be a string, got {sensor!r}")
             raise KeyError(f"unknown sensor '{sensor}'")
-        z = _vector(z, f"sensor '{sensor}' at t={t}: z")
-        cov = _covariance(cov, _core.covariance_dim(stype.value, z.shape[0]), f"sensor '{sensor}' at t={t}: cov")
-        if isinstance(t, bool):
-            raise ValueError(f"sensor '{sensor}': timestamp {t!r} is not a number")
-        try:
-            t = float(t)
-        except (TypeError, ValueError):
-            raise ValueError(f"sensor '{sensor}': timestamp {t!r} is not a number") from None
+        if type(t) is not float:
+            t = self._timestamp(sensor, t)
+        if not (type(z) is np.ndarray and z.dtype == np.float64 and z.ndim == 1 and z.flags.c_contiguous):
+            z = _vector(z, lambda: f"sensor '{sensor}' at t={t}: z")
+        n = len(z) - quaternion
+        if not (type(cov) is np.ndarray and cov.dtype == np.float64 and cov.shape == (n, n) and cov.flags.c_contiguous):
+            cov = _covariance(cov, max(n, 0), lambda: f"sensor '{sensor}' at t={t}: cov")
         status, reason, times = self._core.add_measurement(sensor, t, z, cov)
-        return MeasurementResult(
-            MeasurementStatus(status), None if reason is None else RejectReason(reason), tuple(times)
-        )
+        if times:
+            return MeasurementResult(MeasurementStatus.ATTACHED, None, tuple(times))
+        if reason is not None:
+            return _REJECTED[_REASONS_BY_NAME[reason]]
+        return _WAITING if status == "WAITING" else MeasurementResult(_STATUSES[status])
 
     # --- actuator set-points and prediction ---------------------------------------------
 
@@ -537,7 +567,7 @@ class FusionProblem:
         was in force at the newest pose), ``True`` otherwise. Bad input (unknown or
         non-kinematic sensor, wrong length, NaN/inf, ``t`` before ``t0``) raises and changes nothing.
         """
-        if sensor not in self._sensor_types:
+        if _name(sensor, "sensor name") not in self._sensor_types:
             raise KeyError(f"unknown sensor '{sensor}'")
         t = self._timestamp(sensor, t)
         u = _vector(u, f"sensor '{sensor}' at t={t}: set-point u")
@@ -556,12 +586,7 @@ class FusionProblem:
         extrapolates the last three pose estimates instead (their body twists extended
         linearly in time), whatever the set-points.
         """
-        if isinstance(t, bool):
-            raise ValueError(f"predict: timestamp {t!r} is not a number")
-        try:
-            t = float(t)
-        except (TypeError, ValueError):
-            raise ValueError(f"predict: timestamp {t!r} is not a number") from None
+        t = _real(t, "predict: the timestamp t (s)")
         if method == "CONSTANT_ACCELERATION":
             return self._core.predict_constant_acceleration(t)
         if method != "KINEMATIC":
@@ -571,7 +596,8 @@ class FusionProblem:
     def set_sensor_enabled(self, sensor: str, enabled: bool) -> None:
         """Disable (or re-enable) a sensor at run time: its edges, existing and new, leave (or
         re-enter) the cost; its readings are still attached and counted."""
-        self._core.set_sensor_enabled(sensor, bool(enabled))
+        sensor = _name(sensor, "sensor name")
+        self._core.set_sensor_enabled(sensor, _flag(enabled, f"sensor '{sensor}': enabled"))
 
     def set_sensor_timing(self, sensor: str, timing: str) -> None:
         """``'NEAREST'`` (default, the paper's): an order-0 reading is attached to the pose node
@@ -579,7 +605,8 @@ class FusionProblem:
         interpolating between the bracketing pose nodes. Adding a parameter ``<sensor>_delay``
         (EUCLIDEAN_1D, seconds; the reading's timestamp is late by it) turns interpolation on and
         estimates the latency like any calibration parameter (fixed or not)."""
-        if timing not in ("NEAREST", "INTERPOLATE"):
+        sensor = _name(sensor, "sensor name")
+        if not isinstance(timing, str) or timing not in ("NEAREST", "INTERPOLATE"):
             raise ValueError(f"sensor '{sensor}': timing must be 'NEAREST' or 'INTERPOLATE', got {timing!r}")
         self._core.set_sensor_interpolation(sensor, timing == "INTERPOLATE")
 
@@ -588,7 +615,8 @@ class FusionProblem:
         at the current estimate exceeds ``chi2`` is REJECTED (reason says so). Take ``chi2``
         from the chi-square distribution of the reading's dimension (3-D, 99 %: 11.34).
         ``None`` turns gating off."""
-        self._core.set_gate(sensor, None if chi2 is None else float(chi2))
+        sensor = _name(sensor, "sensor name")
+        self._core.set_gate(sensor, _optional_real(chi2, f"sensor '{sensor}': the gate chi2"))
 
     def set_consensus(self, sensor: str, threshold: float | None = 25.0) -> None:
         """Check ``sensor`` against the other sensors after every estimate (wheel slip: the
@@ -599,7 +627,8 @@ class FusionProblem:
         The default, 25 (5 σ per dimension), leaves room for the noise of the other sensors'
         estimate the edges are compared with; estimate after all sensors' readings up to a time
         are in, since an edge newer than the others' readings cannot be checked."""
-        self._core.set_consensus(sensor, None if threshold is None else float(threshold))
+        sensor = _name(sensor, "sensor name")
+        self._core.set_consensus(sensor, _optional_real(threshold, f"sensor '{sensor}': the consensus threshold"))
 
     def get_consensus_report(self) -> list:
         """Consensus decisions, oldest first: dicts with ``sensor``, ``t`` (the reading's time),
@@ -608,16 +637,11 @@ class FusionProblem:
 
     def get_control_count(self, sensor: str) -> int:
         """Number of set-points of ``sensor`` kept (bounded, see :meth:`add_control`)."""
-        return self._core.control_count(sensor)
+        return self._core.control_count(_name(sensor, "sensor name"))
 
     @staticmethod
     def _timestamp(sensor: str, t) -> float:
-        if isinstance(t, bool):
-            raise ValueError(f"sensor '{sensor}': timestamp {t!r} is not a number")
-        try:
-            return float(t)
-        except (TypeError, ValueError):
-            raise ValueError(f"sensor '{sensor}': timestamp {t!r} is not a number") from None
+        return _real(t, lambda: f"sensor '{sensor}': the timestamp t (s)")
 
     def set_robust_kernel(self, sensor: str, kernel: RobustKernel | None, k: float = 1.345) -> None:
         """Give every edge of ``sensor`` (attached and future) a robust kernel, or ``None`` for
@@ -629,6 +653,7 @@ class FusionProblem:
         efficiency on a 1-D Gaussian; an m-dimensional reading's inliers have distances around
         √m, so e.g. k ≈ 2.8 leaves 95 % of 3-D inliers unweighted.
         """
+        sensor = _name(sensor, "sensor name")
         if kernel is not None:
             try:
                 kernel = RobustKernel(kernel)
@@ -637,19 +662,18 @@ class FusionProblem:
                     f"sensor '{sensor}': unknown robust kernel {kernel!r}; one of "
                     f"{[k.value for k in RobustKernel]} or None"
                 ) from None
-        if isinstance(k, bool) or not isinstance(k, (int, float, np.integer, np.floating)):
-            raise ValueError(f"sensor '{sensor}': robust kernel scale k must be a number, got {k!r}")
-        self._core.set_robust_kernel(sensor, None if kernel is None else kernel.value, float(k))
+        k = _real(k, f"sensor '{sensor}': the robust kernel scale k")
+        self._core.set_robust_kernel(sensor, None if kernel is None else kernel.value, k)
 
     def get_robust_kernel(self, sensor: str) -> tuple[RobustKernel | None, float | None]:
         """(kernel, k) of ``sensor``'s edges, ``(None, None)`` for least squares."""
-        name, k = self._core.robust_kernel(sensor)
+        name, k = self._core.robust_kernel(_name(sensor, "sensor name"))
         return (None if name is None else RobustKernel(name)), k
 
     def get_counts(self, sensor: str) -> dict[str, object]:
         """Per-sensor totals: ``attached``, ``waiting``, ``rejected`` and ``rejected_reasons``
         (a dict from reason to count)."""
-        counts = self._core.counts(sensor)
+        counts = self._core.counts(_name(sensor, "sensor name"))
         counts["rejected_reasons"] = {RejectReason(name): n for name, n in counts["rejected_reasons"]}
         return counts
 
@@ -665,24 +689,29 @@ class FusionProblem:
         The GIL is released while solving. Raises :class:`SolverError` if the problem is not
         determined (e.g. a free parameter no reading constrains, with Gauss-Newton).
         """
-        if isinstance(iterations, bool) or not isinstance(iterations, (int, np.integer)) or iterations < 1:
-            raise ValueError(f"iterations must be a whole number of at least 1, got {iterations!r}")
-        return self._core.estimate(int(iterations))
+        lo, hi = LIMITS["iterations"]
+        return self._core.estimate(_integer(iterations, "estimate: iterations", lo, hi))
 
     def set_solver(self, solver: SolverMethod) -> None:
-        self._solver = SolverMethod(solver)
+        self._solver = _solver_method(solver)
         self._core.set_solver(self._solver.value)
 
     def set_tolerances(self, function_tolerance: float = 1e-12, step_tolerance: float = 1e-12) -> None:
         """Stop criteria: relative cost decrease and largest step component."""
-        self._core.set_tolerances(float(function_tolerance), float(step_tolerance))
+        tolerances = []
+        for what, value in (("function_tolerance", function_tolerance), ("step_tolerance", step_tolerance)):
+            value = _real(value, what)
+            if not (math.isfinite(value) and value >= 0):
+                raise ValueError(f"{what} must be a finite number >= 0, got {value}")
+            tolerances.append(value)
+        self._core.set_tolerances(*tolerances)
 
     def set_pcg_options(self, relative_tolerance: float = 1e-8, max_iterations: int | None = None) -> None:
         """:attr:`SolverMethod.PCG`'s stop rule per linear solve: relative residual
         ``|b - H d| / |b|`` and an iteration cap (``None``: 10 times the number of unknowns)."""
-        if max_iterations is not None and (isinstance(max_iterations, bool) or int(max_iterations) != max_iterations):
-            raise ValueError(f"PCG max_iterations must be a whole number or None, got {max_iterations!r}")
-        self._core.set_pcg_options(float(relative_tolerance), None if max_iterations is None else int(max_iterations))
+        if max_iterations is not None:
+            max_iterations = _integer(max_iterations, "PCG max_iterations (or None)", 1, MAX_PCG_ITERATIONS)
+        self._core.set_pcg_options(_real(relative_tolerance, "PCG relative_tolerance"), max_iterations)
 
     # --- uncertainty -----------------------------------------------------------------------
 
@@ -696,19 +725,14 @@ class FusionProblem:
         ``NotImplementedError`` for a time-varying parameter, :class:`SolverError` if the
         readings do not determine the problem (unbounded covariance).
         """
-        return self._core.parameter_covariance(name)
+        return self._core.parameter_covariance(_name(name, "parameter name"))
 
     def get_pose_covariance(self, t: float) -> np.ndarray:
         """Marginal 6×6 covariance of the pose node nearest to time ``t`` (s) at the current
         estimate, on the tangent ``[dp (world frame, m), dθ (body frame, rad)]``, i.e. the pose
         ``[p + dp, q ⊗ exp(dθ)]``; zero for a fixed pose (the default x0). Raises ``ValueError``
         for a non-finite ``t``, :class:`SolverError` if the readings do not determine it."""
-        if isinstance(t, bool):
-            raise ValueError(f"pose covariance: time {t!r} is not a number")
-        try:
-            t = float(t)
-        except (TypeError, ValueError):
-            raise ValueError(f"pose covariance: time {t!r} is not a number") from None
+        t = _real(t, "pose covariance: the time t (s)")
         if not math.isfinite(t):
             raise ValueError(f"pose covariance: time {t} is not finite")
         return self._core.pose_covariance(t)[1]
@@ -745,3 +769,10 @@ class FusionProblem:
 
 #: The paper's name for the same class.
 ROAMFREE = FusionProblem
+
+
+def _solver_method(solver) -> SolverMethod:
+    try:
+        return SolverMethod(solver)
+    except ValueError:
+        raise ValueError(f"solver: unknown method {solver!r}; one of {[m.value for m in SolverMethod]}") from None
