@@ -3,6 +3,8 @@
 #   make test   build and install roamfree with its test tools, then run the Rust and Python tests
 #   make bench  the batch-solve, LURCH and pose-graph benchmarks (numbers go to bench/RESULTS.md by hand)
 #   make bench-online  the online benchmarks: estimate latency in a 10 s window, 1-hour streaming memory
+#   make fuzz   a long fuzzing run (FUZZ_MINUTES, default 60) of the core's proptest targets and the
+#               API's hypothesis state machine; CI runs a small budget of both inside make test
 
 PYTHON ?= python3
 PIP := $(PYTHON) -m pip
@@ -45,6 +47,12 @@ bench: install
 	$(PYTHON) bench/batch_solve.py
 	$(PYTHON) bench/lurch.py
 	$(PYTHON) bench/pose_graphs.py
+
+# a long run: FUZZ_MINUTES of rounds with fresh seeds and budgets far above CI's (docs/reliability.md)
+FUZZ_MINUTES ?= 60
+.PHONY: fuzz
+fuzz: install-test
+	$(PYTHON) tests/fuzz_campaign.py --minutes $(FUZZ_MINUTES)
 
 .PHONY: bench-online
 bench-online: install
