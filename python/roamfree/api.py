@@ -19,7 +19,7 @@ from __future__ import annotations
 import enum
 import math
 from collections.abc import Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 
@@ -31,6 +31,7 @@ from ._validate import name as _name
 from ._validate import optional_real as _optional_real
 from ._validate import real as _real
 from ._validate import vector as _vector
+from .custom_sensor import CustomSensorType
 
 SolverError = _core.SolverError
 
@@ -52,6 +53,8 @@ class ParameterSpec:
     #: shared by every sensor that reads it (e.g. ``gravity``)
     world: bool
     doc: str
+    #: if not added, set from the sensor's first reading (a feature's position seen once)
+    from_first_reading: bool = False
 
 
 @dataclass(frozen=True)
@@ -62,6 +65,8 @@ class SensorSpec:
     summary: str
     #: what a reading ``z`` holds, with units and frame
     reading: str
+    #: the error function, in one line
+    equation: str
     #: the lengths ``z`` may have (the first is the usual one)
     reading_dims: tuple[int, ...]
     #: ``POSE`` (order 0), ``VELOCITY`` (1), ``ACCELERATION`` (2) or ``RELATIVE``
@@ -87,6 +92,7 @@ def _sensor_specs() -> dict[str, SensorSpec]:
                 tuple(p["typical"]),
                 p["world"],
                 p["doc"],
+                p["from_first_reading"],
             )
             for p in d["parameters"]
         )
@@ -94,6 +100,7 @@ def _sensor_specs() -> dict[str, SensorSpec]:
             d["name"],
             d["summary"],
             d["reading"],
+            d["equation"],
             tuple(d["reading_dims"]),
             d["order"],
             d["kinematic"],
@@ -243,6 +250,11 @@ class SolveStats:
     symbolic_factorizations: int
     #: conjugate-gradient iterations summed over the linear solves (0 unless PCG)
     cg_iterations: int = 0
+    #: Gauss-Newton steps that raised the cost and were replaced by damped ones
+    damped_steps: int = 0
+    #: seconds spent in ``setup``, ``linearize`` (factor residuals and Jacobians), ``assembly``
+    #: (scatter into the sparse system), ``factorize`` (linear solves) and ``cost`` (step checks)
+    timings: dict = field(default_factory=dict)
 
 
 def rpy_degrees_to_quaternion(roll: float, pitch: float, yaw: float) -> np.ndarray:
@@ -317,28 +329,41 @@ class FusionProblem:
             keep_history=_flag(keep_history, "keep_history"),
             max_time_gap=_optional_real(max_time_gap, "max_time_gap (s, or None for the default)"),
         )
-        self._sensor_types: dict[str, SensorType] = {}
+        self._sensor_types: dict[str, SensorType | CustomSensorType] = {}
+        self._custom_types: dict[str, CustomSensorType] = {}
         #: per sensor: 1 if its readings hold a quaternion (its covariance has one axis fewer)
         self._quaternion_readings: dict[str, int] = {}
 
     # --- sensors ---------------------------------------------------------------------------
 
-    def add_sensor(self, name: str, type: SensorType, master: bool = False) -> None:
+    def add_sensor(self, name: str, type: SensorType | CustomSensorType, master: bool = False) -> None:
         """Add a logical sensor. The ``master`` (one, kinematic) creates pose nodes.
 
-        It starts with zero displacement and identity misalignment, both fixed; its own
+        ``type`` is a :class:`SensorType` (or its name) or a :class:`CustomSensorType` defined in
+        Python. It starts with zero displacement and identity misalignment, both fixed; its own
         parameters (e.g. ``<name>_r``) are added with :meth:`add_parameter`.
         """
         name = _name(name, "sensor name")
-        try:
-            stype = SensorType(type)
-        except ValueError:
-            raise ValueError(
-                f"sensor '{name}': unknown type {type!r}; one of {[t.value for t in SensorType]}"
-            ) from None
+        if isinstance(type, CustomSensorType):
+            known = self._custom_types.get(type.name)
+            if known is None:
+                type._register(self._core)
+                self._custom_types[type.name] = type
+            elif known is not type:
+                raise ValueError(f"sensor '{name}': another custom sensor type is already named '{type.name}'")
+            stype = type
+            quaternion = 0  # a custom reading holds no quaternion
+        else:
+            try:
+                stype = SensorType(type)
+            except ValueError:
+                raise ValueError(
+                    f"sensor '{name}': unknown type {type!r}; one of {[t.value for t in SensorType]}"
+                ) from None
+            quaternion = int(stype.spec.quaternion_at is not None)
         self._core.add_sensor(name, stype.value, _flag(master, f"sensor '{name}': master"))
         self._sensor_types[name] = stype
-        self._quaternion_readings[name] = int(stype.spec.quaternion_at is not None)
+        self._quaternion_readings[name] = quaternion
 
     def set_sensor_displacement(self, sensor: str, displacement: Sequence[float], fixed: bool = True) -> None:
         """Origin of the sensor frame in the robot frame, ``[x y z]`` in metres."""
@@ -690,21 +715,50 @@ class FusionProblem:
         determined (e.g. a free parameter no reading constrains, with Gauss-Newton).
         """
         lo, hi = LIMITS["iterations"]
-        return self._core.estimate(_integer(iterations, "estimate: iterations", lo, hi))
+        iterations = _integer(iterations, "estimate: iterations", lo, hi)
+        for custom in self._custom_types.values():
+            custom.last_error = None
+        try:
+            return self._core.estimate(iterations)
+        except SolverError as e:
+            # a custom sensor's function that raised shows as a non-finite cost: say which one
+            failed = [c for c in self._custom_types.values() if c.last_error is not None]
+            if failed:
+                raise SolverError(
+                    f"{e} (custom sensor type '{failed[0].name}' raised: {failed[0].last_error!r})"
+                ) from (failed[0].last_error)
+            raise
 
     def set_solver(self, solver: SolverMethod) -> None:
         self._solver = _solver_method(solver)
         self._core.set_solver(self._solver.value)
 
-    def set_tolerances(self, function_tolerance: float = 1e-12, step_tolerance: float = 1e-12) -> None:
-        """Stop criteria: relative cost decrease and largest step component."""
-        tolerances = []
-        for what, value in (("function_tolerance", function_tolerance), ("step_tolerance", step_tolerance)):
-            value = _real(value, what)
-            if not (math.isfinite(value) and value >= 0):
-                raise ValueError(f"{what} must be a finite number >= 0, got {value}")
-            tolerances.append(value)
-        self._core.set_tolerances(*tolerances)
+    def set_tolerances(
+        self,
+        function_tolerance: float = 1e-6,
+        step_tolerance: float = 1e-8,
+        absolute_function_tolerance: float = 1e-6,
+        gradient_tolerance: float = 1e-10,
+    ) -> None:
+        """Stop rules (``stats.termination`` names the one that stopped a solve; 0 disables one):
+
+        * ``function_tolerance``: relative cost decrease ``(F_prev - F) / F_prev`` of a step
+          (``"cost_converged"``; GTSAM's relative error tolerance is 1e-5, Ceres' 1e-6);
+        * ``absolute_function_tolerance``: absolute decrease ``F_prev - F``
+          (``"absolute_cost_converged"``; GTSAM 1e-5);
+        * ``step_tolerance``: ``|delta| <= tol (|x| + tol)`` (``"step_converged"``; Ceres 1e-8);
+        * ``gradient_tolerance``: ``max |J^T r|`` (``"gradient_converged"``; Ceres 1e-10).
+
+        ``estimate(iterations=k)`` stays a cap (``"max_iterations"``); with every tolerance at 0
+        the solver runs all k iterations. Each must be a finite number >= 0 (the core says which
+        one is not).
+        """
+        self._core.set_tolerances(
+            _real(function_tolerance, "function_tolerance"),
+            _real(step_tolerance, "step_tolerance"),
+            _real(absolute_function_tolerance, "absolute_function_tolerance"),
+            _real(gradient_tolerance, "gradient_tolerance"),
+        )
 
     def set_pcg_options(self, relative_tolerance: float = 1e-8, max_iterations: int | None = None) -> None:
         """:attr:`SolverMethod.PCG`'s stop rule per linear solve: relative residual

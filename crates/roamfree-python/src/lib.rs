@@ -12,7 +12,9 @@
 mod posegraph;
 mod thread_pool;
 
-use std::sync::Mutex;
+mod custom_sensor;
+
+use std::sync::{Arc, Mutex};
 
 use numpy::{PyArray1, PyArray2, PyReadonlyArray1, PyReadonlyArray2};
 use pyo3::create_exception;
@@ -95,6 +97,8 @@ fn termination_name(t: Termination) -> &'static str {
     match t {
         Termination::MaxIterations => "max_iterations",
         Termination::CostConverged => "cost_converged",
+        Termination::AbsoluteCostConverged => "absolute_cost_converged",
+        Termination::GradientConverged => "gradient_converged",
         Termination::StepConverged => "step_converged",
         Termination::NothingToSolve => "nothing_to_solve",
         Termination::NoDescent => "no_descent",
@@ -169,11 +173,30 @@ impl Problem {
         })
     }
 
-    fn set_tolerances(&self, function_tolerance: f64, step_tolerance: f64) -> PyResult<()> {
+    /// The stop rules (see roamfree_core::solve::stopping); 0 disables a rule.
+    fn set_tolerances(
+        &self,
+        function_tolerance: f64,
+        step_tolerance: f64,
+        absolute_function_tolerance: f64,
+        gradient_tolerance: f64,
+    ) -> PyResult<()> {
+        for (name, v) in [
+            ("function_tolerance", function_tolerance),
+            ("step_tolerance", step_tolerance),
+            ("absolute_function_tolerance", absolute_function_tolerance),
+            ("gradient_tolerance", gradient_tolerance),
+        ] {
+            if !(v.is_finite() && v >= 0.0) {
+                return Err(PyValueError::new_err(format!("{name} must be a finite number >= 0, got {v}")));
+            }
+        }
         self.with(|p| {
             let o = p.solver_options_mut();
             o.function_tolerance = function_tolerance;
             o.step_tolerance = step_tolerance;
+            o.absolute_function_tolerance = absolute_function_tolerance;
+            o.gradient_tolerance = gradient_tolerance;
             Ok(())
         })
     }
@@ -219,6 +242,21 @@ impl Problem {
     fn pose_covariance<'py>(&self, py: Python<'py>, t: f64) -> PyResult<(f64, Bound<'py, PyArray2<f64>>)> {
         let (node, cov) = py.detach(|| thread_pool::install(|| self.with(|p| p.pose_covariance(t))))?;
         Ok((node, to_numpy(py, &cov)?))
+    }
+
+    /// A sensor type whose error function is Python (see `custom_sensor`), for this problem.
+    #[pyo3(signature = (name, summary, reading_dims, order, parameters, error))]
+    fn register_sensor_type(
+        &self,
+        name: String,
+        summary: String,
+        reading_dims: Vec<usize>,
+        order: &str,
+        parameters: Vec<custom_sensor::ParameterTuple>,
+        error: Py<PyAny>,
+    ) -> PyResult<()> {
+        let kind = custom_sensor::python_sensor(name, summary, reading_dims, order, parameters, error)?;
+        self.with(|p| p.register_sensor_kind(Arc::new(kind)))
     }
 
     fn add_sensor(&self, name: &str, sensor_type: &str, master: bool) -> PyResult<()> {
@@ -487,6 +525,14 @@ impl Problem {
         d.set_item("tangent_dim", s.tangent_dim)?;
         d.set_item("symbolic_factorizations", s.symbolic_factorizations)?;
         d.set_item("cg_iterations", s.cg_iterations)?;
+        d.set_item("damped_steps", s.damped_steps)?;
+        let timings = PyDict::new(py);
+        timings.set_item("setup", s.timings.setup)?;
+        timings.set_item("linearize", s.timings.linearize)?;
+        timings.set_item("assembly", s.timings.assembly)?;
+        timings.set_item("factorize", s.timings.factorize)?;
+        timings.set_item("cost", s.timings.cost)?;
+        d.set_item("timings", timings)?;
         Ok(Some(d))
     }
 }
@@ -504,6 +550,7 @@ fn sensor_types(py: Python<'_>) -> PyResult<Vec<Bound<'_, PyDict>>> {
             d.set_item("name", spec.name.as_ref())?;
             d.set_item("summary", spec.summary.as_ref())?;
             d.set_item("reading", spec.reading.as_ref())?;
+            d.set_item("equation", spec.equation.as_ref())?;
             d.set_item("reading_dims", spec.reading_dims.to_vec())?;
             d.set_item(
                 "order",
@@ -528,6 +575,7 @@ fn sensor_types(py: Python<'_>) -> PyResult<Vec<Bound<'_, PyDict>>> {
                     pd.set_item("nominal", p.nominal.as_ref().map(|v| v.to_vec()))?;
                     pd.set_item("typical", p.typical.to_vec())?;
                     pd.set_item("world", p.scope == ParameterScope::World)?;
+                    pd.set_item("from_first_reading", p.from_first_reading)?;
                     pd.set_item("doc", p.doc.as_ref())?;
                     Ok(pd)
                 })

@@ -7,8 +7,17 @@
 //!
 //! [`Residual`] is the one thing a model author writes: the error function, generic over the
 //! scalar. [`AutoDiffFactor`] turns it into a [`Factor`] by forward-mode AD with `num-dual`:
-//! one evaluation with `Dual64` scalars per tangent coordinate of each free variable, seeding the
-//! derivative of `δ_c` with 1, so that Jacobians are exact to machine precision.
+//! one evaluation with `Dual64` scalars per tangent coordinate of each free variable, seeding
+//! the derivative of `δ_c` with 1, so that Jacobians are exact to machine precision.
+//! [`Factor::linearize`] returns the blocks as matrices; [`Factor::linearize_into`], what the
+//! solver calls, writes them into its stacked buffer and whitens in place (no matrix per block,
+//! no matrix product), with the same numbers to rounding.
+//!
+//! *Why not one pass of vector duals.* `num-dual`'s `DualSVec64<N>` carries N tangent
+//! directions at once, but measured on the diff-drive edge (14 free coordinates) one pass with
+//! N = 16 costs 1.6× the 14 `Dual64` passes, and N = 4, 8, 12 cost as much per column as
+//! `Dual64`: its derivative part is an `Option` of an N-vector moved by value through every
+//! operation, so the work per column does not shrink with N (bench/RESULTS.md).
 
 use nalgebra::{DMatrix, DVector};
 use num_dual::Dual64;
@@ -34,6 +43,32 @@ pub trait Factor: Send + Sync {
     fn residual(&self, variables: &[&Variable]) -> DVector<f64>;
     /// Whitened residual and its Jacobians in the tangent spaces of the free variables.
     fn linearize(&self, variables: &[&Variable]) -> Linearization;
+    /// The same linearization written into the solver's buffers: `residual` (length n) and the
+    /// stacked Jacobian `jacobian` (n × m, column-major, zero on entry) over the factor's free
+    /// tangent coordinates, where variable i's block starts at column `columns[i]` (`None`:
+    /// not estimated, no block). Two variables may share columns (one variable named twice):
+    /// their blocks add up. The default goes through [`Factor::linearize`]; override it where
+    /// writing in place is cheaper.
+    fn linearize_into(
+        &self,
+        variables: &[&Variable],
+        columns: &[Option<usize>],
+        residual: &mut [f64],
+        jacobian: &mut [f64],
+    ) {
+        let linearization = self.linearize(variables);
+        residual.copy_from_slice(linearization.residual.as_slice());
+        let n = residual.len();
+        for (column, block) in columns.iter().zip(&linearization.jacobians) {
+            let (Some(first), Some(block)) = (column, block) else { continue };
+            for c in 0..block.ncols() {
+                let out = &mut jacobian[(first + c) * n..(first + c + 1) * n];
+                for (o, v) in out.iter_mut().zip(block.column(c).iter()) {
+                    *o += v;
+                }
+            }
+        }
+    }
     /// A short name of the kind of factor, for reports.
     fn kind(&self) -> &str;
 }
@@ -110,6 +145,43 @@ impl<R: Residual> Factor for AutoDiffFactor<R> {
         }
         let error = error.unwrap_or_else(|| self.error(variables));
         Linearization { residual: self.whitener.whiten_vector(&error), jacobians }
+    }
+
+    fn linearize_into(
+        &self,
+        variables: &[&Variable],
+        columns: &[Option<usize>],
+        residual: &mut [f64],
+        jacobian: &mut [f64],
+    ) {
+        let n = residual.len();
+        let mut x: Vec<Vec<Dual64>> = variables.iter().map(|v| lift(&v.value)).collect();
+        let mut error: Option<DVector<f64>> = None;
+        let mut delta: Vec<Dual64> = Vec::with_capacity(6);
+        for (i, (var, column)) in variables.iter().zip(columns).enumerate() {
+            let Some(first) = *column else { continue };
+            let k = var.domain.tangent_dim();
+            let at_x = std::mem::take(&mut x[i]);
+            for c in 0..k {
+                delta.clear();
+                delta.resize(k, Dual64::from_re(0.0));
+                delta[c].eps = 1.0;
+                x[i] = var.domain.plus(&at_x, &delta);
+                let e = self.residual.evaluate(&x);
+                // `+=`: a variable named twice shares its columns, and its blocks add up
+                for (out, v) in jacobian[(first + c) * n..(first + c + 1) * n].iter_mut().zip(e.iter()) {
+                    *out += v.eps;
+                }
+                error.get_or_insert_with(|| e.map(|v| v.re));
+            }
+            x[i] = at_x;
+        }
+        let error = error.unwrap_or_else(|| self.error(variables));
+        residual.copy_from_slice(error.as_slice());
+        self.whitener.whiten_in_place(residual);
+        for column in jacobian.chunks_exact_mut(n.max(1)) {
+            self.whitener.whiten_in_place(column);
+        }
     }
 
     fn kind(&self) -> &str {
