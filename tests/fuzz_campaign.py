@@ -54,6 +54,9 @@ def main():
     parser.add_argument("--examples", type=int, default=400, help="hypothesis sequences per round")
     parser.add_argument("--steps", type=int, default=60, help="calls per hypothesis sequence at most")
     parser.add_argument("--record", type=Path, help="append the summary to this Markdown file")
+    parser.add_argument(
+        "--deadline", type=float, default=900.0, help="seconds a round's part may take before it counts as a hang"
+    )
     args = parser.parse_args()
 
     python = sys.executable
@@ -75,7 +78,7 @@ def main():
         command = ["cargo", "test", "--release", "-q", "-p", "roamfree-core"]
         for target in RUST_TARGETS:
             command += ["--test", target]
-        ok, output, seconds = run(command, env, deadline=3600)
+        ok, output, seconds = run(command, env, deadline=args.deadline)
         if not ok:
             failure = ("proptest", output)
             break
@@ -88,7 +91,7 @@ def main():
                 ROAMFREE_FUZZ_LOG=log.name,
             )
             command = [python, "-m", "pytest", "tests/test_fuzz_api.py", "-q", "-x", f"--hypothesis-seed={seed}"]
-            ok, output, seconds = run(command, env, deadline=3600)
+            ok, output, seconds = run(command, env, deadline=args.deadline)
             counts = re.findall(r"sequences=(\d+) steps=(\d+)", Path(log.name).read_text())
         for sequences, steps in counts:
             totals["api_sequences"] += int(sequences)

@@ -1,11 +1,11 @@
 """Regression tests for the defects a demanding user found (crashes, hangs, corrupted problems,
 silent divergence, NaN outputs, silently coerced input), one test or group per defect.
 
-Each test fails on the code before the hardening work (commit 05914a2) and passes after it, or
-is a strict ``xfail`` naming the solver-layer change it waits for (GN rejecting a step that
-raises the cost, a solve ending worse than it began being an error with the state rolled back,
-PCG raising on rank deficiency). Fork safety has its own module (``test_fork.py``), the random
-call sequences theirs (``test_fuzz_api.py``).
+Each test fails on the code the defects were found on (commit 05914a2, before the solver round
+and this hardening) and passes now. Fork safety has its own module (``test_fork.py``), the random
+call sequences theirs (``test_fuzz_api.py``), and a panicking sensor model inside a reading's
+call is driven from Rust (``crates/roamfree-core/tests/fuzz_atomicity.rs``), since no built-in
+model panics any more.
 """
 
 from __future__ import annotations
@@ -410,11 +410,6 @@ def calibration_events():
     return encoder_gps_events(scenario)
 
 
-@pytest.mark.xfail(
-    strict=True,
-    reason="waits for the solver branch: Gauss-Newton refuses a step that raises the cost, and a "
-    "solve that ends above its initial cost is an error with the state rolled back",
-)
 def test_an_online_gauss_newton_filter_from_the_first_reading_does_not_diverge(calibration_events):
     """Estimate after every reading from the first one, r and L free from the paper's guesses:
     every estimate either lowers the cost or raises SolverError and leaves r and L as they were;
@@ -456,20 +451,17 @@ def test_gauss_newton_raises_on_an_undetermined_parameter(calibration_events):
         problem.get_parameter_covariance("Odo_r")
 
 
-@pytest.mark.xfail(
-    strict=True, reason="waits for the solver branch: PCG factorizes its first system, so rank deficiency raises"
-)
-def test_pcg_raises_on_an_undetermined_parameter(calibration_events):
-    problem = _undetermined_scale_problem(calibration_events, rf.SolverMethod.PCG)
+@pytest.mark.parametrize("solver", [rf.SolverMethod.GAUSS_NEWTON, rf.SolverMethod.PCG])
+def test_a_solver_raises_on_an_undetermined_parameter_and_rolls_the_state_back(calibration_events, solver):
+    """PCG raises as GN does (CG alone converges on a singular system and hides it), and the
+    failed solve leaves every pose and parameter bit for bit where it was."""
+    problem = _undetermined_scale_problem(calibration_events, solver)
+    before = snapshot(problem)
     with pytest.raises(rf.SolverError, match="not determined"):
         problem.estimate(iterations=20)
+    assert_same_state(before, snapshot(problem))
 
 
-@pytest.mark.xfail(
-    strict=True,
-    reason="waits for the solver branch: after a PCG solve the covariance of an undetermined parameter "
-    "must raise as after GN and LM, not return a number",
-)
 def test_no_covariance_for_an_undetermined_parameter_after_pcg(calibration_events):
     problem = _undetermined_scale_problem(calibration_events, rf.SolverMethod.PCG)
     try:

@@ -19,7 +19,7 @@ use fuzz_support::{cases, check_counts, check_whole, Model, State, SENSORS};
 use nalgebra::DMatrix;
 use proptest::prelude::*;
 use roamfree_core::graph::{Outcome, RejectReason};
-use roamfree_core::sensors::{registry, EdgeLayout, SensorKind, SensorKindRef, SensorSpec, Twist};
+use roamfree_core::sensors::{registry, EdgeLayout, SensorKind, SensorKindRef, SensorSpec, SensorState, Twist};
 use roamfree_core::solve::{Factor, SolverMethod, SolverOptions, VarId, Whitener};
 use roamfree_core::{FusionProblem, ProblemConfig};
 
@@ -56,6 +56,10 @@ impl SensorKind for Faulty {
             panic!("{MESSAGE}");
         }
         self.inner.factor(z, layout, variables, whitener)
+    }
+
+    fn initial_value(&self, suffix: &str, state: &SensorState<f64>, z: &[f64]) -> Option<Vec<f64>> {
+        self.inner.initial_value(suffix, state, z)
     }
 }
 
