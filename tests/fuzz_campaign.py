@@ -66,7 +66,15 @@ def main():
     failure = None
     # build once, so that the first round's deadline is not spent compiling
     ok, output, _ = run(
-        ["cargo", "test", "--release", "-p", "roamfree-core", "--no-run", *sum((["--test", t] for t in RUST_TARGETS), [])],
+        [
+            "cargo",
+            "test",
+            "--release",
+            "-p",
+            "roamfree-core",
+            "--no-run",
+            *sum((["--test", t] for t in RUST_TARGETS), []),
+        ],
         dict(os.environ),
         3600,
     )

@@ -92,6 +92,16 @@ def test_a_lanczos_size_that_is_not_an_integer_is_refused_not_truncated(a):
     assert "Gyro_bias" not in problem.parameters
 
 
+@pytest.mark.parametrize("a", [2**64, -1, 1 + 2j, "3"])
+def test_a_bad_lanczos_size_is_refused_with_linear_interpolation_too(a):
+    """Found by make fuzz: LINEAR_INTERPOLATION does not use a, but passed it on unchecked, and
+    2**64 or a complex number raised OverflowError or TypeError from the conversion."""
+    problem = _odometry_problem()
+    with pytest.raises(ValueError, match=r"Gyro_bias.*Lanczos kernel size a must be an integer from 1 to 16"):
+        problem.add_parameter(E3, "Gyro_bias", [0, 0, 0], time=LI, spacing=1.0, a=a)
+    assert "Gyro_bias" not in problem.parameters
+
+
 @pytest.mark.parametrize(
     "time, kwargs, field, limits",
     [

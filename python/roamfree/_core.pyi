@@ -25,6 +25,10 @@ def reject_reasons() -> list[tuple[str, str]]:
     """(stable name, explanation) of every reason a reading can be rejected for."""
 
 def covariance_dim(sensor_type: str, z_len: int) -> int: ...
+def limits() -> dict[str, tuple[float, float]]:
+    """The core's limits on the sizes a user sets: name (``lanczos_size``, ``bandwidth``,
+    ``spacing``, ``fixed_lag_length``, ``max_time_gap``, ``iterations``, ``constraint_std``) ->
+    (lowest, highest), both allowed."""
 
 class Problem:
     def __init__(

@@ -462,11 +462,13 @@ class FusionProblem:
                 raise ValueError(f"parameter '{name}': a process model needs a time-varying parameter")
             self._core.add_parameter(name, domain, dim, v.tolist(), fixed)
             return
+        # checked whatever the interpolation, since the core takes it either way (unused by
+        # LINEAR_INTERPOLATION): a bad one is refused, not passed on to overflow the conversion
+        lo, hi = LIMITS["lanczos_size"]
+        a = _integer(a, f"parameter '{name}': the Lanczos kernel size a", lo, hi)
         if time == TimeDependency.LIMITED_BANDWIDTH:
             if bandwidth is None:
                 raise ValueError(f"parameter '{name}': LIMITED_BANDWIDTH needs bandwidth (Hz)")
-            lo, hi = LIMITS["lanczos_size"]
-            a = _integer(a, f"parameter '{name}': the Lanczos kernel size a", lo, hi)
             rate = _real(bandwidth, f"parameter '{name}': the bandwidth (Hz)")
         else:
             if spacing is None:
