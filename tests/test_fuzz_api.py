@@ -15,6 +15,9 @@ What must hold, whatever the sequence:
   accepted (returned a status);
 * no array the API returns holds a NaN or an infinity.
 
+One of the sensors is a :class:`roamfree.CustomSensorType` whose Python error function raises,
+returns NaN or returns the wrong number of values on chosen readings, as user code may.
+
 The budget is ``ROAMFREE_FUZZ_EXAMPLES`` sequences (default 40, CI's) of at most
 ``ROAMFREE_FUZZ_STEPS`` steps (default 40); ``make fuzz`` raises both. With
 ``ROAMFREE_FUZZ_LOG`` set, the number of sequences and steps run is appended to that file.
@@ -40,15 +43,33 @@ LOG = os.environ.get("ROAMFREE_FUZZ_LOG")
 INPUT_ERRORS = (ValueError, KeyError)
 DOCUMENTED = (ValueError, KeyError, rf.SolverError, NotImplementedError)
 
+#: z[0] values on which the custom sensor below misbehaves, as user code may
+FAULTS = {100.0: "raises", 200.0: "returns NaN", 300.0: "returns the wrong number of values"}
+
+
+def _beacon_error(state, parameters, z):
+    """A position fix defined in Python that misbehaves on purpose on the readings of FAULTS."""
+    if z[0] == 100.0:
+        raise RuntimeError("a custom sensor's deliberate failure")
+    if z[0] == 200.0:
+        return [math.nan] * 3
+    if z[0] == 300.0:
+        return [0.0]
+    return state.position - z
+
+
+BEACON = rf.CustomSensorType("FUZZ_BEACON", _beacon_error, reading_dims=[3], order="POSE")
+
 SENSORS = {
     "Odo": rf.SensorType.DIFF_DRIVE_KINEMATIC,
     "GPS": rf.SensorType.ABSOLUTE_POSITION,
     "Gyro": rf.SensorType.ANGULAR_VELOCITY,
     "Mocap": rf.SensorType.ABSOLUTE_POSE,
     "VO": rf.SensorType.DISPLACEMENT,
+    "Beacon": BEACON,
 }
-READING_SIZE = {"Odo": 2, "GPS": 3, "Gyro": 3, "Mocap": 7, "VO": 7}
-COVARIANCE_SIZE = {"Odo": 2, "GPS": 3, "Gyro": 3, "Mocap": 6, "VO": 6}
+READING_SIZE = {"Odo": 2, "GPS": 3, "Gyro": 3, "Mocap": 7, "VO": 7, "Beacon": 3}
+COVARIANCE_SIZE = {"Odo": 2, "GPS": 3, "Gyro": 3, "Mocap": 6, "VO": 6, "Beacon": 3}
 
 #: parameter names a sequence may touch: the sensors' own and two free ones
 PARAMETER_NAMES = [
@@ -199,13 +220,16 @@ class FusionProblemMachine(RuleBasedStateMachine):
                 self.t = t
 
     @rule(
-        sensor=st.sampled_from(["GPS", "Gyro", "Mocap", "VO"]),
+        sensor=st.sampled_from(["GPS", "Gyro", "Mocap", "VO", "Beacon"]),
         offset=st.one_of(st.floats(-3.0, 1.0), EDGES, st.sampled_from([1e6, 1e12, -1e12])),
         data=st.data(),
     )
     def other_reading(self, sensor, offset, data):
         n = READING_SIZE[sensor]
-        z = data.draw(st.one_of(st.lists(st.floats(-5.0, 5.0), min_size=n, max_size=n), _vectors(n)), label="z")
+        readings = [st.lists(st.floats(-5.0, 5.0), min_size=n, max_size=n), _vectors(n)]
+        if sensor == "Beacon":
+            readings.append(st.sampled_from(sorted(FAULTS)).map(lambda fault: [fault, 0.0, 0.0]))
+        z = data.draw(st.one_of(*readings), label="z")
         if n == 7 and isinstance(z, list) and len(z) == 7 and all(isinstance(v, float) for v in z):
             z = list(z[:3]) + list(_unit_quaternion(z[3:]))
         cov = data.draw(_covariances(COVARIANCE_SIZE[sensor]), label="cov")

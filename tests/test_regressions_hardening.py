@@ -215,11 +215,13 @@ def test_a_master_reading_far_ahead_is_rejected_and_the_filter_goes_on():
     assert problem.window_start == pytest.approx(2.0)
 
 
-def test_the_readings_of_a_sensor_whose_clock_is_ahead_stay_bounded_in_a_fixed_lag_filter():
+@pytest.mark.parametrize("gap", [None, 10.0])
+def test_the_readings_of_a_sensor_whose_clock_is_ahead_stay_bounded_in_a_fixed_lag_filter(gap):
     """A GPS whose clock is 1000 s ahead: its readings must not pile up in the queue; one whose
-    clock is 2 s ahead waits and is attached once the master catches up."""
-    gap = 10.0
-    problem = _odometry_problem(fixed_lag_length=1.0, keep_history=False, max_time_gap=gap)
+    clock is 2 s ahead waits and is attached once the master catches up. With the default
+    maximum time gap (a minute for this 1 s window) and a chosen one."""
+    kwargs = {} if gap is None else {"max_time_gap": gap}
+    problem = _odometry_problem(fixed_lag_length=1.0, keep_history=False, **kwargs)
     t, waiting_max = 0.0, 0
     for _ in range(60):
         _drive(problem, t, t + 1.0)
