@@ -231,10 +231,10 @@ def test_the_readings_of_a_sensor_whose_clock_is_ahead_stay_bounded_in_a_fixed_l
             problem.add_measurement(GPS, t + 2.0 + k / 10, [(t + 2.0) * TRUE_R, 0.0, 0.0], GPS_COV)
         problem.estimate(iterations=3)
         waiting_max = max(waiting_max, problem.get_counts(GPS)["waiting"])
-    counts = problem.get_counts(GPS)
-    assert counts["rejected_reasons"].get(rf.RejectReason.TOO_FAR_AHEAD) == 600
     # the readings 2 s ahead wait at most ~3 s of the 10 Hz GPS, never those 1000 s ahead
     assert waiting_max <= 40, waiting_max
+    counts = problem.get_counts(GPS)
+    assert counts["rejected_reasons"].get(rf.RejectReason.TOO_FAR_AHEAD) == 600
     assert counts["attached"] >= 600 - 40
     assert _total(counts) == 1200
 
