@@ -11,7 +11,9 @@
 //! pose a master reading created is taken back and a relative sensor's reference restored
 //! before the panic goes on to the caller (the binding reports it as an internal error), and a
 //! waiting reading whose attachment panics is rejected as [`RejectReason::InternalError`], so
-//! that the other waiting readings and every count stay right.
+//! that the other waiting readings and every count stay right. What `attach` had created for the
+//! reading before the panic stays: samples of a time-varying parameter around its time, or a
+//! feature parameter initialized from it — free variables that no factor or count refers to.
 
 use std::panic::{self, AssertUnwindSafe};
 

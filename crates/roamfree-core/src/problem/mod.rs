@@ -66,7 +66,7 @@ impl FusionProblem {
             }
         }
         let gap = match config.max_time_gap {
-            Some(gap) if !(gap >= MIN_TIME_GAP) => {
+            Some(gap) if gap.is_nan() || gap < MIN_TIME_GAP => {
                 return Err(Error::OutOfRange {
                     what: "max_time_gap (s)".into(),
                     expected: format!(
