@@ -20,7 +20,7 @@ fn parameter_call() -> impl Strategy<Value = Call> {
             value_for(d).prop_map(move |value| Call::AddParameter { name: n, domain: d, value, fixed })
         }),
         3 => (name.clone(), domain(), time_dependency(), any::<bool>()).prop_flat_map(|(n, d, time, random_walk)| {
-            value_for(d).prop_map(move |value| Call::AddTimeVarying { name: n, domain: d, value, time: time.clone(), random_walk })
+            value_for(d).prop_map(move |value| Call::AddTimeVarying { name: n, domain: d, value, time, random_walk })
         }),
         3 => (name.clone(), name.clone()).prop_map(|(from, to)| Call::Share { from, to }),
         1 => (name, value_for(Domain::Euclidean(3))).prop_map(|(name, value)| Call::SetParameter { name, value }),

@@ -266,7 +266,7 @@ pub fn call() -> impl Strategy<Value = Call> {
             value_for(d).prop_map(move |value| Call::AddParameter { name: n, domain: d, value, fixed })
         }),
         2 => (name.clone(), domain(), time_dependency(), any::<bool>()).prop_flat_map(|(n, d, time, random_walk)| {
-            value_for(d).prop_map(move |value| Call::AddTimeVarying { name: n, domain: d, value, time: time.clone(), random_walk })
+            value_for(d).prop_map(move |value| Call::AddTimeVarying { name: n, domain: d, value, time, random_walk })
         }),
         2 => (name.clone(), name.clone()).prop_map(|(from, to)| Call::Share { from, to }),
         1 => (name.clone(), prop_oneof![value_for(Domain::Euclidean(1)), value_for(Domain::Euclidean(3)), value_for(Domain::SO3)])
@@ -382,7 +382,7 @@ pub fn apply(p: &mut FusionProblem, model: &mut Model, call: &Call) -> bool {
             } else {
                 ProcessModel::None
             };
-            p.add_time_varying_parameter(parameter(*name), *domain, value, false, time.clone(), process)
+            p.add_time_varying_parameter(parameter(*name), *domain, value, false, *time, process)
         }
         Call::Share { from, to } => p.share_parameter(parameter(*from), parameter(*to)),
         Call::SetParameter { name, value } => p.set_parameter(parameter(*name), value),
