@@ -44,8 +44,8 @@ def real(value, what: What) -> float:
         try:
             return float(value)
         except (OverflowError, TypeError, ValueError):
-            raise ValueError(f"{_say(what)} must be a number that fits a float, got {value!r}") from None
-    raise ValueError(f"{_say(what)} must be a number, got {_describe(value)}")
+            raise ValueError(f"{_say(what)} is not a number that fits a float: {_describe(value)}") from None
+    raise ValueError(f"{_say(what)} is not a number (an int or a float): {_describe(value)}")
 
 
 def optional_real(value, what: What) -> float | None:
