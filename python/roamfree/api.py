@@ -252,6 +252,15 @@ class SolveStats:
     cg_iterations: int = 0
     #: Gauss-Newton steps that raised the cost and were replaced by damped ones
     damped_steps: int = 0
+    #: fixed lag: poses marginalized at the start of this estimate (the window's slide)
+    marginalized_poses: int = 0
+    #: fixed lag: the slide waited because the update before stopped at its iteration cap
+    slide_postponed: bool = False
+    #: fixed lag: poses were marginalized although the update before stopped at its iteration
+    #: cap (the window had stretched to twice its length)
+    marginalized_unconverged: bool = False
+    #: fixed lag: poses out of the window waiting for a landmark they read to be determined
+    deferred_poses: int = 0
     #: seconds spent in ``setup``, ``linearize`` (factor residuals and Jacobians), ``assembly``
     #: (scatter into the sparse system), ``factorize`` (linear solves) and ``cost`` (step checks)
     timings: dict = field(default_factory=dict)
@@ -821,6 +830,83 @@ class FusionProblem:
     def marginalizations(self) -> int:
         """How many times old nodes were marginalized."""
         return self._core.window_info()[1]
+
+    def set_deferred_marginalization(self, std_threshold: float | None = 0.01, max_poses: int = 1000) -> None:
+        """Fixed lag: a pose leaving the window waits, unmarginalized, while it reads a feature
+        (a free ``FIXED_FEATURE_*`` parameter, e.g. a landmark position) whose standard deviation
+        given the other variables is above ``std_threshold`` along some direction (its tangent
+        units: metres for a position). At most ``max_poses`` wait, the oldest marginalized first
+        (``docs/online.md``). ``None``: every pose is marginalized as it leaves. On by default,
+        at 0.01 and 1000."""
+        if isinstance(max_poses, bool) or int(max_poses) != max_poses or max_poses < 0:
+            raise ValueError(f"max_poses must be a whole number >= 0, got {max_poses!r}")
+        std = None if std_threshold is None else float(std_threshold)
+        self._core.set_deferred_marginalization(std, int(max_poses))
+
+    @property
+    def deferred_poses(self) -> int:
+        """Poses out of the window waiting for a parameter they read to be determined."""
+        return self._core.deferred_poses()
+
+    # --- diagnostics: read-only queries for reports and observability checks ----------------
+
+    def get_sensor_residuals(self, sensor: str) -> SensorEdgeResiduals:
+        """The edges of ``sensor`` at the current estimate, in reading time order: their reading
+        times, whitened residuals ``r = L⁻¹ e`` (Σ = L Lᵀ; each component N(0, 1) when the
+        sensor's covariance is right), whether each is in the cost, whether consensus took it
+        out, and the robust kernel's weight ``ρ'(‖r‖²)`` (1 without a kernel). Raises
+        ``KeyError`` for an unknown sensor."""
+        t, residuals, active, outlier, weight = self._core.sensor_residuals(str(sensor))
+        dims = {len(r) for r in residuals}
+        r = np.array(residuals, dtype=float) if len(dims) <= 1 else [np.asarray(x, dtype=float) for x in residuals]
+        if len(dims) == 0:
+            r = np.zeros((0, 0))
+        return SensorEdgeResiduals(
+            str(sensor), t, r, np.array(active, dtype=bool), np.array(outlier, dtype=bool), weight
+        )
+
+    def get_joint_parameter_covariance(self, names: Sequence[str]) -> JointParameterCovariance:
+        """Joint marginal covariance of the constant parameters ``names`` at the current
+        estimate, in their tangent coordinates (as :meth:`get_parameter_covariance`, with the
+        cross-covariances). If the information matrix is singular it is computed from a
+        slightly damped one and ``regularized`` is set: a huge variance is then a direction the
+        readings do not determine. Free parameters no edge reads are listed in
+        ``unconstrained`` (zero rows). One factorization for all the names."""
+        names = [str(n) for n in names]
+        blocks, cov, regularized, unconstrained = self._core.joint_parameter_covariance(names)
+        return JointParameterCovariance(
+            names, {n: slice(o, o + k) for n, (o, k) in zip(names, blocks)}, cov, regularized, list(unconstrained)
+        )
+
+
+@dataclass(frozen=True, eq=False)
+class SensorEdgeResiduals:
+    """One sensor's edges at the current estimate (:meth:`FusionProblem.get_sensor_residuals`).
+
+    ``t`` (M,) reading times; ``residuals`` (M, d) whitened residuals (a list of arrays if the
+    edges differ in dimension); ``active`` (M,) in the cost; ``outlier`` (M,) taken out by
+    consensus; ``weight`` (M,) robust-kernel weight ρ'(‖r‖²).
+    """
+
+    sensor: str
+    t: np.ndarray
+    residuals: np.ndarray | list
+    active: np.ndarray
+    outlier: np.ndarray
+    weight: np.ndarray
+
+
+@dataclass(frozen=True, eq=False)
+class JointParameterCovariance:
+    """:meth:`FusionProblem.get_joint_parameter_covariance`: ``covariance[blocks[name],
+    blocks[name]]`` is one parameter's marginal covariance, the off-diagonal blocks their
+    cross-covariances."""
+
+    names: list
+    blocks: dict
+    covariance: np.ndarray
+    regularized: bool
+    unconstrained: list
 
 
 #: The paper's name for the same class.

@@ -39,7 +39,9 @@ fn to_py(err: Error) -> PyErr {
     let msg = err.to_string();
     match err {
         Error::UnknownSensor { .. } | Error::UnknownParameter { .. } => PyKeyError::new_err(msg),
-        Error::Solve(_) | Error::CovarianceUnavailable { .. } => SolverError::new_err(msg),
+        Error::Solve(_) | Error::NotDetermined { .. } | Error::CovarianceUnavailable { .. } => {
+            SolverError::new_err(msg)
+        }
         Error::TimeVaryingCovariance { .. } => PyNotImplementedError::new_err(msg),
         _ => PyValueError::new_err(msg),
     }
@@ -488,6 +490,16 @@ impl Problem {
         Ok(PyArray1::from_vec(py, pose))
     }
 
+    /// Poses that read an undetermined parameter wait outside the window (None: never).
+    #[pyo3(signature = (std_threshold, max_poses))]
+    fn set_deferred_marginalization(&self, std_threshold: Option<f64>, max_poses: usize) -> PyResult<()> {
+        self.with(|p| p.set_deferred_marginalization(std_threshold, max_poses))
+    }
+
+    fn deferred_poses(&self) -> PyResult<usize> {
+        self.with(|p| Ok(p.graph().deferred_poses()))
+    }
+
     fn window_info(&self) -> PyResult<(f64, usize, usize)> {
         self.with(|p| Ok((p.graph().window_start(), p.graph().marginalizations(), p.graph().pose_count())))
     }
@@ -510,9 +522,14 @@ impl Problem {
     }
 
     fn stats<'py>(&self, py: Python<'py>) -> PyResult<Option<Bound<'py, PyDict>>> {
-        let s = self.with(|p| Ok(p.last_stats().cloned()))?;
+        let (s, slide, deferred) =
+            self.with(|p| Ok((p.last_stats().cloned(), p.graph().last_slide(), p.graph().deferred_poses())))?;
         let Some(s) = s else { return Ok(None) };
         let d = PyDict::new(py);
+        d.set_item("marginalized_poses", slide.marginalized_poses)?;
+        d.set_item("slide_postponed", slide.postponed)?;
+        d.set_item("marginalized_unconverged", slide.unconverged)?;
+        d.set_item("deferred_poses", deferred)?;
         d.set_item("method", method_name(s.method))?;
         d.set_item("iterations", s.iterations)?;
         d.set_item("rejected_steps", s.rejected_steps)?;
@@ -534,6 +551,43 @@ impl Problem {
         timings.set_item("cost", s.timings.cost)?;
         d.set_item("timings", timings)?;
         Ok(Some(d))
+    }
+
+    // --- diagnostics (roamfree-core problem/diagnostics.rs): read-only queries for reports
+    // and observability checks ------------------------------------------------------------
+
+    /// The edges of a sensor at the current estimate, in reading time order: (t (M,), whitened
+    /// residuals [M lists], active [M], outlier [M], robust weight ρ'(‖r‖²) (M,)).
+    #[allow(clippy::type_complexity)]
+    fn sensor_residuals<'py>(
+        &self,
+        py: Python<'py>,
+        sensor: &str,
+    ) -> PyResult<(Bound<'py, PyArray1<f64>>, Vec<Vec<f64>>, Vec<bool>, Vec<bool>, Bound<'py, PyArray1<f64>>)> {
+        let edges = py.detach(|| self.with(|p| p.sensor_residuals(sensor)))?;
+        let t = edges.iter().map(|e| e.t).collect();
+        let weight = edges.iter().map(|e| e.weight).collect();
+        let active = edges.iter().map(|e| e.active).collect();
+        let outlier = edges.iter().map(|e| e.outlier).collect();
+        let residuals = edges.into_iter().map(|e| e.residual).collect();
+        Ok((PyArray1::from_vec(py, t), residuals, active, outlier, PyArray1::from_vec(py, weight)))
+    }
+
+    /// Joint marginal covariance of constant parameters: (blocks [(offset, dim)], covariance,
+    /// regularized, unconstrained names).
+    #[allow(clippy::type_complexity)]
+    fn joint_parameter_covariance<'py>(
+        &self,
+        py: Python<'py>,
+        names: Vec<String>,
+    ) -> PyResult<(Vec<(usize, usize)>, Bound<'py, PyArray2<f64>>, bool, Vec<String>)> {
+        let joint = py.detach(|| self.with(|p| p.joint_parameter_covariance(&names)))?;
+        let cov = if joint.covariance.nrows() == 0 {
+            PyArray2::zeros(py, [0, 0], false)
+        } else {
+            to_numpy(py, &joint.covariance)?
+        };
+        Ok((joint.blocks, cov, joint.regularized, joint.unconstrained))
     }
 }
 
