@@ -5,6 +5,8 @@
 #               in a loopback-only network namespace, which needs root)
 #   make bench  the batch-solve, LURCH, pose-graph and real-log benchmarks (numbers go to bench/RESULTS.md by hand)
 #   make bench-online  the online benchmarks: estimate latency in a 10 s window, 1-hour streaming memory
+#   make fuzz   a long fuzzing run (FUZZ_MINUTES, default 60) of the core's proptest targets and the
+#               API's hypothesis state machine; CI runs a small budget of both inside make test
 
 PYTHON ?= python3
 PIP := $(PYTHON) -m pip
@@ -63,6 +65,12 @@ bench: install
 	$(PYTHON) bench/lurch.py
 	$(PYTHON) bench/pose_graphs.py
 	$(PYTHON) bench/real_logs.py
+
+# a long run: FUZZ_MINUTES of rounds with fresh seeds and budgets far above CI's (docs/reliability.md)
+FUZZ_MINUTES ?= 60
+.PHONY: fuzz
+fuzz: install-test
+	$(PYTHON) tests/fuzz_campaign.py --minutes $(FUZZ_MINUTES)
 
 .PHONY: bench-online
 bench-online: install
