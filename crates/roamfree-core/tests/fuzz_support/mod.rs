@@ -362,8 +362,9 @@ pub fn apply(p: &mut FusionProblem, model: &mut Model, call: &Call) -> bool {
                     assert!(pose.iter().all(|v| v.is_finite()), "estimate returned {pose:?}");
                     Ok(())
                 }
-                Err(Error::Solve(_)) => {
-                    // a failed solve writes nothing back
+                Err(Error::Solve(_) | Error::NotDetermined { .. }) => {
+                    // a failed solve writes nothing back (the window's slide and the attachment
+                    // of waiting readings at its start stand: they are the estimate cycle's)
                     assert_eq!(constants, constant_values(p), "a failed estimate changed a parameter");
                     check_whole(p);
                     return false;
