@@ -21,10 +21,10 @@ one component per reading value (a custom reading holds no quaternion), ``e = �
 library's convention; its covariance is the reading's.
 
 Cost: one linearization calls the function ``1 + 2 k`` times, k the free tangent dimensions
-the reading touches (6 per pose, plus its free parameters): tens of microseconds per call in
-Python, against about a microsecond for a built-in sensor's whole linearization (measured in
-``bench/custom_sensor.py``). Use it to try a model; write it in Rust (``docs/adding-a-sensor.md``)
-when it is settled.
+the reading touches (6 per pose, plus its free parameters): about 40 µs per call, 500 µs per
+linearization of a position reading, against well under a microsecond for the built-in
+``ABSOLUTE_POSITION`` (``bench/custom_sensor.py``, numbers in ``bench/RESULTS.md``). Use it to
+try a model; write it in Rust (``docs/adding-a-sensor.md``) when it is settled.
 """
 
 from __future__ import annotations
