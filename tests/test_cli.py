@@ -165,7 +165,10 @@ def test_ctrl_c_stops_and_keeps_the_part_done(log, tmp_path):
     out = tmp_path / "interrupted"
     cmd = [sys.executable, "-m", "roamfree", "track", str(config), str(folder), "--out", str(out), "--quiet",
            "--realtime-factor", "1"]  # fmt: skip
-    proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    # a shell without job control starts background jobs with SIGINT ignored, and Python keeps
+    # an ignored SIGINT ignored: give the child the terminal's default, as a user's Ctrl-C has
+    proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                            preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))  # fmt: skip
     deadline = time.monotonic() + 120
     while not out.is_dir() and proc.poll() is None and time.monotonic() < deadline:
         time.sleep(0.1)  # the output folder is made when the log is open and the replay starts
