@@ -8,7 +8,7 @@ use std::sync::{Arc, Mutex};
 use std::thread;
 
 use nalgebra::DMatrix;
-use roamfree_core::graph::RejectReason;
+use roamfree_core::graph::{RejectReason, MAX_STRETCH};
 use roamfree_core::manifold::Domain;
 use roamfree_core::{FusionProblem, ProblemConfig};
 
@@ -73,8 +73,10 @@ fn four_threads_add_readings_while_a_loop_estimates_and_nothing_is_lost() {
         assert_eq!(c.attached + c.waiting + c.rejected_total(), steps / 10, "gps{g}: {c:?}");
         assert!(c.rejected.keys().all(|r| *r == RejectReason::OlderThanWindow), "{c:?}");
     }
-    // the window is bounded: 2 s of 50 Hz poses
-    assert!(p.graph().pose_count() <= 2 * 50 + 2);
+    // the window is bounded: 2 s of 50 Hz poses, stretched to at most MAX_STRETCH times that
+    // while updates stop at their iteration cap (the slide waits for a converged one)
+    let bound = (MAX_STRETCH * 2.0 * 50.0) as usize + 2;
+    assert!(p.graph().pose_count() <= bound, "{} poses, bound {bound}", p.graph().pose_count());
 }
 
 /// A robot driving straight along x at 1 m/s, whose exact odometry is the master, with GPS fixes
