@@ -14,6 +14,7 @@ from typing import Literal
 from pydantic import Field, PositiveFloat, PositiveInt, ValidationError, model_validator
 
 from ..api import SENSOR_SPECS, SolverMethod
+from ..ros2.spec import NodeSpec
 from .errors import ConfigError, from_validation_error
 from .parameters import Model, Parameter
 from .sensors import CsvSource, Sensor
@@ -167,16 +168,17 @@ class NodeOptions(Model):
     the frames and topics it publishes, the subscriptions' QoS, and where it writes the
     calibrated configuration at shutdown. Its rate and iterations are the ``track:`` section's."""
 
-    publish_at: Literal["now", "newest"] = "now"
-    world_frame: str = "world"
-    base_frame: str = "base_link"
-    tf_topic: str = "/tf"
-    odometry_topic: str = "~/odometry"
-    parameters_topic: str = "~/parameters"
-    counts_topic: str = "~/counts"
-    publish_covariance: bool = True
-    reliable: bool = True
-    qos_depth: PositiveInt = 1000
+    # the defaults are the node's own (NodeSpec), so that a configuration and a Python spec agree
+    publish_at: Literal["now", "newest"] = NodeSpec.publish_at
+    world_frame: str = NodeSpec.world_frame
+    base_frame: str = NodeSpec.base_frame
+    tf_topic: str = NodeSpec.tf_topic
+    odometry_topic: str = NodeSpec.odometry_topic
+    parameters_topic: str = NodeSpec.parameters_topic
+    counts_topic: str = NodeSpec.counts_topic
+    publish_covariance: bool = NodeSpec.publish_covariance
+    reliable: bool = NodeSpec.reliable
+    qos_depth: PositiveInt = NodeSpec.qos_depth
     calibrated_path: str | None = None
 
 
