@@ -242,7 +242,8 @@ def husky_calibration(tmp_path_factory):
     """``roamfree calibrate examples/husky.yaml`` on the whole bag (395 s): its output folder."""
     bag = data(HUSKY)
     out = tmp_path_factory.mktemp("husky") / "calibrate"
-    assert main(["calibrate", str(EXAMPLES / "husky.yaml"), str(bag), "--out", str(out), "--quiet", "--no-report"]) == 0
+    argv = ["calibrate", str(EXAMPLES / "husky.yaml"), str(bag), "--out", str(out), "--quiet", "--no-report"]
+    assert main([*argv, "--split-check"]) == 0
     return bag, out
 
 
@@ -254,7 +255,12 @@ def test_husky_calibration_recovers_the_imu_mount_and_the_gyro_bias(husky_calibr
     nominal and within 1° of the axis the rates turn about. Its rotation about the up axis only
     the accelerometer sees, through the robot's small accelerations: this log determines it to
     about 1.5° (1σ), and the estimate is within 3σ of the nominal (docs/real-data.md: about 3°
-    off it, so the issue's 2° is met for the tilt, not for this angle)."""
+    off it, so the issue's 2° is met for the tilt, not for this angle).
+
+    That 1σ is the information matrix's, and the split check shows it is not the real
+    uncertainty: the two halves of the bag, calibrated apart, put the angle about the up axis
+    18° apart, five of their combined σ (docs/real-data.md), and the check says so; the gyro
+    bias, which every turn shows, they agree on."""
     bag, out = husky_calibration
     s = json.loads((out / "summary.json").read_text())
     mount = parameter(s, "Gyro_misalignment")
@@ -273,6 +279,10 @@ def test_husky_calibration_recovers_the_imu_mount_and_the_gyro_bias(husky_calibr
     for k, column in ((0, "wx_rad_s"), (2, "wz_rad_s")):
         mean, sem = imu[column].mean(), imu[column].std() / np.sqrt(len(imu))
         assert abs(bias["value"][k] - mean) < 3 * np.hypot(bias["sigma"][k], sem), (k, bias, mean, sem)
+    split = {f["name"]: f for f in s["split_check"]}
+    about_up = split["Gyro_misalignment"]
+    assert not about_up["consistent"] and abs(about_up["z"][1]) > 3 and abs(about_up["difference"][1]) > 5, about_up
+    assert split["Gyro_bias"]["consistent"], split["Gyro_bias"]
     fused = s["metrics"]["distance_to_GPS"]["horizontal_rms"]
     dr = s["metrics"]["distance_to_GPS_dead_reckoning"]["horizontal_rms"]
     # the receiver's horizontal σ is 0.8-1.7 m; wheel odometry alone drifts tens of metres

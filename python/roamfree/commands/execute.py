@@ -42,6 +42,7 @@ from . import outputs
 from .metrics import distance_to_fixes, feature_errors, sensor_statistics, trajectory_error
 from .progress import Progress
 from .run import CHUNK, final_estimate, replay, solve_batch
+from .split_check import Z_LIMIT, split_check
 
 DESCRIPTIONS = {
     "calibrate": "Calibrate offline: read the whole log into one batch problem (long window, Levenberg-Marquardt), "
@@ -69,6 +70,9 @@ def parser(mode: str) -> argparse.ArgumentParser:
                        "as possible)")  # fmt: skip
         p.add_argument("--hold-parameters", action="store_true", help="hold every configured parameter at its value "
                        "(e.g. a calibrated file's); features first seen in the log are still estimated")  # fmt: skip
+    if mode == "calibrate":
+        p.add_argument("--split-check", action="store_true", help="also calibrate the log's two halves apart and "
+                       "say which parameters they disagree on beyond their 1σ (twice the solving time)")  # fmt: skip
     p.add_argument("--no-report", action="store_true", help="do not draw the HTML report")
     p.add_argument("--quiet", action="store_true", help="no progress bars")
     return p
@@ -211,6 +215,7 @@ def _finish(mode, args, session, state, out: Path, raw, ground_truth, reference,
         report = ObservabilityReport(checked=[e.name for e in estimated])
         print(f"roamfree {mode}: covariances unavailable: {e}", file=sys.stderr)
     parameters = _parameters(session, report, estimated, varying)
+    split = _split_check(mode, args, session, state, t, X)
     sigmas = {p["name"]: p["sigma"] for p in parameters if p.get("sigma") is not None}
     write_calibrated(out / "calibrated.yaml", session, raw, sigmas, report.findings, log=str(session.log))
     written.append("calibrated.yaml")
@@ -231,7 +236,9 @@ def _finish(mode, args, session, state, out: Path, raw, ground_truth, reference,
         "last_solve": None if state.last_stats is None else state.last_stats.__dict__,
         "seconds": {"reading": state.feed_seconds, "solving": state.solve_seconds, "total": time.perf_counter() - t_wall},
         "parameters": parameters, "not_determined": [f.__dict__ for f in report.findings],
-        "covariance_regularized": report.regularized, "sensors": rows, "features": features, "metrics": metrics,
+        "covariance_regularized": report.regularized,
+        "split_check": None if split is None else [f.as_dict() for f in split],
+        "sensors": rows, "features": features, "metrics": metrics,
         "enu_origin": None if session.sources.enu.origin is None else list(session.sources.enu.origin),
     }  # fmt: skip
     outputs.write_summary(out / "summary.json", summary)
@@ -241,11 +248,13 @@ def _finish(mode, args, session, state, out: Path, raw, ground_truth, reference,
                 "interrupted": state.interrupted}  # fmt: skip
         for k, f in enumerate(report.findings, 1):
             meta[f"not determined {k}"] = f.message
+        for k, f in enumerate([f for f in split or [] if not f.consistent], 1):
+            meta[f"halves disagree {k}"] = f.message
         if features:
             meta["features vs surveyed"] = f"RMS {metrics['features']['rms']:.3f} m over {len(features)} features"
         outputs.write_run_report(out, session, state, t, X, parameters, records, meta, ground_truth)
         written.append("report/index.html")
-    _print_summary(mode, session, state, parameters, report, metrics, out, written)
+    _print_summary(mode, session, state, parameters, report, metrics, out, written, split)
     if state.interrupted:
         print(f"roamfree {mode}: interrupted ({state.interrupted}); outputs written for the part done", file=sys.stderr)
         if state.solving is not None and state.solving.is_alive():
@@ -258,6 +267,17 @@ def _finish(mode, args, session, state, out: Path, raw, ground_truth, reference,
         print(f"roamfree {mode}: the solve failed: {state.first_failure}", file=sys.stderr)
         return 1
     return 0
+
+
+def _split_check(mode, args, session, state, t, X):
+    """The halves' comparison (:mod:`roamfree.commands.split_check`) when asked for and possible."""
+    if mode != "calibrate" or not getattr(args, "split_check", False) or state.interrupted or state.solver_failures:
+        return None
+    try:
+        return split_check(session, t, X, session.log_first_time)
+    except (ConfigError, SolverError, ValueError) as e:
+        print(f"roamfree {mode}: split check not done: {e}", file=sys.stderr)
+        return None
 
 
 def _solver_text(session) -> str:
@@ -288,7 +308,7 @@ def _metrics(session, state, t, X, dr, ground_truth, features) -> dict:
     return m
 
 
-def _print_summary(mode, session, state, parameters, report, metrics, out, written) -> None:
+def _print_summary(mode, session, state, parameters, report, metrics, out, written, split=None) -> None:
     cfg = session.config
     span = 0.0 if state.t_first is None else state.t_last - state.t_first
     fed = sum(c["attached"] + c["waiting"] + c["rejected"] for c in session.problem.counts.values())
@@ -311,6 +331,12 @@ def _print_summary(mode, session, state, parameters, report, metrics, out, writt
     if report.findings:
         print("NOT DETERMINED by the data:")
         for f in report.findings:
+            print(f"  ! {f.message}")
+    if split is not None:
+        bad = [f for f in split if not f.consistent]
+        print(f"split check: the two halves of the log agree within {Z_LIMIT:g}σ on "
+              f"{len(split) - len(bad)} of {len(split)} parameters" + (":" if bad else ""))  # fmt: skip
+        for f in bad:
             print(f"  ! {f.message}")
     for key, label in (("ate", "ATE vs ground truth"), ("ate_online", "ATE of the online poses")):
         if metrics.get(key):

@@ -70,6 +70,8 @@ class Session:
         #: sensor → [count, first error message] of readings the core refused as bad input
         self.invalid: dict[str, list] = {}
         self._buffer: collections.deque = collections.deque()
+        #: the time of the log's first reading (``start`` counts from it), once read
+        self.log_first_time: float | None = None
         self._stream = self._windowed(self.sources.readings())
         self.t_first_master = self._peek_first_master()
         t0 = config.initial_pose.t0 if config.initial_pose.t0 is not None else self.t_first_master - T0_LEAD
@@ -105,7 +107,7 @@ class Session:
         first = None
         for r in stream:
             if first is None:
-                first = r.t
+                first = self.log_first_time = r.t
             if r.t < first + self.start or (self.duration is not None and r.t > first + self.start + self.duration):
                 self.outside_window[r.sensor] += 1
                 continue
