@@ -101,6 +101,8 @@ def test_track_replays_online(log, tmp_path, capsys):
     out = tmp_path / "track"
     code, stdout, err = _run(capsys, "track", str(config), str(folder), "--out", str(out), "--quiet", "--window", "3")
     assert code == 0, err
+    # r and L start from the file's guesses: the run says so, once, and goes on
+    assert err.count("warning: Odo_L, Odo_r estimated online from the configuration's guesses") == 1, err
     summary = json.loads((out / "summary.json").read_text())
     assert summary["mode"] == "track" and summary["solver"]["window"] == 3.0
     assert summary["estimates"] >= 190  # 10 Hz over 20 s
@@ -109,6 +111,17 @@ def test_track_replays_online(log, tmp_path, capsys):
     error = np.linalg.norm(X[:, :3] - scenario.pose_at(t)[:, :3], axis=1)
     assert np.sqrt(np.mean(error**2)) < 0.03
     assert summary["metrics"]["ate_online"]["rmse"] == pytest.approx(np.sqrt(np.mean(error**2)), rel=0.05)
+
+
+def test_track_with_a_calibrated_file_or_held_parameters_does_not_warn(log, tmp_path, capsys):
+    folder, _, _, config = log
+    code, _, err = _run(capsys, "calibrate", str(config), str(folder), "--out", str(tmp_path / "c"), "--quiet",
+                        "--no-report")  # fmt: skip
+    assert code == 0, err
+    for argv in ([str(tmp_path / "c" / "calibrated.yaml")], [str(config), "--hold-parameters"]):
+        code, _, err = _run(capsys, "track", argv[0], str(folder), *argv[1:], "--out", str(tmp_path / "t"),
+                            "--quiet", "--no-report", "--window", "3", "--duration", "4")  # fmt: skip
+        assert code == 0 and "warning" not in err, (argv, err)
 
 
 def _one_line_error(code: int, err: str, command: str = "calibrate") -> str:

@@ -154,6 +154,26 @@ def _initial(session, name: str):
     return None if p is None else np.atleast_1d(p.initial())
 
 
+def _never_calibrated(session) -> list[str]:
+    """The estimated calibration parameters whose configured value carries no ``sigma``, i.e. a
+    guess rather than a calibration's output (features first seen in the log excluded)."""
+    estimated = {e.name for e in estimated_parameters(session)[0]}
+    names = []
+    for logical in session.sources.sensors:
+        s = logical.config
+        holder = logical.family or logical.name
+        if s.same_placement_as is None:
+            if s.displacement is not None and s.displacement.sigma is None:
+                names.append(f"{holder}_displacement")
+            if s.misalignment is not None and s.misalignment.sigma_deg is None:
+                names.append(f"{holder}_misalignment")
+        for suffix, p in s.parameters.items():
+            if p.value != "first_sight" and p.sigma is None:
+                names.append(f"{logical.name}_{suffix}")
+    names += [n for n, p in session.config.parameters.items() if p.sigma is None]
+    return sorted({n for n in names if n in estimated})
+
+
 def _fmt(v) -> str:
     a = np.atleast_1d(np.asarray(v, dtype=float))
     return f"{a[0]:.6g}" if len(a) == 1 else "[" + " ".join(f"{x:.5g}" for x in a) + "]"
@@ -178,6 +198,13 @@ def run(mode: str, argv) -> int:
         if getattr(args, "hold_parameters", False):
             for name in session.problem.parameters:
                 session.problem.set_parameter_fixed(name, True)
+        elif mode == "track":
+            guesses = _never_calibrated(session)
+            if guesses:
+                print(f"roamfree track: warning: {', '.join(guesses)} estimated online from the configuration's "
+                      f"guesses (no sigma: not a calibrated file); a {session.solver.window:g} s window may not "
+                      "determine them (docs/real-data.md): calibrate first and track the calibrated file, or pass "
+                      "--hold-parameters", file=sys.stderr)  # fmt: skip
         ground_truth = (
             None if config.ground_truth is None else read_ground_truth(config.ground_truth, session.sources.folder)
         )
