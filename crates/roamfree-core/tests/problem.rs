@@ -612,3 +612,46 @@ fn batch_calibration_recovers_wheel_radius_baseline_and_lever_arm_from_noise_fre
     }
     assert!(stats.final_cost < 1e-10, "{stats:?}");
 }
+
+/// A full (correlated) 3×3 covariance, `A Aᵀ + s I`.
+fn correlated_cov(seed: f64, s: f64) -> DMatrix<f64> {
+    let a = DMatrix::from_fn(3, 3, |r, c| ((r * 3 + c) as f64 * 0.61 + seed).cos() * 0.1);
+    &a * a.transpose() + DMatrix::identity(3, 3) * s
+}
+
+#[test]
+fn a_repeated_covariance_whitens_as_a_fresh_factorization_and_a_changed_one_is_factored_anew() {
+    // GPS readings off the poses (non-zero errors), each with its covariance; the same readings
+    // with unit covariance give the raw errors e, and each edge's residual must be L⁻¹ e for
+    // the factor L of its own covariance (factored here, independently of the problem)
+    let (c1, c2) = (correlated_cov(0.3, 1e-2), correlated_cov(1.1, 4e-2));
+    let readings = [(DT, 0.0, &c1), (2.0 * DT, 0.1, &c1), (DT, 0.2, &c2), (2.0 * DT, 0.3, &c1), (0.0, 0.4, &c1)];
+    let mut p = robot_with_three_poses();
+    let mut raw = robot_with_three_poses();
+    for &(t, offset, c) in &readings {
+        let z = [1.0 + offset, 2.0 - offset, 0.4 + 2.0 * offset];
+        attached_times(&p.add_measurement("gps", t, &z, c).unwrap());
+        attached_times(&raw.add_measurement("gps", t, &z, &cov(3, 1.0)).unwrap());
+    }
+    let (edges, errors) = (p.sensor_residuals("gps").unwrap(), raw.sensor_residuals("gps").unwrap());
+    assert_eq!(edges.len(), readings.len());
+    // the residuals come in reading-time order: match each reading by its (t, raw error)
+    let mut checked = 0;
+    for &(t, offset, c) in &readings {
+        let l = c.clone().cholesky().unwrap().l();
+        let candidates = errors.iter().zip(&edges).filter(|(e, _)| e.t == t);
+        let mut matched = false;
+        for (e, edge) in candidates {
+            let expected = l.solve_lower_triangular(&nalgebra::DVector::from_column_slice(&e.residual)).unwrap();
+            let scale = expected.norm().max(1.0);
+            if (0..3).all(|i| (edge.residual[i] - expected[i]).abs() <= 1e-12 * scale) {
+                matched = true;
+            }
+        }
+        assert!(matched, "reading at t = {t} (offset {offset}): no edge whitened by its own covariance");
+        checked += 1;
+    }
+    assert_eq!(checked, readings.len());
+    // the errors differ between readings, so a stale whitener would have been caught
+    assert!(errors.iter().all(|e| e.residual.iter().any(|v| v.abs() > 1e-3)));
+}

@@ -164,7 +164,7 @@ impl PoseGraph {
     /// Whether the sensor's latency parameter exists, and so its readings are timed exactly.
     fn exact_timing(&self, sensor: SensorId) -> Option<Option<String>> {
         let s = self.sensors.get(sensor);
-        s.exact_timing(self.parameters.contains(&format!("{}_delay", s.name)))
+        s.exact_timing(self.parameters.contains(&s.delay))
     }
 
     /// The poses a reading needs, if they exist: by its order; the bracketing pair for exact
@@ -226,16 +226,15 @@ impl PoseGraph {
         }
         let kind = sensor.kind.clone();
         self.initialize_from_reading(&reading, &poses);
-        let sensor = self.sensors.get(reading.sensor);
-        let mut names = vec![sensor.displacement.clone(), sensor.misalignment.clone()];
-        names.extend(sensor.parameter_names());
         let timing = self.exact_timing(reading.sensor);
-        if let Some(Some(delay)) = &timing {
-            names.push(delay.clone());
-        }
+        let sensor = self.sensors.get(reading.sensor);
+        let names = [&sensor.displacement, &sensor.misalignment]
+            .into_iter()
+            .chain(&sensor.parameters)
+            .chain(timing.as_ref().and_then(|delay| delay.as_ref()));
         let mut variables: Vec<VarId> = poses.iter().map(|p| p.1).collect();
-        let mut slots = Vec::with_capacity(names.len());
-        for name in &names {
+        let mut slots = Vec::with_capacity(sensor.parameters.len() + 3);
+        for name in names {
             // a parameter its first reading could not initialize (a non-finite inversion) is missing
             let Some((slot, ids)) = self.parameters.slot(name, reading.t, &mut self.factors) else {
                 return Outcome::Rejected(RejectReason::NonFiniteResidual);
@@ -264,11 +263,10 @@ impl PoseGraph {
         if sensor.gate.is_some_and(|gate| distance2 > gate) {
             return Outcome::Rejected(RejectReason::Gated);
         }
-        let robust = sensor.robust;
-        let factor = self.factors.add_factor(factor);
-        self.factors.set_robust_kernel(factor, robust);
+        // a new factor is no outlier: it is active as its sensor is (what `refresh_activity` says)
+        let (robust, enabled) = (sensor.robust, sensor.enabled);
+        let factor = self.factors.add_factor_with(factor, robust, enabled);
         self.origins.insert(factor, (reading.sensor, reading.t));
-        self.refresh_activity(factor);
         Outcome::Attached { factor, pose_times }
     }
 }

@@ -27,12 +27,13 @@ pub mod time;
 pub mod timeline;
 pub mod window;
 
+use nalgebra::DMatrix;
 use std::collections::{BTreeSet, HashMap};
 
 use crate::manifold::Domain;
 use crate::params::{PriorResidual, TimeVaryingParameter};
 use crate::sensors::{SensorKindRef, DISPLACEMENT_DOMAIN, MISALIGNMENT_DOMAIN};
-use crate::solve::{AutoDiffFactor, FactorGraph, FactorId, RobustKernel, VarId, Variable, Whitener};
+use crate::solve::{AutoDiffFactor, CovarianceError, FactorGraph, FactorId, RobustKernel, VarId, Variable, Whitener};
 
 pub use attach::Reading;
 pub use controls::SetPoints;
@@ -222,6 +223,19 @@ impl PoseGraph {
         self.sensors.get_mut(sensor).interpolate = interpolate;
     }
 
+    /// The whitener of the error of a reading of `sensor` with covariance `cov` (checked to be
+    /// `n×n`, finite, symmetric and positive definite): `diag(cov, σ²)` over the sensor's
+    /// constraint standard deviations, factored once and reused while the readings repeat it.
+    pub fn error_whitener(
+        &mut self,
+        sensor: SensorId,
+        cov: &DMatrix<f64>,
+        n: usize,
+    ) -> Result<Whitener, CovarianceError> {
+        let s = self.sensors.get_mut(sensor);
+        s.whitener_cache.error_whitener(cov, n, &s.constraint_std)
+    }
+
     pub fn set_constraint_std(&mut self, sensor: SensorId, std: Vec<f64>) {
         self.sensors.get_mut(sensor).constraint_std = std;
     }
@@ -379,12 +393,14 @@ impl PoseGraph {
     /// first reading cannot initialize.
     pub fn missing_parameters(&self, sensor: SensorId) -> Vec<String> {
         let s = self.sensors.get(sensor);
+        // the sensor's parameter names are in the spec's order (checked on every reading:
+        // nothing is formatted or allocated when none is missing)
         s.spec()
             .parameters
             .iter()
-            .filter(|p| !p.from_first_reading)
-            .map(|p| p.name_for(s.name()))
-            .filter(|n| !self.parameters.contains(n))
+            .zip(s.parameter_names())
+            .filter(|(p, n)| !p.from_first_reading && !self.parameters.contains(n))
+            .map(|(_, n)| n.clone())
             .collect()
     }
 

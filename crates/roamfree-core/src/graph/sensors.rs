@@ -7,7 +7,7 @@ use std::collections::HashMap;
 use super::controls::SetPoints;
 use super::outcome::SensorCounts;
 use crate::sensors::{Order, SensorKindRef, SensorSpec};
-use crate::solve::RobustKernel;
+use crate::solve::{RobustKernel, WhitenerCache};
 
 /// Index of a configured sensor.
 pub type SensorId = usize;
@@ -20,6 +20,10 @@ pub struct Sensor {
     /// Names of the parameters that place it (its own, or another sensor's when shared).
     pub(super) displacement: String,
     pub(super) misalignment: String,
+    /// Names of its own calibration parameters, in the order of its spec.
+    pub(super) parameters: Vec<String>,
+    /// Name of its latency parameter, `<name>_delay` (which exists only if the user adds it).
+    pub(super) delay: String,
     /// Standard deviations of the kinematic constraints its error appends.
     pub(super) constraint_std: Vec<f64>,
     /// A disabled sensor's edges (existing and new) stay in the graph but not in the cost.
@@ -38,6 +42,8 @@ pub struct Sensor {
     pub(super) set_points: SetPoints,
     /// Time of the previous reading, for a relative sensor.
     pub(super) last_relative_time: Option<f64>,
+    /// The whitener of its last reading's covariance (readings usually repeat it).
+    pub(super) whitener_cache: WhitenerCache,
 }
 
 impl Sensor {
@@ -94,16 +100,15 @@ impl Sensor {
     }
 
     /// Names of its own calibration parameters, in the order of its spec.
-    pub fn parameter_names(&self) -> Vec<String> {
-        self.spec().parameters.iter().map(|p| p.name_for(&self.name)).collect()
+    pub fn parameter_names(&self) -> &[String] {
+        &self.parameters
     }
 
     /// Whether its order-0 readings are evaluated at their own timestamp; `Some(delay)` names
     /// the latency parameter when there is one to estimate.
     pub(super) fn exact_timing(&self, has_delay: bool) -> Option<Option<String>> {
         let spec = self.spec();
-        (spec.order == Order::Pose && (self.interpolate || has_delay))
-            .then(|| has_delay.then(|| format!("{}_delay", self.name)))
+        (spec.order == Order::Pose && (self.interpolate || has_delay)).then(|| has_delay.then(|| self.delay.clone()))
     }
 }
 
@@ -146,12 +151,15 @@ impl SensorTable {
     /// Register a sensor placed by the parameters `<name>_displacement` and `<name>_misalignment`.
     pub(super) fn add(&mut self, name: &str, kind: SensorKindRef, master: bool) -> SensorId {
         let constraint_std = kind.spec().constraint_std.to_vec();
+        let parameters = kind.spec().parameters.iter().map(|p| p.name_for(name)).collect();
         self.sensors.push(Sensor {
             name: name.to_string(),
             kind,
             master,
             displacement: format!("{name}_displacement"),
             misalignment: format!("{name}_misalignment"),
+            parameters,
+            delay: format!("{name}_delay"),
             constraint_std,
             enabled: true,
             gate: None,
@@ -161,6 +169,7 @@ impl SensorTable {
             counts: SensorCounts::default(),
             set_points: SetPoints::default(),
             last_relative_time: None,
+            whitener_cache: WhitenerCache::default(),
         });
         let id = self.sensors.len() - 1;
         self.by_name.insert(name.to_string(), id);

@@ -6,7 +6,6 @@ use nalgebra::DMatrix;
 use super::{Error, FusionProblem, Result};
 use crate::graph::{Outcome, Reading};
 use crate::manifold::Domain;
-use crate::solve::Whitener;
 
 impl FusionProblem {
     /// Add a reading `z` of `sensor` at time `t` with covariance `cov` (of `z`; a quaternion in
@@ -40,14 +39,17 @@ impl FusionProblem {
             })?;
             z[at..at + 4].copy_from_slice(&q);
         }
-        let covariance_error = |source| Error::ReadingCovariance { sensor: sensor.into(), t, source };
-        Whitener::from_covariance(cov, spec.covariance_dim(z.len())).map_err(covariance_error)?;
+        // checked and factored once: the error's whitener extends the reading's (served from the
+        // sensor's cache when the covariance repeats the last one)
+        let n = spec.covariance_dim(z.len());
+        let whitener = self.graph.error_whitener(id, cov, n).map_err(|source| Error::ReadingCovariance {
+            sensor: sensor.into(),
+            t,
+            source,
+        })?;
         if let Some(parameter) = self.graph.missing_parameters(id).into_iter().next() {
             return Err(Error::MissingParameter { sensor: sensor.into(), parameter });
         }
-        let s = self.graph.sensors().get(id);
-        let error_cov = spec.error_covariance(cov, s.constraint_std());
-        let whitener = Whitener::from_covariance(&error_cov, spec.error_dim(z.len())).map_err(covariance_error)?;
         Ok(self.graph.add_reading(Reading::new(id, t, z, whitener)))
     }
 

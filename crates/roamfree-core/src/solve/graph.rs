@@ -84,10 +84,20 @@ impl FactorGraph {
 
     /// Add a factor; every variable it names must exist.
     pub fn add_factor(&mut self, factor: Box<dyn Factor>) -> FactorId {
+        self.add_factor_with(factor, None, true)
+    }
+
+    /// Add a factor with its robust kernel and whether it enters the cost (one insertion).
+    pub fn add_factor_with(
+        &mut self,
+        factor: Box<dyn Factor>,
+        robust: Option<RobustKernel>,
+        enabled: bool,
+    ) -> FactorId {
         debug_assert!(factor.variables().iter().all(|v| self.variables.contains_key(v)));
         let id = self.next_factor;
         self.next_factor += 1;
-        self.factors.insert(id, FactorEntry { factor: Arc::from(factor), enabled: true, robust: None });
+        self.factors.insert(id, FactorEntry { factor: Arc::from(factor), enabled, robust });
         id
     }
 

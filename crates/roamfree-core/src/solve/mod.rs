@@ -37,4 +37,4 @@ pub use marginalize::{marginalize, LinearPrior, Marginalization};
 pub use optimizer::{optimize, SolveError, SolveStats, SolveTimings, SolverMethod, SolverOptions, Termination};
 pub use pcg::{PcgOptions, Preconditioner};
 pub use robust::{KernelShape, RobustKernel};
-pub use whitener::{CovarianceError, Whitener};
+pub use whitener::{CovarianceError, Whitener, WhitenerCache};
