@@ -31,10 +31,8 @@ from ._validate import real as _real
 from ._validate import vector as _vector
 from .api_types import (
     _DOMAINS,
-    _REASONS_BY_NAME,
-    _REJECTED,
-    _STATUSES,
-    _WAITING,
+    _OUTCOMES,
+    _attached,
     _solver_method,
 )
 from .api_types import LIMITS as LIMITS
@@ -330,25 +328,29 @@ class FusionProblem:
         :class:`MeasurementResult`; bad input raises (``ValueError``, or ``KeyError`` for an
         unknown sensor) and leaves the problem unchanged.
         """
-        # the hot path: float64 arrays and a float t pass without a copy or a formatted message
         quaternion = self._quaternion_readings.get(sensor) if type(sensor) is str else None
         if quaternion is None:
             if not isinstance(sensor, str):
                 raise ValueError(f"sensor name must be a string, got {sensor!r}")
             raise KeyError(f"unknown sensor '{sensor}'")
+        # the hot path: a float t and float64 arrays go to the core as they are; anything else
+        # (None back, nothing added) is converted and checked here first
+        outcome = self._core.add_measurement_as_is(sensor, t, z, cov)
+        if outcome is None:
+            outcome = self._core.add_measurement(sensor, *self._reading(sensor, t, z, cov, quaternion))
+        if type(outcome) is tuple:
+            return _attached(outcome)
+        return _OUTCOMES[outcome]
+
+    def _reading(self, sensor: str, t, z, cov, quaternion: int) -> tuple:
+        """``t``, ``z`` and ``cov`` of a reading as the core takes them: a float, a float64
+        vector, an n×n float64 matrix (n variances become its diagonal)."""
         if type(t) is not float:
             t = self._timestamp(sensor, t)
-        if not (type(z) is np.ndarray and z.dtype == np.float64 and z.ndim == 1 and z.flags.c_contiguous):
-            z = _vector(z, lambda: f"sensor '{sensor}' at t={t}: z")
+        z = _vector(z, lambda: f"sensor '{sensor}' at t={t}: z")
         n = len(z) - quaternion
-        if not (type(cov) is np.ndarray and cov.dtype == np.float64 and cov.shape == (n, n) and cov.flags.c_contiguous):
-            cov = _covariance(cov, max(n, 0), lambda: f"sensor '{sensor}' at t={t}: cov")
-        status, reason, times = self._core.add_measurement(sensor, t, z, cov)
-        if times:
-            return MeasurementResult(MeasurementStatus.ATTACHED, None, tuple(times))
-        if reason is not None:
-            return _REJECTED[_REASONS_BY_NAME[reason]]
-        return _WAITING if status == "WAITING" else MeasurementResult(_STATUSES[status])
+        cov = _covariance(cov, max(n, 0), lambda: f"sensor '{sensor}' at t={t}: cov")
+        return t, z, cov
 
     # --- actuator set-points and prediction ---------------------------------------------
 

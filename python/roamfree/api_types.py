@@ -270,10 +270,28 @@ LIMITS: dict[str, tuple] = dict(_core.limits())
 #: arithmetic, so a cap above any n that fits in memory is never reached.
 MAX_PCG_ITERATIONS = 10**9
 
-_STATUSES = {m.value: m for m in MeasurementStatus}
-_REASONS_BY_NAME = {m.value: m for m in RejectReason}
-_WAITING = MeasurementResult(MeasurementStatus.WAITING)
-_REJECTED = {m: MeasurementResult(MeasurementStatus.REJECTED, m) for m in RejectReason}
+#: The results that carry no pose times, by the binding's name for them ("WAITING" or the
+#: stable name of a rejection's reason): one shared instance each (they are immutable).
+_OUTCOMES = {
+    "WAITING": MeasurementResult(MeasurementStatus.WAITING),
+    **{m.value: MeasurementResult(MeasurementStatus.REJECTED, m) for m in RejectReason},
+}
+
+
+def _attached(pose_times: tuple) -> MeasurementResult:
+    """``MeasurementResult(MeasurementStatus.ATTACHED, None, pose_times)``, built without the
+    frozen dataclass's ``__init__`` (its per-field ``object.__setattr__`` calls cost three times
+    more than filling the instance's dictionary; the fields and their values are the same)."""
+    result = _new(MeasurementResult)
+    fields = result.__dict__
+    fields["status"] = _ATTACHED
+    fields["reason"] = None
+    fields["pose_times"] = pose_times
+    return result
+
+
+_new = object.__new__
+_ATTACHED = MeasurementStatus.ATTACHED
 
 
 @dataclass(frozen=True, eq=False)

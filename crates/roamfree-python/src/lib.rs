@@ -16,11 +16,12 @@ mod custom_sensor;
 
 use std::sync::{Arc, Mutex};
 
-use numpy::{PyArray1, PyArray2, PyReadonlyArray1, PyReadonlyArray2};
+use numpy::{PyArray1, PyArray2, PyArrayMethods, PyReadonlyArray1, PyReadonlyArray2, PyUntypedArrayMethods};
 use pyo3::create_exception;
 use pyo3::exceptions::{PyKeyError, PyNotImplementedError, PyRuntimeError, PyValueError};
+use pyo3::intern;
 use pyo3::prelude::*;
-use pyo3::types::PyDict;
+use pyo3::types::{PyDict, PyFloat, PyString, PyTuple};
 
 use roamfree_core::graph::{Outcome, RejectReason};
 use roamfree_core::manifold::Domain;
@@ -105,6 +106,16 @@ fn termination_name(t: Termination) -> &'static str {
         Termination::NothingToSolve => "nothing_to_solve",
         Termination::NoDescent => "no_descent",
     }
+}
+
+/// A reading's outcome as the Python layer takes it: the attached pose times as a tuple,
+/// `"WAITING"`, or the stable name of the rejection's reason.
+fn outcome_object(py: Python<'_>, outcome: Outcome) -> PyResult<Bound<'_, PyAny>> {
+    Ok(match outcome {
+        Outcome::Attached { pose_times, .. } => PyTuple::new(py, pose_times)?.into_any(),
+        Outcome::Waiting => intern!(py, "WAITING").clone().into_any(),
+        Outcome::Rejected(reason) => PyString::new(py, reason.name()).into_any(),
+    })
 }
 
 fn matrix(a: &PyReadonlyArray2<'_, f64>) -> DMatrix<f64> {
@@ -401,23 +412,51 @@ impl Problem {
         self.with(|p| Ok(p.parameter_names()))
     }
 
-    /// Returns (status, reason, pose_times): status is "ATTACHED", "WAITING" or "REJECTED", and
-    /// reason the stable name of a rejection's reason.
-    fn add_measurement(
+    /// Add a reading: `t` a float, `z` a contiguous float64 vector, `cov` a contiguous float64
+    /// matrix (what the Python layer converts every accepted form to). Returns
+    /// [`outcome_object`]'s form.
+    fn add_measurement<'py>(
         &self,
+        py: Python<'py>,
         sensor: &str,
         t: f64,
-        z: PyReadonlyArray1<'_, f64>,
-        cov: PyReadonlyArray2<'_, f64>,
-    ) -> PyResult<(&'static str, Option<String>, Vec<f64>)> {
-        let z = z.as_slice()?.to_vec();
-        let cov = matrix(&cov);
-        let outcome = self.with(|p| p.add_measurement(sensor, t, &z, &cov))?;
-        Ok(match outcome {
-            Outcome::Attached { pose_times, .. } => ("ATTACHED", None, pose_times),
-            Outcome::Waiting => ("WAITING", None, Vec::new()),
-            Outcome::Rejected(reason) => ("REJECTED", Some(reason.name().to_string()), Vec::new()),
-        })
+        z: PyReadonlyArray1<'py, f64>,
+        cov: PyReadonlyArray2<'py, f64>,
+    ) -> PyResult<Bound<'py, PyAny>> {
+        let (z, cov) = (z.as_slice()?, matrix(&cov));
+        let outcome = self.with(|p| p.add_measurement(sensor, t, z, &cov))?;
+        outcome_object(py, outcome)
+    }
+
+    /// [`Self::add_measurement`] for arguments already in its form (a Python float `t`, or a
+    /// subclass of it such as `numpy.float64`, read as the float it is,
+    /// contiguous float64 arrays `z` of one dimension and `cov` of two), without converting
+    /// anything: `None` if any is not, before anything is added (the caller converts them and
+    /// calls `add_measurement`).
+    fn add_measurement_as_is<'py>(
+        &self,
+        py: Python<'py>,
+        sensor: &str,
+        t: &Bound<'py, PyAny>,
+        z: &Bound<'py, PyAny>,
+        cov: &Bound<'py, PyAny>,
+    ) -> PyResult<Option<Bound<'py, PyAny>>> {
+        let (Ok(t), Ok(z), Ok(cov)) = (t.cast::<PyFloat>(), z.cast::<PyArray1<f64>>(), cov.cast::<PyArray2<f64>>())
+        else {
+            return Ok(None);
+        };
+        let (rows, cols) = (cov.shape()[0], cov.shape()[1]);
+        // SAFETY: the arrays are read, not kept, while this thread holds the GIL and runs no
+        // Python code (the core calls none), so nothing writes to them meanwhile: numpy's
+        // borrow bookkeeping (a global table, looked up twice per array) is not needed for
+        // that. `as_slice` refuses arrays that are not contiguous.
+        let (Ok(z), Ok(c)) = (unsafe { z.as_slice() }, unsafe { cov.as_slice() }) else {
+            return Ok(None);
+        };
+        let cov = DMatrix::from_row_slice(rows, cols, c);
+        let t = t.value();
+        let outcome = self.with(|p| p.add_measurement(sensor, t, z, &cov))?;
+        outcome_object(py, outcome).map(Some)
     }
 
     /// Returns whether the set-point is kept (false: superseded before it could apply).
