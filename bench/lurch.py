@@ -8,13 +8,13 @@
 2. Online run: 10 s window, Gauss-Newton, ``estimate(iterations=5)`` after every 0.1 s of log,
    the calibrated parameters fixed, the markers tracked online; latency median and 99th
    percentile over the estimates made once the window is full, and ``add_measurement`` per call.
-3. ``add_measurement`` per call in batch mode, split into the Python validation of ``api.py``
-   and the binding call (``_core.add_measurement``: conversion, the core's checks, the edge),
-   per reading type: two problems fed the same readings, one through the API and one through
-   the binding, in alternate chunks of 200 calls (25 for one marker's readings), the best chunk
-   of each (the least disturbed by the shared machine's load); each piece of the API's
-   validation alone (best of 5 x 20000 calls); and a PyO3 round trip that does nothing
-   (``_core.window_info()``).
+3. ``add_measurement`` per call in batch mode, split into the Python of ``api.py`` and the
+   binding call it makes (``_core.add_measurement_as_is``: the arrays read in place, the core's
+   checks, the edge), per reading type: two problems fed the same readings, one through the API
+   and one through the binding, in alternate chunks of 200 calls (25 for one marker's
+   readings), the best chunk of each (the least disturbed by the shared machine's load); the
+   API's own pieces alone (best of 5 x 20000 calls); and a PyO3 round trip that does nothing
+   (``_core.window_info()``). ``--only add_measurement`` runs this section alone.
 
 Peer (same run, same process, GTSAM from its PyPI wheel): the same readings as factors with the
 calibration held at roamfree's estimate (GTSAM has no factors with these calibration
@@ -47,7 +47,7 @@ from pathlib import Path
 
 import numpy as np
 import roamfree as rf
-from roamfree import api, sim
+from roamfree import api_types, sim
 from roamfree.experiments import lurch_setup as setup
 from roamfree.sim import lurch
 
@@ -256,18 +256,17 @@ def _per_call(adds, name, readings, first, chunk=200):
     return [b * 1e6 for b in best]
 
 
-def _validation(name, sensor_type, z, cov):
-    """The pieces of api.py's add_measurement, each best of 5 x 20000 calls (microseconds)."""
+def _python_pieces(name):
+    """The pieces of api.py's add_measurement around the binding call, each best of 5 x 20000
+    calls (microseconds): the sensor lookup and type checks, and building the ATTACHED result."""
 
     def best(stmt):
         return min(timeit.repeat(stmt, number=20000, repeat=5)) / 20000 * 1e6
 
-    n = len(z)
+    sensors = {name: 0}
     return {
-        "_vector(z)": best(lambda: api._vector(z, f"sensor '{name}' at t={1.0}: z")),
-        "_covariance": best(lambda: api._covariance(cov, n, f"sensor '{name}' at t={1.0}: cov")),
-        "covariance_dim": best(lambda: api._core.covariance_dim(sensor_type, n)),
-        "result": best(lambda: api.MeasurementResult(api.MeasurementStatus("ATTACHED"), None, (1.0, 1.02))),
+        "lookup": best(lambda: sensors.get(name) if type(name) is str else None),
+        "result": best(lambda: api_types._attached((1.0, 1.02))),
     }
 
 
@@ -276,24 +275,20 @@ def add_measurement_breakdown(scenario):
     feed = setup.ReadingFeed.from_scenario(scenario)
     half = scenario.t0 + scenario.duration / 2
     cases = [
-        ("encoder, master (2 values)", "Odo", feed.encoders, half, "DIFF_DRIVE_KINEMATIC"),
-        ("scan matching (6 values)", "Hokuyo_left", feed.lasers[0], scenario.t_end, "GENERIC_ODOMETER"),
-        (
-            "marker (3 values)",
-            "FM_1",
-            feed.camera.select(feed.camera.ids == 0),
-            scenario.t_end,
-            "FIXED_FEATURE_POSITION",
-        ),
+        ("encoder, master (2 values)", "Odo", feed.encoders, half),
+        ("scan matching (6 values)", "Hokuyo_left", feed.lasers[0], scenario.t_end),
+        ("marker (3 values)", "FM_1", feed.camera.select(feed.camera.ids == 0), scenario.t_end),
     ]
     rows = []
-    for kind, name, readings, poses_until, sensor_type in cases:
+    for kind, name, readings, poses_until in cases:
         # the encoders create the poses of the second half; the others attach to existing ones
         first = int(np.searchsorted(readings.t, half + 1e-9)) if name == "Odo" else 0
         problems = [_problem_with_poses(scenario, feed, poses_until) for _ in range(2)]
         chunk = 200 if name != "FM_1" else 25
-        us = _per_call([problems[0].add_measurement, problems[1]._core.add_measurement], name, readings, first, chunk)
-        rows.append((kind, us[0], us[1], _validation(name, sensor_type, readings.z[0], readings.covariance(0))))
+        us = _per_call(
+            [problems[0].add_measurement, problems[1]._core.add_measurement_as_is], name, readings, first, chunk
+        )
+        rows.append((kind, us[0], us[1], _python_pieces(name)))
     RF = setup.make_problem(scenario, setup.LurchParameters.truth())
     round_trip = min(timeit.repeat(RF._core.window_info, number=20000, repeat=5)) / 20000 * 1e6
     return rows, round_trip
@@ -309,6 +304,11 @@ def main():
     parser.add_argument("--repeats", type=int, default=3, help="calibration runs per mode (default 3)")
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--no-gtsam", action="store_true")
+    parser.add_argument(
+        "--only",
+        choices=("calibration", "online", "add_measurement"),
+        help="run one section (online alone: with the true calibration in place of the calibrated one)",
+    )
     args = parser.parse_args()
     peer = not args.no_gtsam
     if peer:
@@ -322,9 +322,19 @@ def main():
         f"load average {' '.join(f'{x:.1f}' for x in __import__('os').getloadavg())}, {time.strftime('%Y-%m-%d %H:%M %Z')}"
     )
     scenario = sim.LurchScenario(duration=max(args.duration, WINDOW), seed=args.seed)
+    if args.only in (None, "calibration"):
+        params = calibration_section(scenario, args.repeats, peer)
+    else:
+        params = setup.LurchParameters.truth()
+    if args.only in (None, "online"):
+        online_section(scenario, params, peer)
+    if args.only in (None, "add_measurement"):
+        add_measurement_section(scenario)
 
+
+def calibration_section(scenario, repeats, peer):
     print("\n### Calibration solve (first 60 s, LM from Table 2's guesses)\n")
-    rows, params, feed = calibration_table(scenario, args.repeats)
+    rows, params, feed = calibration_table(scenario, repeats)
     print(
         "| run | edges | unknowns | solves | LM iterations | wall s (median) | CPU s (median) | ms/iteration (wall) | r error mm | L error mm |"
     )
@@ -341,7 +351,10 @@ def main():
             f"| GTSAM LM (calibration fixed) | {factors} factors | | 1 | {its} | {wall:.2f} | {cpu:.2f} | {wall / its * 1e3:.1f} | | |"
         )
         print(f"\nroamfree joint / GTSAM, ms per iteration: {joint[5] / joint[4] / (wall / its):.2f}")
+    return params
 
+
+def online_section(scenario, params, peer):
     print(f"\n### Online run ({scenario.duration:g} s, 10 s window, GN, estimate(iterations=5) at 10 Hz)\n")
     ours, its, errors, adds, theirs, cpu_estimate, cpu_adds = online(scenario, params, peer)
     print(
@@ -367,16 +380,17 @@ def main():
         + ", ".join(f"{np.median(cpu_adds[q * quarter : (q + 1) * quarter]) * 1e6:.0f}" for q in range(4))
     )
 
+
+def add_measurement_section(scenario):
     print("\n### add_measurement per call, batch mode (best chunk, microseconds)\n")
     rows, round_trip = add_measurement_breakdown(scenario)
     print(
-        "| reading | API call | binding call | Python in api.py (API - binding) | _vector(z) | _covariance | covariance_dim | MeasurementResult |"
+        "| reading | API call | binding call | Python in api.py (API - binding) | sensor lookup | MeasurementResult |"
     )
-    print("|---|---|---|---|---|---|---|---|")
+    print("|---|---|---|---|---|---|")
     for kind, api_us, core_us, v in rows:
         print(
-            f"| {kind} | {api_us:.2f} | {core_us:.2f} | {api_us - core_us:.2f} | {v['_vector(z)']:.2f} | "
-            f"{v['_covariance']:.2f} | {v['covariance_dim']:.2f} | {v['result']:.2f} |"
+            f"| {kind} | {api_us:.2f} | {core_us:.2f} | {api_us - core_us:.2f} | {v['lookup']:.2f} | {v['result']:.2f} |"
         )
     print(f"\nan empty PyO3 round trip (_core.window_info()): {round_trip:.2f} us")
 
