@@ -214,7 +214,11 @@ impl PoseGraph {
             if let Some(value) =
                 kind.initial_value(&suffix, &state, &reading.z).filter(|v| v.iter().all(|x| x.is_finite()))
             {
-                self.add_parameter(&name, Variable::new(domain, value, false));
+                self.add_parameter(&name, Variable::new(domain, value.clone(), false));
+                if let Some(std) = kind.unseen_prior_std(&suffix, &reading.z) {
+                    let whitener = Whitener::from_std(&std);
+                    self.add_parameter_prior(&name, reading.t, value, whitener);
+                }
             }
         }
     }

@@ -93,6 +93,12 @@ pub trait SensorKind: Send + Sync {
 
     /// The initial value of a `from_first_reading` parameter from a reading at `state`.
     fn initial_value(&self, suffix: &str, state: &SensorState<f64>, z: &[f64]) -> Option<Vec<f64>>;
+
+    /// The prior's standard deviations that hold what the model cannot see of a placed parameter.
+    /// (A sensor defined outside the model trait, such as a Python one, has none.)
+    fn unseen_prior_std(&self, _suffix: &str, _z: &[f64]) -> Option<Vec<f64>> {
+        None
+    }
 }
 
 impl<M: SensorModel + Clone> SensorKind for M {
@@ -110,6 +116,10 @@ impl<M: SensorModel + Clone> SensorKind for M {
 
     fn initial_value(&self, suffix: &str, state: &SensorState<f64>, z: &[f64]) -> Option<Vec<f64>> {
         SensorModel::initial_value(self, suffix, state, z)
+    }
+
+    fn unseen_prior_std(&self, suffix: &str, z: &[f64]) -> Option<Vec<f64>> {
+        SensorModel::unseen_prior_std(self, suffix, z)
     }
 }
 

@@ -20,8 +20,9 @@
 //!
 //! For a level scanner this is the range in its plane and the azimuth of F itself; when the
 //! robot tilts, the hit point slides along the pole, as it does on a real one. The feature's
-//! height F_z does not enter (a planar scanner cannot see it: it stays at its initial value
-//! under Levenberg-Marquardt); the scan plane must not be vertical (`n_z ≠ 0`). (Taking F
+//! height F_z does not enter (a planar scanner cannot see it: it stays at its initial value,
+//! held by a prior when a planar first reading placed the feature, under Levenberg-Marquardt's
+//! damping otherwise); the scan plane must not be vertical (`n_z ≠ 0`). (Taking F
 //! itself instead would make F_z weakly observable through the robot's tilt, and a solver
 //! then trades a few mrad of tilt against kilometres of height.)
 //!
@@ -41,6 +42,12 @@ use super::residual_parts::wrap_angle;
 use crate::manifold::{so3, Domain, Scalar};
 
 pub const PLANAR_DIM: usize = 2;
+/// σ (m) of the prior holding the height of a feature placed by a planar reading: small, so
+/// that the covariance of the feature says it is not estimated and a determinacy test along
+/// every direction (the deferred marginalization's) is not held up by it.
+pub const UNSEEN_HEIGHT_STD: f64 = 1e-3;
+/// σ (m) of that prior along the directions the readings do see: 10 km, no information.
+pub const NO_INFORMATION_STD: f64 = 1e4;
 pub const SPATIAL_DIM: usize = 3;
 
 #[derive(Clone, Copy, Debug, Default)]
@@ -134,5 +141,13 @@ impl SensorModel for FixedFeatureRangeBearing {
             range * elevation.sin(),
         );
         Some((state.position + so3::rotate(&state.orientation, &f_s)).as_slice().to_vec())
+    }
+
+    /// A planar reading never sees the feature's height: placed from one, the feature gets a
+    /// prior holding F_z at its initial value (the scan plane's height at first sight), σ
+    /// [`UNSEEN_HEIGHT_STD`], and none on F_x, F_y (σ [`NO_INFORMATION_STD`]).
+    fn unseen_prior_std(&self, suffix: &str, z: &[f64]) -> Option<Vec<f64>> {
+        (suffix == "Fposition" && z.len() == PLANAR_DIM)
+            .then(|| vec![NO_INFORMATION_STD, NO_INFORMATION_STD, UNSEEN_HEIGHT_STD])
     }
 }

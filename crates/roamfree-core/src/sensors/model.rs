@@ -354,4 +354,12 @@ pub trait SensorModel: Send + Sync + 'static {
     fn initial_value(&self, _suffix: &str, _state: &SensorState<f64>, _z: &[f64]) -> Option<Vec<f64>> {
         None
     }
+
+    /// For a parameter [`SensorModel::initial_value`] placed: the standard deviation per tangent
+    /// axis of a prior at that value which holds the directions the model cannot see from any
+    /// reading of this form (a planar scanner and a landmark's height), so that no solver meets
+    /// an undetermined variable; `None` (the default): the readings see every direction.
+    fn unseen_prior_std(&self, _suffix: &str, _z: &[f64]) -> Option<Vec<f64>> {
+        None
+    }
 }

@@ -99,6 +99,14 @@ impl Whitener {
         Self::from_inverse_factor(inverse_factor)
     }
 
+    /// Independent components of standard deviations `std` (positive and finite): `diag(1/σᵢ)`.
+    pub fn from_std(std: &[f64]) -> Self {
+        Self::from_inverse_factor(DMatrix::from_diagonal(&nalgebra::DVector::from_iterator(
+            std.len(),
+            std.iter().map(|s| 1.0 / s),
+        )))
+    }
+
     /// Unit covariance.
     pub fn identity(n: usize) -> Self {
         Self::from_inverse_factor(DMatrix::identity(n, n))
