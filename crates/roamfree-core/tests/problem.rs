@@ -612,3 +612,33 @@ fn batch_calibration_recovers_wheel_radius_baseline_and_lever_arm_from_noise_fre
     }
     assert!(stats.final_cost < 1e-10, "{stats:?}");
 }
+
+#[test]
+fn gauss_newton_solves_a_drive_whose_roll_about_the_gps_line_only_rounding_determines() {
+    // a straight drive along x with exact 6-DoF odometry and exact GPS fixes on the x axis,
+    // the first pose free and guessed 1 m off in y: turning the whole trajectory about the line
+    // of the fixes changes no error, so JᵀJ is singular in exact arithmetic along that roll and
+    // its smallest pivot is rounding, positive or not depending on the order of the operations
+    // (the supernodal factorization and the simplicial one disagree here; see solve::cholesky).
+    // The positions are determined all the same: Gauss-Newton must put every pose on the line.
+    let config = ProblemConfig { x0: vec![0.0, 1.0, 0.0, 1.0, 0.0, 0.0, 0.0], x0_fixed: false, ..Default::default() };
+    let mut p = FusionProblem::new(config).unwrap();
+    p.add_sensor("odo", "GENERIC_ODOMETER", true).unwrap();
+    p.add_sensor("gps", "ABSOLUTE_POSITION", false).unwrap();
+    p.set_solver_method(SolverMethod::GaussNewton);
+    for k in 1..=100 {
+        let t = k as f64 * 0.1;
+        p.add_measurement("odo", t, &[1.0, 0.0, 0.0, 0.0, 0.0, 0.0], &cov(6, 1e-4)).unwrap();
+        if k % 5 == 0 {
+            p.add_measurement("gps", t, &[t, 0.0, 0.0], &cov(3, 1e-4)).unwrap();
+        }
+    }
+    p.estimate(20).expect("positions are determined; only the roll is rounding");
+    // exact readings: the fit is exact up to the solve's convergence; 1e-6 m is 1e-4 of the
+    // GPS σ (1 cm)
+    for k in 0..=100 {
+        let t = k as f64 * 0.1;
+        let x = p.graph().pose_at(t).unwrap();
+        assert!((x[0] - t).abs() < 1e-6 && x[1].abs() < 1e-6 && x[2].abs() < 1e-6, "t = {t}: {x:?}");
+    }
+}

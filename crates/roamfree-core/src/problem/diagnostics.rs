@@ -20,7 +20,6 @@
 //! `1 / (ε D_ii)` — enormous, as it should be, instead of an error that hides which parameter is
 //! at fault. Nothing is written: both queries leave the problem as it was.
 
-use faer::linalg::solvers::Solve;
 use faer::Mat;
 use nalgebra::{DMatrix, DVector};
 

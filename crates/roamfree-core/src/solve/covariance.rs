@@ -16,7 +16,6 @@
 //! factor touches, or a singular H (some direction the readings do not determine), has no
 //! finite covariance: that is an error, not a matrix of huge numbers.
 
-use faer::linalg::solvers::Solve;
 use faer::Mat;
 use nalgebra::DMatrix;
 

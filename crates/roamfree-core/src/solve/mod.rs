@@ -17,6 +17,7 @@
 //! `½ ρ(‖r_k‖²)`, minimised by iteratively reweighted least squares. On request, marginal
 //! covariances are recovered from the same normal equations ([`covariance`]).
 
+pub mod cholesky;
 pub mod covariance;
 pub mod factor;
 pub mod graph;

@@ -24,16 +24,13 @@
 use std::collections::{BTreeMap, BTreeSet};
 use std::time::Instant;
 
-use faer::linalg::cholesky::llt::factor::LltError as NumericLltError;
-use faer::linalg::solvers::Solve;
-use faer::sparse::linalg::cholesky::{factorize_symbolic_cholesky, SymbolicCholeskyRaw};
-use faer::sparse::linalg::solvers::Llt;
-use faer::sparse::linalg::LltError;
 use faer::sparse::{SparseColMat, SparseColMatRef};
-use faer::{Mat, Side};
+use faer::Mat;
 use nalgebra::DVector;
 use rayon::prelude::*;
 
+use super::cholesky::CholeskyFactor;
+pub use super::cholesky::NotPositiveDefinite;
 use super::graph::{FactorEntry, FactorGraph, VarId, Variable};
 use super::structure::{enabled_factors, structure_key, Structure};
 
@@ -95,18 +92,6 @@ pub struct NormalEquations {
     hessian: Vec<f64>,
     gradient: Vec<f64>,
     costs: Vec<f64>,
-}
-
-/// The normal equations are not positive definite. `column`: the column of δ (in the layout's
-/// order) where the Cholesky factorization met a non-positive pivot, when one did; the variable
-/// it belongs to is the first, in the elimination order, that the readings leave undetermined.
-#[derive(Debug)]
-pub struct NotPositiveDefinite {
-    pub column: Option<usize>,
-}
-
-impl NotPositiveDefinite {
-    pub const SOMEWHERE: Self = Self { column: None };
 }
 
 /// One rayon task's share of the flat per-factor buffers.
@@ -276,12 +261,10 @@ impl NormalEquations {
         &self,
         system: &LinearSystem,
         damping: &DVector<f64>,
-    ) -> Result<Llt<usize, f64>, NotPositiveDefinite> {
+    ) -> Result<CholeskyFactor, NotPositiveDefinite> {
         let s = self.structure();
         let values = self.damped_values(system, damping);
-        let h = SparseColMatRef::new(s.symbolic.as_ref(), &values);
-        Llt::try_new_with_symbolic(s.cholesky.clone(), h, Side::Lower)
-            .map_err(|error| NotPositiveDefinite { column: pivot_column(&h, &error) })
+        s.cholesky.factorize(SparseColMatRef::new(s.symbolic.as_ref(), &values))
     }
 
     /// Solve `(JᵀJ + diag(damping)) δ = −Jᵀr`.
@@ -303,26 +286,6 @@ impl NormalEquations {
         let s = self.structure();
         let block = s.variable_offsets.iter().enumerate().filter_map(|(i, o)| o.map(|o| (o, i)));
         block.filter(|&(offset, _)| offset <= column).max().map(|(_, i)| s.variable_ids[i])
-    }
-}
-
-/// The column of `h` at which the factorization failed. The numeric factorization runs on
-/// `P h Pᵀ` (P: the fill-reducing ordering of the symbolic analysis) and reports the pivot in
-/// that order: as the count of columns done when it failed (1-based) in the simplicial
-/// factorization, as the column itself (0-based) in the supernodal one. Row i of `P h Pᵀ` is row
-/// `perm_fwd[i]` of `h`. The wrapper does not expose its analysis, so it is run again (the same
-/// defaults, deterministic): only on this failure path.
-fn pivot_column(h: &SparseColMatRef<'_, usize, f64>, error: &LltError) -> Option<usize> {
-    let LltError::Numeric(NumericLltError::NonPositivePivot { index }) = error else { return None };
-    let analysis =
-        factorize_symbolic_cholesky(h.symbolic(), Side::Lower, Default::default(), Default::default()).ok()?;
-    let pivot = match analysis.raw() {
-        SymbolicCholeskyRaw::Simplicial(_) => index.checked_sub(1)?,
-        SymbolicCholeskyRaw::Supernodal(_) => *index,
-    };
-    match analysis.perm() {
-        Some(perm) => perm.arrays().0.get(pivot).copied(),
-        None => (pivot < h.ncols()).then_some(pivot),
     }
 }
 

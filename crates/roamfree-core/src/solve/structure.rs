@@ -15,7 +15,8 @@
 //!   (`hessian_destination`), and for each local column the row of δ it belongs to
 //!   (`gradient_destination`), so numeric assembly is one pass of scatter-adds over flat
 //!   buffers, without sorting or searching;
-//! * faer's symbolic Cholesky of the pattern (AMD ordering, elimination tree, supernodes);
+//! * the symbolic Cholesky of the pattern ([`super::cholesky`]: AMD ordering, elimination tree,
+//!   supernodes);
 //! * a split of the factors into contiguous chunks of similar work for parallel linearization.
 //!
 //! A change of structure is detected by [`structure_key`], a hash over the layout and each
@@ -26,9 +27,9 @@ use std::collections::BTreeMap;
 use std::hash::{Hash, Hasher};
 use std::ops::Range;
 
-use faer::sparse::linalg::solvers::SymbolicLlt;
 use faer::sparse::SymbolicSparseColMat;
-use faer::Side;
+
+use super::cholesky::SymbolicFactorization;
 
 use super::graph::{FactorEntry, FactorGraph, FactorId, VarId};
 use super::normal_equations::Layout;
@@ -73,7 +74,7 @@ pub struct Structure {
     pub symbolic: SymbolicSparseColMat<usize>,
     /// CSC index of each diagonal entry (the first of its column: only the lower triangle).
     pub diagonal_at: Vec<usize>,
-    pub cholesky: SymbolicLlt<usize>,
+    pub cholesky: SymbolicFactorization,
     /// Contiguous factor ranges, linearized one per rayon task.
     pub chunks: Vec<Range<usize>>,
 }
@@ -171,7 +172,7 @@ impl Structure {
         }
         let diagonal_at = col_ptr[..dim].to_vec();
         let symbolic = SymbolicSparseColMat::new_checked(dim, dim, col_ptr, None, row_idx);
-        let cholesky = SymbolicLlt::try_new(symbolic.as_ref(), Side::Lower).expect("symbolic Cholesky");
+        let cholesky = SymbolicFactorization::new(symbolic.as_ref());
         let chunks = chunk_factors(&plans);
         Self {
             key,

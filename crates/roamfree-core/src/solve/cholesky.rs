@@ -1,0 +1,249 @@
+//! Sparse Cholesky factorization `P H Pᵀ = L Lᵀ` of the normal equations, on the symbolic
+//! analysis cached with the structure ([`super::structure`]).
+//!
+//! The analysis orders the scalar pattern of `H` by approximate minimum degree (P) and computes
+//! the elimination tree. On that one ordering there are two numeric variants, which compute the
+//! same `L` in different orders of floating-point operations:
+//!
+//! * **supernodal**: columns of `L` with the same structure below the diagonal (the 3 or 6
+//!   columns of a pose, and the chains of poses that fill in together) are grouped into dense
+//!   blocks, factorized and updated with dense matrix products;
+//! * **simplicial**: one column at a time, with scalar sparse updates.
+//!
+//! The pose blocks of `H` are dense, so its supernodes are never narrower than a pose and the
+//! dense kernels are not slower even on a block-banded chain, where faer's own flop-per-entry
+//! rule would pick the simplicial variant; on the calibration problems, whose calibration
+//! parameters and landmarks make dense columns, they are faster (bench/RESULTS.md "Solver
+//! round 3"). So the supernodal variant is used whenever the matrix has more than
+//! [`SUPERNODAL_MIN_DIM`] columns; below that the simplicial one, whose bookkeeping is lighter
+//! for the few-pose systems of small windows.
+//!
+//! **A matrix singular to rounding.** When the smallest eigenvalue of `H` is at the rounding
+//! level of its largest (a direction the readings determine only through rounding errors, such
+//! as the roll about a straight line of GPS fixes), whether some pivot comes out as a tiny
+//! positive number or as zero or negative depends on the order of the operations: the two
+//! variants can disagree. The factorization is declared not positive definite only when both
+//! break down: the supernodal one is retried once with the simplicial variant on the same
+//! ordering (built on first need and kept). A variable no reading determines at all (a zero
+//! column of `J`, an exactly rank-deficient factor) gives a zero pivot in both and is reported,
+//! with the column where the simplicial variant broke down.
+
+use std::sync::{Arc, OnceLock};
+
+use faer::dyn_stack::{MemBuffer, MemStack};
+use faer::linalg::cholesky::llt::factor::LltError as NumericLltError;
+use faer::sparse::linalg::cholesky::{
+    factorize_symbolic_cholesky, CholeskySymbolicParams, LltRef, SymbolicCholesky, SymbolicCholeskyRaw,
+    SymmetricOrdering,
+};
+use faer::sparse::linalg::{LltError, SupernodalThreshold};
+use faer::sparse::{SparseColMatRef, SymbolicSparseColMatRef};
+use faer::{get_global_parallelism, Conj, MatMut, Side};
+
+/// Smallest system factorized by the supernodal variant (see the module docs).
+pub const SUPERNODAL_MIN_DIM: usize = 64;
+
+/// The normal equations are not positive definite. `column`: the column of δ (in the layout's
+/// order) where the Cholesky factorization met a non-positive pivot, when one did; the variable
+/// it belongs to is the first, in the elimination order, that the readings leave undetermined.
+#[derive(Debug)]
+pub struct NotPositiveDefinite {
+    pub column: Option<usize>,
+}
+
+impl NotPositiveDefinite {
+    pub const SOMEWHERE: Self = Self { column: None };
+}
+
+/// The symbolic analysis of one pattern: the variant used first, and the simplicial one on the
+/// same ordering for the retry.
+#[derive(Debug)]
+pub struct SymbolicFactorization {
+    preferred: Arc<SymbolicCholesky<usize>>,
+    simplicial: OnceLock<Arc<SymbolicCholesky<usize>>>,
+}
+
+/// A numeric factor `L` of `P H Pᵀ`.
+pub struct CholeskyFactor {
+    symbolic: Arc<SymbolicCholesky<usize>>,
+    values: Vec<f64>,
+}
+
+impl SymbolicFactorization {
+    /// Analyse the lower triangle `pattern` (AMD ordering, elimination tree, supernodes), for the
+    /// variant its size calls for (see the module docs).
+    pub fn new(pattern: SymbolicSparseColMatRef<'_, usize>) -> Self {
+        Self::with_variant(pattern, pattern.ncols() > SUPERNODAL_MIN_DIM)
+    }
+
+    /// The same, with the first variant chosen by the caller.
+    pub fn with_variant(pattern: SymbolicSparseColMatRef<'_, usize>, supernodal: bool) -> Self {
+        let threshold =
+            if supernodal { SupernodalThreshold::FORCE_SUPERNODAL } else { SupernodalThreshold::FORCE_SIMPLICIAL };
+        let params = CholeskySymbolicParams { supernodal_flop_ratio_threshold: threshold, ..Default::default() };
+        let preferred = factorize_symbolic_cholesky(pattern, Side::Lower, SymmetricOrdering::Amd, params)
+            .expect("symbolic Cholesky of a valid pattern");
+        Self { preferred: Arc::new(preferred), simplicial: OnceLock::new() }
+    }
+
+    /// Whether the first variant is the supernodal one.
+    pub fn is_supernodal(&self) -> bool {
+        matches!(self.preferred.raw(), SymbolicCholeskyRaw::Supernodal(_))
+    }
+
+    /// The simplicial analysis on the preferred one's ordering.
+    fn simplicial(&self, pattern: SymbolicSparseColMatRef<'_, usize>) -> &Arc<SymbolicCholesky<usize>> {
+        self.simplicial.get_or_init(|| {
+            let ordering = match self.preferred.perm() {
+                Some(perm) => SymmetricOrdering::Custom(perm),
+                None => SymmetricOrdering::Identity,
+            };
+            let params = CholeskySymbolicParams {
+                supernodal_flop_ratio_threshold: SupernodalThreshold::FORCE_SIMPLICIAL,
+                ..Default::default()
+            };
+            let simplicial = factorize_symbolic_cholesky(pattern, Side::Lower, ordering, params)
+                .expect("symbolic Cholesky of a valid pattern");
+            Arc::new(simplicial)
+        })
+    }
+
+    /// Factorize `h` (lower triangle, on the analysed pattern), retrying with the simplicial
+    /// variant if the supernodal one meets a non-positive pivot (see the module docs).
+    pub fn factorize(&self, h: SparseColMatRef<'_, usize, f64>) -> Result<CholeskyFactor, NotPositiveDefinite> {
+        match numeric(&self.preferred, h) {
+            Ok(factor) => Ok(factor),
+            Err(error) if !self.is_supernodal() => Err(not_positive_definite(&self.preferred, &error)),
+            Err(_) => {
+                let simplicial = self.simplicial(h.symbolic());
+                numeric(simplicial, h).map_err(|error| not_positive_definite(simplicial, &error))
+            }
+        }
+    }
+}
+
+impl CholeskyFactor {
+    /// Overwrite `rhs` with `H⁻¹ rhs`.
+    pub fn solve_in_place(&self, rhs: MatMut<'_, f64>) {
+        let par = get_global_parallelism();
+        let mut memory = MemBuffer::new(self.symbolic.solve_in_place_scratch::<f64>(rhs.ncols(), par));
+        LltRef::new(&self.symbolic, &self.values).solve_in_place_with_conj(
+            Conj::No,
+            rhs,
+            par,
+            MemStack::new(&mut memory),
+        );
+    }
+}
+
+fn numeric(
+    symbolic: &Arc<SymbolicCholesky<usize>>,
+    h: SparseColMatRef<'_, usize, f64>,
+) -> Result<CholeskyFactor, LltError> {
+    let par = get_global_parallelism();
+    let mut values = vec![0.0; symbolic.len_val()];
+    let mut memory = MemBuffer::new(symbolic.factorize_numeric_llt_scratch::<f64>(par, Default::default()));
+    symbolic.factorize_numeric_llt(
+        &mut values,
+        h,
+        Side::Lower,
+        Default::default(),
+        par,
+        MemStack::new(&mut memory),
+        Default::default(),
+    )?;
+    Ok(CholeskyFactor { symbolic: Arc::clone(symbolic), values })
+}
+
+/// The error naming the column of `h` at which `symbolic`'s factorization failed. The numeric
+/// factorization runs on `P h Pᵀ` and reports the pivot in that order: as the count of columns
+/// done when it failed (1-based) in the simplicial variant, as the column itself (0-based) in
+/// the supernodal one. Row i of `P h Pᵀ` is row `perm_fwd[i]` of `h`.
+fn not_positive_definite(symbolic: &SymbolicCholesky<usize>, error: &LltError) -> NotPositiveDefinite {
+    let LltError::Numeric(NumericLltError::NonPositivePivot { index }) = error else {
+        return NotPositiveDefinite::SOMEWHERE;
+    };
+    let pivot = match symbolic.raw() {
+        SymbolicCholeskyRaw::Simplicial(_) => index.checked_sub(1),
+        SymbolicCholeskyRaw::Supernodal(_) => Some(*index),
+    };
+    let column = pivot.and_then(|pivot| match symbolic.perm() {
+        Some(perm) => perm.arrays().0.get(pivot).copied(),
+        None => (pivot < symbolic.ncols()).then_some(pivot),
+    });
+    NotPositiveDefinite { column }
+}
+
+#[cfg(test)]
+mod tests {
+    use faer::sparse::{SparseColMat, Triplet};
+    use faer::Mat;
+    use nalgebra::{DMatrix, DVector};
+
+    use super::*;
+    use crate::testing::SampleRng;
+
+    /// The lower triangle of the dense symmetric `h`, every entry of it stored (zeros too).
+    fn lower(h: &DMatrix<f64>) -> SparseColMat<usize, f64> {
+        let n = h.nrows();
+        let triplets: Vec<Triplet<usize, usize, f64>> =
+            (0..n).flat_map(|c| (c..n).map(move |r| (r, c))).map(|(r, c)| Triplet::new(r, c, h[(r, c)])).collect();
+        SparseColMat::try_new_from_triplets(n, n, &triplets).unwrap()
+    }
+
+    /// `BᵀB + I` over n coordinates, B random: well conditioned, dense.
+    fn spd(n: usize, rng: &mut SampleRng) -> DMatrix<f64> {
+        let b = DMatrix::from_vec(n, n, rng.normal_vector(n * n, 1.0));
+        b.transpose() * &b + DMatrix::identity(n, n)
+    }
+
+    #[test]
+    fn both_variants_solve_as_the_dense_cholesky_does() {
+        let mut rng = SampleRng::new(3);
+        for (n, supernodal) in [(20, false), (20, true), (90, false), (90, true)] {
+            let h = spd(n, &mut rng);
+            let rhs = DVector::from_vec(rng.normal_vector(n, 1.0));
+            let want = h.clone().cholesky().unwrap().solve(&rhs);
+            let sparse = lower(&h);
+            let analysis = SymbolicFactorization::with_variant(sparse.symbolic(), supernodal);
+            assert_eq!(analysis.is_supernodal(), supernodal);
+            let factor = analysis.factorize(sparse.as_ref()).unwrap();
+            let mut x = Mat::<f64>::from_fn(n, 1, |i, _| rhs[i]);
+            factor.solve_in_place(x.as_mut());
+            let got = DVector::from_fn(n, |i, _| x[(i, 0)]);
+            assert!((&got - &want).amax() < 1e-10 * want.amax(), "n = {n}, supernodal = {supernodal}");
+        }
+    }
+
+    #[test]
+    fn an_undetermined_coordinate_is_named_by_both_variants() {
+        // a zero row and column (a coordinate no reading sees), and separately two coordinates
+        // seen only through their difference (an exactly rank-deficient pair): zero pivots in
+        // exact arithmetic and in floating point, whatever the order of the operations
+        let mut rng = SampleRng::new(4);
+        for n in [30, 90] {
+            let mut zero_column = spd(n, &mut rng);
+            let k = n / 3;
+            zero_column.row_mut(k).fill(0.0);
+            zero_column.column_mut(k).fill(0.0);
+            let mut difference = DMatrix::identity(n, n);
+            let (a, b) = (n / 4, n / 2);
+            difference[(a, a)] = 1.0;
+            difference[(b, b)] = 1.0;
+            difference[(a, b)] = -1.0;
+            difference[(b, a)] = -1.0;
+            for supernodal in [false, true] {
+                let sparse = lower(&zero_column);
+                let analysis = SymbolicFactorization::with_variant(sparse.symbolic(), supernodal);
+                let error = analysis.factorize(sparse.as_ref()).err().expect("a zero column is singular");
+                assert_eq!(error.column, Some(k), "n = {n}, supernodal = {supernodal}");
+
+                let sparse = lower(&difference);
+                let analysis = SymbolicFactorization::with_variant(sparse.symbolic(), supernodal);
+                let error = analysis.factorize(sparse.as_ref()).err().expect("a rank-deficient pair is singular");
+                // the breakdown is at whichever of the two is eliminated second
+                assert!(matches!(error.column, Some(c) if c == a || c == b), "n = {n}: {error:?}");
+            }
+        }
+    }
+}
