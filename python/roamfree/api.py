@@ -509,7 +509,7 @@ class FusionProblem:
 
     def set_tolerances(
         self,
-        function_tolerance: float = 1e-6,
+        function_tolerance: float = 1e-5,
         step_tolerance: float = 1e-8,
         absolute_function_tolerance: float = 1e-6,
         gradient_tolerance: float = 1e-10,
@@ -517,7 +517,7 @@ class FusionProblem:
         """Stop rules (``stats.termination`` names the one that stopped a solve; 0 disables one):
 
         * ``function_tolerance``: relative cost decrease ``(F_prev - F) / F_prev`` of a step
-          (``"cost_converged"``; GTSAM's relative error tolerance is 1e-5, Ceres' 1e-6);
+          (``"cost_converged"``; GTSAM's relative error tolerance, 1e-5; Ceres' is 1e-6);
         * ``absolute_function_tolerance``: absolute decrease ``F_prev - F``
           (``"absolute_cost_converged"``; GTSAM 1e-5);
         * ``step_tolerance``: ``|delta| <= tol (|x| + tol)`` (``"step_converged"``; Ceres 1e-8);

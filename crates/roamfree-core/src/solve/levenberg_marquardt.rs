@@ -24,6 +24,22 @@
 //!   more than the tolerances, the solve goes on from there. So LM never reports convergence
 //!   while a full Gauss-Newton step would still lower the cost by more than the tolerance.
 //!
+//! **Why this schedule.** GTSAM damps with `λI` (λ₀ = 1e-5, ÷10 on success, ×10 on failure),
+//! which on pose graphs (information ~1e2-1e6 per coordinate) is Gauss-Newton from the first
+//! step; Marquardt's `λD` with λ₀ = 1e-5 and Nielsen's 1/3 floor (Ceres') damps the bending
+//! modes for a dozen iterations (2-3.5× GTSAM's iterations on the standard pose graphs,
+//! measured before this schedule). With
+//! λ₀ = 1e-8 relative and the 1/10 floor the path is Gauss-Newton's wherever Gauss-Newton
+//! descends, and the damping still scales with each coordinate's curvature (angles and metres,
+//! calibration parameters of any unit), which `λI` does not. Measured from the g2o files'
+//! vertices (bench/RESULTS.md "Pose graphs"), with the relative decrease tolerance at GTSAM's
+//! 1e-5: intel, M3500, city10000 and parking-garage in GTSAM's iterations or fewer, the same
+//! cost to 6 digits; sphere2500 in 6 to GTSAM's 5, as roamfree's own Gauss-Newton (GTSAM's
+//! path is one step shorter there, which no damping of ours changes). On the non-convex
+//! variants (M3500a/b/c, sphere_bignoise_vertex3) no schedule tried reached GTSAM's minimum on
+//! every file (bench/RESULTS.md "Solver round 2"): this one ends lower than GTSAM on three of
+//! the four.
+//!
 //! Robust kernels enter through the reweighted residuals (IRLS, [`super::robust`]): the model
 //! is the reweighted quadratic, the actual decrease that of `½Σρ`, so the gain ratio also
 //! measures how well the frozen weights predict the robust cost.

@@ -23,11 +23,19 @@
 //!
 //! | rule | option | default | reference |
 //! |---|---|---|---|
-//! | relative decrease `(F_prev − F)/F_prev ≤ tol` | `function_tolerance` | 1e-6 | Ceres 1e-6, GTSAM 1e-5 |
+//! | relative decrease `(F_prev − F)/F_prev ≤ tol` | `function_tolerance` | 1e-5 | GTSAM 1e-5, Ceres 1e-6 |
 //! | absolute decrease `F_prev − F ≤ tol` | `absolute_function_tolerance` | 1e-6 | GTSAM 1e-5 |
 //! | gradient `‖Jᵀr‖∞ ≤ tol` | `gradient_tolerance` | 1e-10 | Ceres 1e-10 |
 //! | step `‖δ‖ ≤ tol (‖x‖ + tol)` | `step_tolerance` | 1e-8 | Ceres 1e-8 |
 //! | iteration budget | `max_iterations` | 20 | the online budget `estimate(iterations=k)` |
+//!
+//! The relative tolerance is GTSAM's: Gauss-Newton converges quadratically near a minimum, so
+//! once a step lowers the cost by less than 1e-5 of it, what is left to gain is far smaller
+//! still; Ceres' 1e-6 costs one more linearization on some pose graphs (M3500: 6 iterations
+//! instead of 5, at the same cost to 7 digits) and no estimate of the calibration benchmarks
+//! moves between the two (bench/RESULTS.md "Solver round 3"). The absolute tolerance stays below GTSAM's
+//! 1e-5, which on a well-fitted problem of small cost (a few exact readings) would be most of
+//! the cost.
 //!
 //! [`SolveStats::termination`] names the rule that stopped the solve. An iteration is one
 //! linearization followed by a step (taken or not), as in GTSAM.
@@ -80,7 +88,7 @@ impl Default for SolverOptions {
         Self {
             method: SolverMethod::GaussNewton,
             max_iterations: 20,
-            function_tolerance: 1e-6,
+            function_tolerance: 1e-5,
             absolute_function_tolerance: 1e-6,
             gradient_tolerance: 1e-10,
             step_tolerance: 1e-8,
