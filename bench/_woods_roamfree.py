@@ -137,6 +137,8 @@ class OnlineConfig:
     every: int = 1
     #: deferred marginalization's σ threshold (m); None: every pose marginalized as it leaves
     defer: float | None = 0.01
+    #: first-estimate Jacobians on (True) or off (False); None: the library's default
+    fej: bool | None = None
 
     @property
     def label(self) -> str:
@@ -155,6 +157,8 @@ class OnlineConfig:
             parts.append(f"every {self.every * W.DT:g} s")
         if self.defer != 0.01:
             parts.append("no deferral" if self.defer is None else f"deferral {self.defer:g} m")
+        if self.fej is not None:
+            parts.append("FEJ" if self.fej else "no FEJ")
         return "roamfree fixed-lag " + ", ".join(parts)
 
 
@@ -163,6 +167,8 @@ def run_online(log: W.WoodsLog, cfg: OnlineConfig, track_landmarks=False):
     RF = problem(log, cfg.lag, cfg.solver, cfg.huber)
     RF.set_tolerances(cfg.function_tolerance, 1e-12)
     RF.set_deferred_marginalization(cfg.defer)
+    if cfg.fej is not None:
+        RF.first_estimate_jacobians = cfg.fej
     rec = OnlineRecord()
     seen: dict = {}
     init = (lambda j, i, pose: log.landmarks[j]) if cfg.init == "truth" else None

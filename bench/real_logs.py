@@ -81,7 +81,7 @@ def pct(xs, q) -> float:
 
 def parse_variant(words) -> R.OnlineConfig:
     """``solver=LM iterations=20 lag=20 huber=none tol=1e-6 init=truth delay=5 every=100
-    defer=none``."""
+    defer=none fej=on``."""
     kw = {}
     names = {"tol": "function_tolerance", "it": "iterations"}
     for word in words:
@@ -93,6 +93,10 @@ def parse_variant(words) -> R.OnlineConfig:
             kw[key] = int(value)
         elif key in ("lag", "huber", "function_tolerance", "defer"):
             kw[key] = None if value.lower() in ("none", "full") else float(value)
+        elif key == "fej":
+            if value.lower() not in ("on", "off"):
+                raise SystemExit(f"--variant: fej takes on or off, not {value!r}")
+            kw[key] = value.lower() == "on"
         else:
             raise SystemExit(f"--variant: unknown key {key!r} in {word!r}")
     return R.OnlineConfig(**kw)
@@ -343,7 +347,7 @@ def main(argv=None) -> None:
         nargs="+",
         action="append",
         metavar="KEY=VALUE",
-        help="a roamfree fixed-lag configuration (repeatable): solver=GN|LM iterations=N lag=S huber=K|none tol=F init=reading|truth delay=N every=N",
+        help="a roamfree fixed-lag configuration (repeatable): solver=GN|LM iterations=N lag=S huber=K|none tol=F init=reading|truth delay=N every=N defer=S|none fej=on|off",
     )
     parser.add_argument(
         "--no-huber", action="store_true", help="least squares on the range-bearing readings (every method)"

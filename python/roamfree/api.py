@@ -607,6 +607,21 @@ class FusionProblem:
         self._core.set_deferred_marginalization(std, int(max_poses))
 
     @property
+    def first_estimate_jacobians(self) -> bool:
+        """Fixed lag: whether every factor touching a variable a marginal prior reaches takes its
+        Jacobian at the estimate the prior was linearized at (first-estimate Jacobians; its
+        residual is still evaluated at the current estimate), so that the prior and the factors
+        that stay see the same linearization (``docs/online.md``). Set it before the first
+        estimate; turned off later, the first estimates kept so far are dropped."""
+        return self._core.first_estimate_jacobians()
+
+    @first_estimate_jacobians.setter
+    def first_estimate_jacobians(self, on: bool) -> None:
+        if not isinstance(on, bool):
+            raise TypeError(f"first_estimate_jacobians must be True or False, got {on!r}")
+        self._core.set_first_estimate_jacobians(on)
+
+    @property
     def deferred_poses(self) -> int:
         """Poses out of the window waiting for a parameter they read to be determined."""
         return self._core.deferred_poses()

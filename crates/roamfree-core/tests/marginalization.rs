@@ -14,8 +14,8 @@ use common::PoseBetween;
 use nalgebra::{DMatrix, DVector};
 use roamfree_core::manifold::{Domain, Scalar};
 use roamfree_core::solve::{
-    marginalize, optimize, AutoDiffFactor, FactorGraph, Residual, SolverMethod, SolverOptions, VarId, Variable,
-    Whitener,
+    marginalize, marginalize_keeping_first_estimates, optimize, AutoDiffFactor, FactorGraph, Residual, SolverMethod,
+    SolverOptions, VarId, Variable, Whitener,
 };
 use roamfree_core::testing::{check_factor_jacobians, random_point, SampleRng};
 
@@ -156,4 +156,140 @@ fn the_prior_is_psd_of_the_blanket_rank_and_passes_the_jacobian_check_on_manifol
     let lin = prior.linearize(&vars);
     let j = DMatrix::from_fn(lin.residual.len(), 12, |r, c| lin.jacobians[c / 6].as_ref().unwrap()[(r, c % 6)]);
     assert!((j.transpose() * j).symmetric_eigen().eigenvalues.iter().all(|l| *l > -1e-9));
+}
+
+/// An SE3 chain with a prior on pose 0: its first two poses marginalized with first estimates
+/// kept, and the rest moved off their values.
+fn chain_with_first_estimates(rng: &mut SampleRng) -> (FactorGraph, Vec<VarId>) {
+    let mut graph = FactorGraph::new();
+    let poses: Vec<VarId> =
+        (0..5).map(|_| graph.add_variable(Variable::new(Domain::SE3, random_point(Domain::SE3, rng), false))).collect();
+    let anchor = PoseBetween { z: graph.variable(poses[0]).value.clone() };
+    let origin = graph.add_variable(Variable::new(Domain::SE3, vec![0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0], true));
+    graph.add_factor(Box::new(AutoDiffFactor::new(anchor, vec![origin, poses[0]], Whitener::identity(6))));
+    for k in 0..4 {
+        // readings near the relative poses of the values: a problem near its minimum
+        let (a, b) = (&graph.variable(poses[k]).value, &graph.variable(poses[k + 1]).value);
+        let relative = Domain::SE3.compose(&Domain::SE3.inverse(a), b);
+        let f = PoseBetween { z: Domain::SE3.plus(&relative, &rng.normal_vector(6, 0.05)) };
+        let w = Whitener::from_covariance(&rng.spd_matrix(6, 0.1), 6).unwrap();
+        graph.add_factor(Box::new(AutoDiffFactor::new(f, vec![poses[k], poses[k + 1]], w)));
+    }
+    let report = marginalize_keeping_first_estimates(&mut graph, &[poses[0], poses[1]].into());
+    assert_eq!(report.blanket, vec![poses[2]]);
+    (graph, poses)
+}
+
+#[test]
+fn first_estimates_are_the_blanket_values_at_marginalization_and_the_jacobians_are_taken_there() {
+    let mut rng = SampleRng::new(5);
+    let (mut graph, poses) = chain_with_first_estimates(&mut rng);
+    // the blanket {2} keeps its value then; the others have none
+    let at_marginalization = graph.variable(poses[2]).value.clone();
+    assert_eq!(graph.first_estimates.keys().copied().collect::<Vec<_>>(), vec![poses[2]]);
+    assert_eq!(graph.first_estimates[&poses[2]], at_marginalization);
+    for &p in &poses[2..] {
+        let var = graph.variable_mut(p);
+        var.value = var.domain.plus(&var.value, &rng.normal_vector(6, 0.1));
+    }
+    // the factor 2 → 3: Jacobian at (first estimate of 2, current 3), residual at (current 2, 3)
+    let (&id, entry) = graph.factors.iter().find(|(_, e)| e.factor.variables() == [poses[2], poses[3]]).unwrap();
+    let (lin, _) = graph.linearize_factor(entry);
+    let at_first = [Variable::new(Domain::SE3, at_marginalization.clone(), false), graph.variable(poses[3]).clone()];
+    let want = entry.factor.linearize(&[&at_first[0], &at_first[1]]);
+    let current = entry.factor.residual(&graph.variables_of(entry.factor.as_ref()));
+    assert!((&lin.residual - &current).norm() < 1e-12, "residual not at the current values");
+    for (got, want) in lin.jacobians.iter().zip(&want.jacobians) {
+        assert!((got.as_ref().unwrap() - want.as_ref().unwrap()).norm() < 1e-12, "Jacobian not at the first estimate");
+    }
+    // and they differ from the Jacobians at the current values (the test can tell them apart)
+    let plain = entry.factor.linearize(&graph.variables_of(entry.factor.as_ref()));
+    assert!((plain.jacobians[0].as_ref().unwrap() - want.jacobians[0].as_ref().unwrap()).norm() > 1e-3);
+    // the factor 3 → 4 touches no first estimate: linearized at the current values
+    let (_, other) = graph.factors.iter().find(|(_, e)| e.factor.variables() == [poses[3], poses[4]]).unwrap();
+    let (lin, _) = graph.linearize_factor(other);
+    let plain = other.factor.linearize(&graph.variables_of(other.factor.as_ref()));
+    assert!((lin.jacobians[0].as_ref().unwrap() - plain.jacobians[0].as_ref().unwrap()).norm() < 1e-15);
+    // a removed variable takes its first estimate with it
+    graph.factors.remove(&id);
+    graph.factors.retain(|_, e| !e.factor.variables().contains(&poses[2]));
+    graph.remove_variable(poses[2]);
+    assert!(graph.first_estimates.is_empty());
+}
+
+#[test]
+fn a_gauss_newton_step_with_first_estimates_solves_the_first_estimate_normal_equations() {
+    // δ = −(J̄ᵀJ̄)⁻¹ J̄ᵀ r(x), J̄ the stacked Jacobians at the first estimates, r at x: built
+    // here factor by factor and compared with the solver's one step
+    let mut rng = SampleRng::new(8);
+    let (mut graph, poses) = chain_with_first_estimates(&mut rng);
+    for &p in &poses[2..] {
+        let var = graph.variable_mut(p);
+        var.value = var.domain.plus(&var.value, &rng.normal_vector(6, 0.05));
+    }
+    let free = &poses[2..];
+    let column = |v: VarId| free.iter().position(|p| *p == v).map(|i| 6 * i);
+    let mut h = DMatrix::<f64>::zeros(18, 18);
+    let mut g = DVector::<f64>::zeros(18);
+    for entry in graph.factors.values() {
+        let vars = entry.factor.variables();
+        let point: Vec<Variable> = vars
+            .iter()
+            .map(|v| {
+                let var = graph.variable(*v);
+                let value = graph.first_estimates.get(v).unwrap_or(&var.value).clone();
+                Variable::new(var.domain, value, var.fixed)
+            })
+            .collect();
+        let refs: Vec<&Variable> = point.iter().collect();
+        let jac = entry.factor.linearize(&refs).jacobians;
+        let r = entry.factor.residual(&graph.variables_of(entry.factor.as_ref()));
+        for (va, ja) in vars.iter().zip(&jac) {
+            let (Some(a), Some(ja)) = (column(*va), ja) else { continue };
+            let mut rows = g.rows_mut(a, 6);
+            rows += ja.transpose() * &r;
+            for (vb, jb) in vars.iter().zip(&jac) {
+                let (Some(b), Some(jb)) = (column(*vb), jb) else { continue };
+                let mut view = h.view_mut((a, b), (6, 6));
+                view += ja.transpose() * jb;
+            }
+        }
+    }
+    let delta = -h.clone().cholesky().unwrap().solve(&g);
+    let before: Vec<Vec<f64>> = free.iter().map(|p| graph.variable(*p).value.clone()).collect();
+    let options = SolverOptions { method: SolverMethod::GaussNewton, max_iterations: 1, ..Default::default() };
+    let stats = optimize(&mut graph, &options).unwrap();
+    assert_eq!((stats.iterations, stats.damped_steps), (1, 0), "{stats:?}");
+    for (i, p) in free.iter().enumerate() {
+        let want = Domain::SE3.plus(&before[i], &delta.as_slice()[6 * i..6 * i + 6]);
+        let got = &graph.variable(*p).value;
+        for (a, b) in got.iter().zip(&want) {
+            assert!((a - b).abs() < 1e-9, "pose {i}: {got:?} vs {want:?}");
+        }
+    }
+}
+
+#[test]
+fn first_estimates_change_nothing_on_a_linear_problem() {
+    // constant Jacobians: the fixed-lag estimate still equals the batch one
+    for seed in 0..3 {
+        let mut batch = chain(30, seed);
+        solve(&mut batch.graph);
+        let mut lagged = chain(30, seed);
+        let mut removed = 0;
+        for upto in [4, 9, 15] {
+            solve(&mut lagged.graph);
+            let old: BTreeSet<VarId> = lagged.states[removed..upto].iter().copied().collect();
+            marginalize_keeping_first_estimates(&mut lagged.graph, &old);
+            removed = upto;
+        }
+        assert!(!lagged.graph.first_estimates.is_empty());
+        solve(&mut lagged.graph);
+        for &v in lagged.states[removed..].iter().chain([&lagged.parameter]) {
+            let (got, want) = (&lagged.graph.variable(v).value, &batch.graph.variable(v).value);
+            for (a, b) in got.iter().zip(want) {
+                assert!((a - b).abs() < 1e-9, "seed {seed}: variable {v}: {got:?} vs batch {want:?}");
+            }
+        }
+    }
 }

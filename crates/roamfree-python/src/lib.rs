@@ -496,6 +496,18 @@ impl Problem {
         self.with(|p| p.set_deferred_marginalization(std_threshold, max_poses))
     }
 
+    /// Factors touching a marginal prior's variables take their Jacobians at its linearization point.
+    fn set_first_estimate_jacobians(&self, on: bool) -> PyResult<()> {
+        self.with(|p| {
+            p.set_first_estimate_jacobians(on);
+            Ok(())
+        })
+    }
+
+    fn first_estimate_jacobians(&self) -> PyResult<bool> {
+        self.with(|p| Ok(p.graph().first_estimate_jacobians()))
+    }
+
     fn deferred_poses(&self) -> PyResult<usize> {
         self.with(|p| Ok(p.graph().deferred_poses()))
     }

@@ -144,7 +144,7 @@ impl PoseGraph {
         let mut info = DMatrix::<f64>::zeros(n, n);
         for f in factors {
             let e = &self.factors.factors[f];
-            let (lin, _) = e.linearize(&self.factors.variables_of(e.factor.as_ref()));
+            let (lin, _) = self.factors.linearize_factor(e);
             for (var, j) in e.factor.variables().iter().zip(&lin.jacobians) {
                 if let (true, Some(j)) = (*var == v, j) {
                     info += j.transpose() * j;

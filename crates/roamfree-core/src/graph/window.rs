@@ -10,7 +10,7 @@ use std::collections::BTreeSet;
 use super::attach::Reading;
 use super::outcome::{Outcome, RejectReason};
 use super::PoseGraph;
-use crate::solve::{marginalize, Marginalization, VarId};
+use crate::solve::{marginalize, marginalize_keeping_first_estimates, Marginalization, VarId};
 
 /// The window's length, where it starts, and what left it.
 pub(super) struct Window {
@@ -25,6 +25,9 @@ pub(super) struct Window {
     pub(super) last_update_converged: bool,
     /// What the last slide did.
     pub(super) last_slide: Slide,
+    /// Whether the variables a marginal prior reaches keep their first estimate for the
+    /// Jacobians of every factor on them ([`crate::solve::marginalize`]).
+    pub(super) first_estimate_jacobians: bool,
 }
 
 /// What the slide at the start of an estimate did.
@@ -42,6 +45,9 @@ pub struct Slide {
 /// How far (× the lag) the window may stretch while its slide waits for a converged update.
 pub const MAX_STRETCH: f64 = 2.0;
 
+/// First-estimate Jacobians by default (see [`PoseGraph::set_first_estimate_jacobians`]).
+pub const DEFAULT_FIRST_ESTIMATE_JACOBIANS: bool = false;
+
 impl Default for Window {
     fn default() -> Self {
         Self {
@@ -51,6 +57,7 @@ impl Default for Window {
             marginalizations: 0,
             last_update_converged: true,
             last_slide: Slide::default(),
+            first_estimate_jacobians: DEFAULT_FIRST_ESTIMATE_JACOBIANS,
         }
     }
 }
@@ -59,6 +66,21 @@ impl PoseGraph {
     /// Keep only the last `lag` seconds of poses (marginalizing older ones); `None`: batch.
     pub fn set_window(&mut self, lag: Option<f64>) {
         self.window.lag = lag;
+    }
+
+    /// Whether the factors touching a marginal prior's variables take their Jacobians at the
+    /// estimate the prior was linearized at (first-estimate Jacobians,
+    /// [`crate::solve::marginalize`]). Applies to the marginalizations from now on; turned off, the
+    /// first estimates kept so far are dropped.
+    pub fn set_first_estimate_jacobians(&mut self, on: bool) {
+        self.window.first_estimate_jacobians = on;
+        if !on {
+            self.factors.first_estimates.clear();
+        }
+    }
+
+    pub fn first_estimate_jacobians(&self) -> bool {
+        self.window.first_estimate_jacobians
     }
 
     pub fn window_length(&self) -> Option<f64> {
@@ -151,7 +173,11 @@ impl PoseGraph {
         if old.is_empty() {
             return None;
         }
-        let report = marginalize(&mut self.factors, &old);
+        let report = if self.window.first_estimate_jacobians {
+            marginalize_keeping_first_estimates(&mut self.factors, &old)
+        } else {
+            marginalize(&mut self.factors, &old)
+        };
         let live = &self.factors.factors;
         self.origins.retain(|f, _| live.contains_key(f));
         self.outliers.retain(|f| live.contains_key(f));

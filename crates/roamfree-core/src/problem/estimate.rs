@@ -154,6 +154,12 @@ impl FusionProblem {
         Ok(())
     }
 
+    /// First-estimate Jacobians for the factors touching a marginal prior's variables
+    /// ([`crate::solve::marginalize`]).
+    pub fn set_first_estimate_jacobians(&mut self, on: bool) {
+        self.graph.set_first_estimate_jacobians(on);
+    }
+
     /// What consensus disabled and enabled, oldest first.
     pub fn consensus_events(&self) -> &[ConsensusEvent] {
         &self.consensus_events

@@ -6,6 +6,11 @@
 //! A factor entry may carry a [`RobustKernel`]: then its cost term is `½ ρ(‖r‖²)` and the
 //! solver sees its linearization reweighted by `√ρ'` ([`FactorEntry::linearize`]); the factor
 //! itself stays a plain least-squares factor (see [`super::robust`]).
+//!
+//! A variable may carry a **first estimate** ([`FactorGraph::first_estimates`]): the value at
+//! which a marginal prior was linearized for it. Every factor touching it is then linearized with
+//! its Jacobian at that value and its residual at the current one (first-estimate Jacobians, see
+//! [`super::marginalize`]).
 
 use std::collections::{BTreeMap, BTreeSet};
 use std::sync::Arc;
@@ -56,6 +61,20 @@ impl FactorEntry {
         (linearization, cost)
     }
 
+    /// [`Self::linearize`] with the Jacobian taken at `jacobian_point` (first estimates) and
+    /// the residual, cost and robust weight at `variables`.
+    pub fn linearize_at(&self, variables: &[&Variable], jacobian_point: Option<&[Variable]>) -> (Linearization, f64) {
+        let Some(point) = jacobian_point else { return self.linearize(variables) };
+        let refs: Vec<&Variable> = point.iter().collect();
+        let mut linearization = self.factor.linearize(&refs);
+        linearization.residual = self.factor.residual(variables);
+        let cost = robust::cost_term(self.robust.as_ref(), &linearization.residual);
+        if let Some(kernel) = &self.robust {
+            kernel.reweight(&mut linearization);
+        }
+        (linearization, cost)
+    }
+
     /// This factor's cost term, `½ ρ(‖r‖²)` (`½ ‖r‖²` without a kernel).
     pub fn cost(&self, variables: &[&Variable]) -> f64 {
         robust::cost_term(self.robust.as_ref(), &self.factor.residual(variables))
@@ -66,6 +85,9 @@ impl FactorEntry {
 pub struct FactorGraph {
     pub variables: BTreeMap<VarId, Variable>,
     pub factors: BTreeMap<FactorId, FactorEntry>,
+    /// The value each variable in a marginal prior's blanket had when the first such prior was
+    /// linearized, if first-estimate Jacobians are on (see [`super::marginalize`]).
+    pub first_estimates: BTreeMap<VarId, Vec<f64>>,
     next_variable: VarId,
     next_factor: FactorId,
 }
@@ -123,7 +145,37 @@ impl FactorGraph {
 
     /// Take a variable out; no factor may name it any more.
     pub fn remove_variable(&mut self, id: VarId) -> Option<Variable> {
+        self.first_estimates.remove(&id);
         self.variables.remove(&id)
+    }
+
+    /// A factor's linearization as the solver sees it: Jacobians at the first estimates where
+    /// its variables have them ([`Self::jacobian_point_of`]), the rest at the current values.
+    pub fn linearize_factor(&self, entry: &FactorEntry) -> (Linearization, f64) {
+        let point = self.jacobian_point_of(entry.factor.as_ref());
+        entry.linearize_at(&self.variables_of(entry.factor.as_ref()), point.as_deref())
+    }
+
+    /// The variables of a factor at which its Jacobian is taken: the first estimate where a
+    /// variable has one (`None` if none of them has: then the current values, as in
+    /// [`Self::variables_of`]).
+    pub fn jacobian_point_of(&self, factor: &dyn Factor) -> Option<Vec<Variable>> {
+        if self.first_estimates.is_empty() || !factor.variables().iter().any(|v| self.first_estimates.contains_key(v)) {
+            return None;
+        }
+        Some(
+            factor
+                .variables()
+                .iter()
+                .map(|id| {
+                    let var = &self.variables[id];
+                    match self.first_estimates.get(id) {
+                        Some(first) => Variable { value: first.clone(), ..var.clone() },
+                        None => var.clone(),
+                    }
+                })
+                .collect(),
+        )
     }
 
     /// Whether a factor enters the cost.

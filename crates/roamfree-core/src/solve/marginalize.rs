@@ -21,9 +21,22 @@
 //! whose cost `½‖r_prior‖²` equals, to second order around x̄_B, the cost of F_M minimised over M
 //! (up to a constant). Its linearization point x̄_B stays fixed: the prior is always evaluated
 //! through `x_B ⊟ x̄_B`, so it keeps the information it had at marginalization time while the
-//! other factors are relinearized at every iteration. This is the usual fixed-lag compromise;
-//! strictly consistent first-estimate Jacobians would also hold the other factors on B at x̄_B.
-//! Fixed variables are never part of δ: a fixed blanket variable is a constant of the prior.
+//! other factors are relinearized at every iteration. Fixed variables are never part of δ: a
+//! fixed blanket variable is a constant of the prior.
+//!
+//! *First-estimate Jacobians* (Huang, Mourikis & Roumeliotis 2010, "Observability-based rules
+//! for designing consistent EKF SLAM estimators"; Dong-Si & Mourikis 2011 for fixed-lag
+//! smoothing). The prior's information `AᵀA` about x_B is `J_Bᵀ J_B` of the removed factors at
+//! x̄_B. A factor that stays and also touches x_B is relinearized at the current x_B: as x_B moves
+//! away from x̄_B, the two no longer describe the same linearization, and the window may gain
+//! information along directions that the readings do not determine (a gauge direction the prior
+//! and the remaining factors see at different angles), which makes the covariance too small.
+//! With [`marginalize_keeping_first_estimates`], each blanket variable keeps its value at the first
+//! marginalization that reached it as its *first estimate* ([`FactorGraph::first_estimates`]);
+//! from then on every factor touching it takes its Jacobian there (its residual still at the
+//! current values: the cost and its minimum are the same, only the linearization of the
+//! directions changes), and so do later marginalizations. The first estimate goes when the
+//! variable is removed.
 
 use std::collections::{BTreeMap, BTreeSet};
 
@@ -85,7 +98,19 @@ pub struct Marginalization {
 
 /// Remove `variables` and every factor touching them, adding the equivalent linear prior on
 /// their Markov blanket. Disabled factors touching them are dropped (they carry no information).
+/// The factors are linearized as the solver does (at the first estimates where there are some).
 pub fn marginalize(graph: &mut FactorGraph, variables: &BTreeSet<VarId>) -> Marginalization {
+    marginalize_impl(graph, variables, false)
+}
+
+/// [`marginalize`], and the blanket variables that have no first estimate yet get their current
+/// value as one: the factors touching them take their Jacobians there from now on (see the
+/// module docs).
+pub fn marginalize_keeping_first_estimates(graph: &mut FactorGraph, variables: &BTreeSet<VarId>) -> Marginalization {
+    marginalize_impl(graph, variables, true)
+}
+
+fn marginalize_impl(graph: &mut FactorGraph, variables: &BTreeSet<VarId>, keep_first: bool) -> Marginalization {
     let touching: Vec<FactorId> = graph
         .factors
         .iter()
@@ -121,8 +146,8 @@ pub fn marginalize(graph: &mut FactorGraph, variables: &BTreeSet<VarId>) -> Marg
         if !e.enabled {
             continue;
         }
-        // with its robust kernel's weight, as the solver sees it
-        let (lin, _) = e.linearize(&graph.variables_of(e.factor.as_ref()));
+        // with its robust kernel's weight, and first-estimate Jacobians, as the solver sees it
+        let (lin, _) = graph.linearize_factor(e);
         let blocks: Vec<(usize, &DMatrix<f64>)> = e
             .factor
             .variables()
@@ -172,11 +197,17 @@ pub fn marginalize(graph: &mut FactorGraph, variables: &BTreeSet<VarId>) -> Marg
             result.prior = Some(graph.add_factor(Box::new(AutoDiffFactor::new(prior, blanket.clone(), whitener))));
         }
     }
+    if keep_first && result.prior.is_some() {
+        for v in &blanket {
+            let value = graph.variable(*v).value.clone();
+            graph.first_estimates.entry(*v).or_insert(value);
+        }
+    }
     for id in &touching {
         graph.factors.remove(id);
     }
     for v in variables {
-        graph.variables.remove(v);
+        graph.remove_variable(*v);
     }
     result.removed_factors = touching.len();
     result.removed_variables = variables.len();

@@ -33,7 +33,7 @@ pub mod whitener;
 pub use covariance::{marginal_covariances, CovarianceRecoveryError};
 pub use factor::{AutoDiffFactor, Factor, Linearization, Residual};
 pub use graph::{FactorGraph, FactorId, VarId, Variable};
-pub use marginalize::{marginalize, LinearPrior, Marginalization};
+pub use marginalize::{marginalize, marginalize_keeping_first_estimates, LinearPrior, Marginalization};
 pub use optimizer::{optimize, SolveError, SolveStats, SolveTimings, SolverMethod, SolverOptions, Termination};
 pub use pcg::{PcgOptions, Preconditioner};
 pub use robust::{KernelShape, RobustKernel};

@@ -20,6 +20,9 @@
 //!
 //! The solve works on a dense copy of the variables it reads ([`NormalEquations::state`]):
 //! no map look-up per factor per iteration, and a rejected step is undone by dropping a copy.
+//! Beside it, the first estimates of those that have one ([`NormalEquations::first_estimates`]):
+//! a factor touching such a variable takes its Jacobian there and its residual at the state
+//! (first-estimate Jacobians, [`super::marginalize`]).
 
 use std::collections::{BTreeMap, BTreeSet};
 use std::time::Instant;
@@ -147,6 +150,15 @@ impl NormalEquations {
         self.structure().variable_ids.iter().map(|id| graph.variables[id].clone()).collect()
     }
 
+    /// The first estimates of the variables of [`Self::state`], in the same order (empty if no
+    /// variable has one).
+    pub fn first_estimates(&self, graph: &FactorGraph) -> Vec<Option<Vec<f64>>> {
+        if graph.first_estimates.is_empty() {
+            return Vec::new();
+        }
+        self.structure().variable_ids.iter().map(|id| graph.first_estimates.get(id).cloned()).collect()
+    }
+
     /// Write the free values of `state` back into `graph`.
     pub fn write_back(&self, state: &[Variable], graph: &mut FactorGraph) {
         let s = self.structure();
@@ -200,12 +212,19 @@ impl NormalEquations {
         tasks
     }
 
-    /// Linearize every enabled factor at `state` and assemble the system (see the module docs).
-    pub fn linearize(&mut self, factors: &[&FactorEntry], state: &[Variable]) -> LinearSystem {
+    /// Linearize every enabled factor at `state` and assemble the system (see the module docs);
+    /// `first`: [`Self::first_estimates`], where the Jacobians of the variables that have one
+    /// are taken.
+    pub fn linearize(
+        &mut self,
+        factors: &[&FactorEntry],
+        state: &[Variable],
+        first: &[Option<Vec<f64>>],
+    ) -> LinearSystem {
         let start = Instant::now();
         let structure = self.structure.as_ref().expect("prepare before assembling");
         let tasks = Self::tasks(structure, &mut self.hessian, &mut self.gradient, &mut self.costs);
-        let run = |task: Task<'_>| linearize_task(structure, factors, state, task);
+        let run = |task: Task<'_>| linearize_task(structure, factors, state, first, task);
         if tasks.len() == 1 {
             tasks.into_iter().for_each(run);
         } else {
@@ -253,7 +272,8 @@ impl NormalEquations {
     pub fn assemble(&mut self, graph: &FactorGraph, layout: &Layout) -> LinearSystem {
         let factors = self.prepare(graph, layout);
         let state = self.state(graph);
-        self.linearize(&factors, &state)
+        let first = self.first_estimates(graph);
+        self.linearize(&factors, &state, &first)
     }
 
     fn damped_values(&self, system: &LinearSystem, damping: &DVector<f64>) -> Vec<f64> {
@@ -327,8 +347,15 @@ fn pivot_column(h: &SparseColMatRef<'_, usize, f64>, error: &LltError) -> Option
 }
 
 /// Pass 1 for one chunk of factors: linearize, reweight, and form the local `JᵀJ`, `Jᵀr`.
-fn linearize_task(structure: &Structure, factors: &[&FactorEntry], state: &[Variable], task: Task<'_>) {
+fn linearize_task(
+    structure: &Structure,
+    factors: &[&FactorEntry],
+    state: &[Variable],
+    first_estimates: &[Option<Vec<f64>>],
+    task: Task<'_>,
+) {
     let mut refs: Vec<&Variable> = Vec::with_capacity(8);
+    let mut at_first: Vec<Variable> = Vec::with_capacity(8);
     let mut residual = vec![0.0; structure.max_residual_dim];
     let mut jacobian = vec![0.0; structure.max_jacobian_len];
     let Some(first) = structure.factors.get(task.factors.start) else { return };
@@ -342,7 +369,21 @@ fn linearize_task(structure: &Structure, factors: &[&FactorEntry], state: &[Vari
         let r = &mut residual[..n];
         let j = &mut jacobian[..n * m];
         j.fill(0.0);
-        entry.factor.linearize_into(&refs, &structure.slot_columns[plan.slots.clone()], r, j);
+        let slots = &structure.slot_variables[plan.slots.clone()];
+        let columns = &structure.slot_columns[plan.slots.clone()];
+        if !first_estimates.is_empty() && slots.iter().any(|&i| first_estimates[i].is_some()) {
+            // first-estimate Jacobians: J at the first estimates, r at the state
+            at_first.clear();
+            at_first.extend(slots.iter().map(|&i| match &first_estimates[i] {
+                Some(value) => Variable { value: value.clone(), ..state[i].clone() },
+                None => state[i].clone(),
+            }));
+            let point: Vec<&Variable> = at_first.iter().collect();
+            entry.factor.linearize_into(&point, columns, r, j);
+            r.copy_from_slice(entry.factor.residual(&refs).as_slice());
+        } else {
+            entry.factor.linearize_into(&refs, columns, r, j);
+        }
         let s: f64 = r.iter().map(|v| v * v).sum();
         // the reweighted residual's ½‖r̃‖² = ½ρ'(s)s is not the cost term ½ρ(s): keep the latter
         *cost = 0.5 * entry.robust.as_ref().map_or(s, |k| k.rho(s));

@@ -184,6 +184,8 @@ pub(super) struct Run<'a> {
     pub normal_equations: &'a mut NormalEquations,
     pub factors: Vec<&'a FactorEntry>,
     pub state: Vec<Variable>,
+    /// First estimates of the variables of `state` (empty if none has one).
+    pub first: Vec<Option<Vec<f64>>>,
     pub blocks: Vec<(usize, usize)>,
     pub options: &'a SolverOptions,
     pub stats: &'a mut SolveStats,
@@ -191,7 +193,7 @@ pub(super) struct Run<'a> {
 
 impl Run<'_> {
     pub fn linearize(&mut self) -> LinearSystem {
-        let system = self.normal_equations.linearize(&self.factors, &self.state);
+        let system = self.normal_equations.linearize(&self.factors, &self.state, &self.first);
         self.stats.timings.linearize += system.linearize_seconds;
         self.stats.timings.assembly += system.assembly_seconds;
         system
@@ -286,10 +288,12 @@ impl Solver {
         }
         let factors = self.normal_equations.prepare(graph, &layout);
         let state = self.normal_equations.state(graph);
+        let first = self.normal_equations.first_estimates(graph);
         let mut run = Run {
             normal_equations: &mut self.normal_equations,
             factors,
             state,
+            first,
             blocks: layout.blocks(),
             options,
             stats: &mut stats,
