@@ -13,7 +13,7 @@ import pytest
 import roamfree as rf
 from roamfree import sim
 from roamfree.quaternions import quat_mul, quat_to_rot
-from test_online_sparse import LAG, RATIO, landmark_grid, readings
+from test_online_sparse import LAG, RATIO, landmark_grid, readings, run
 
 LANDMARKS = np.array([[4.0, 2.0, 0.0], [-1.0, 5.0, 0.0], [6.0, -3.0, 0.0]])
 RANGE_STD, BEARING_STD = 0.02, 0.01
@@ -151,44 +151,15 @@ def test_a_reading_before_its_poses_waits_and_places_the_feature_when_they_come(
     np.testing.assert_allclose(p.get_parameter("M_Fposition"), [1.0, 0.0, 0.0], atol=1e-9)
 
 
-def slam(seed: int, lag: float | None, iterations: int, online: bool) -> tuple[float, np.ndarray]:
-    """The sparse-sightings log of test_online_sparse.py fed with no placement code: position
-    RMSE against the truth (newest pose per update online, else the final trajectory) and the
-    landmark errors at the end."""
-    scenario, enc, (rb_t, rb_z, rb_ids, rb_cov) = readings(seed)
-    solver = rf.SolverMethod.GAUSS_NEWTON if online else rf.SolverMethod.LEVENBERG_MARQUARDT
-    p = rf.FusionProblem(fixed_lag_length=lag, t0=0.0, solver=solver)
-    p.add_sensor("Odo", type=rf.SensorType.DIFF_DRIVE_KINEMATIC, master=True)
-    p.add_parameter(rf.ParameterType.EUCLIDEAN_1D, "Odo_r", [scenario.r], fixed=True)
-    p.add_parameter(rf.ParameterType.EUCLIDEAN_1D, "Odo_L", [scenario.L], fixed=True)
-    for i in sorted(set(rb_ids.tolist())):
-        p.add_sensor(f"L{i}", type=rf.SensorType.FIXED_FEATURE_RANGE_BEARING)
-    newest, times, j = [], [], 0
-    for t, z in zip(enc.t, enc.z):
-        p.add_measurement("Odo", t, z, enc.cov)
-        while j < len(rb_t) and rb_t[j] <= t + 1e-9:
-            assert p.add_measurement(f"L{int(rb_ids[j])}", rb_t[j], rb_z[j], rb_cov) == rf.MeasurementStatus.ATTACHED
-            j += 1
-        if online:
-            p.estimate(iterations=iterations)
-            times.append(t)
-            newest.append(p.get_newest_pose()[1][:2])
-    if online:
-        err = np.asarray(newest) - scenario.pose_at(np.asarray(times))[:, :2]
-    else:
-        p.estimate(iterations=iterations)
-        t_all, x_all = p.get_trajectory()
-        err = x_all[:, :2] - scenario.pose_at(t_all)[:, :2]
-    grid = landmark_grid()
-    landmarks = np.array([np.linalg.norm(p.get_parameter(f"L{i}_Fposition") - grid[i]) for i in set(rb_ids.tolist())])
-    return float(np.sqrt(np.mean(np.sum(err**2, axis=1)))), landmarks
-
-
 def test_a_slam_log_needs_no_placement_code():
     """Seed 3 of the sparse-sightings log: the batch solution's landmarks within 5 cm of the
     simulator's (range σ 1 cm, bearing σ 0.15 rad, several sightings each), and the online
     newest pose within the issue's 1.5 × of the batch error, as with hand-placed landmarks."""
-    batch, landmarks = slam(3, None, 50, online=False)
-    online, _ = slam(3, LAG, 5, online=True)
-    assert np.median(landmarks) < 0.05, landmarks
+    solved: list = []
+    batch = run(3, None, 50, online=False, place=False, keep=solved)
+    online = run(3, LAG, 5, online=True, place=False)
+    _, _, (_, _, ids, _) = readings(3)
+    grid = landmark_grid()
+    errors = [np.linalg.norm(solved[0].get_parameter(f"L{i}_Fposition") - grid[i]) for i in set(ids.tolist())]
+    assert np.median(errors) < 0.05, errors
     assert online <= RATIO * batch, (online, batch)

@@ -62,9 +62,13 @@ def readings(seed: int):
     return scenario, enc, (rb.t[keep], rb.z[keep], rb.ids[keep], rb.cov)
 
 
-def run(seed: int, lag: float | None, iterations: int, online: bool, defer: bool = True, max_poses=1000, watch=None):
+def run(seed: int, lag: float | None, iterations: int, online: bool, defer: bool = True, max_poses=1000, watch=None,
+        place: bool = True, keep: list | None = None):  # fmt: skip
     """Position RMSE against the truth: of the newest pose at each update (``online``) or of
-    the whole trajectory after one final solve. ``watch(RF)`` is called after each update."""
+    the whole trajectory after one final solve. ``watch(RF)`` is called after each update.
+    ``place``: the landmarks are placed by this code at first sight (the paper's listing 4);
+    ``False``: they are not, and the problem places them itself. ``keep``: the problem is
+    appended to it."""
     scenario, enc, (rb_t, rb_z, rb_ids, rb_cov) = readings(seed)
     solver = rf.SolverMethod.GAUSS_NEWTON if online else rf.SolverMethod.LEVENBERG_MARQUARDT
     RF = rf.FusionProblem(fixed_lag_length=lag, t0=0.0, solver=solver)
@@ -74,6 +78,10 @@ def run(seed: int, lag: float | None, iterations: int, online: bool, defer: bool
     RF.add_parameter(rf.ParameterType.EUCLIDEAN_1D, "Odo_L", [scenario.L], fixed=True)
     RF.add_sensor("Radio", type=rf.SensorType.FIXED_FEATURE_RANGE_BEARING)
     seen: set[int] = set()
+    if not place:
+        for i in sorted(set(rb_ids.tolist())):
+            RF.add_sensor(f"L{i}", type=rf.SensorType.FIXED_FEATURE_RANGE_BEARING)
+        seen = set(rb_ids.tolist())
     newest, times = [], []
     j = 0
     for t, z in zip(enc.t, enc.z):
@@ -104,6 +112,8 @@ def run(seed: int, lag: float | None, iterations: int, online: bool, defer: bool
         RF.estimate(iterations=iterations)
         t_all, x_all = RF.get_trajectory()
         err = x_all[:, :2] - scenario.pose_at(t_all)[:, :2]
+    if keep is not None:
+        keep.append(RF)
     return float(np.sqrt(np.mean(np.sum(err**2, axis=1))))
 
 
