@@ -21,8 +21,7 @@ from roamfree import sim
 from roamfree.api import SENSOR_SPECS, ParameterSpec, SensorSpec
 from roamfree.config import ConfigError, load_config, read_config
 from roamfree.config.calibrated import write_calibrated
-from roamfree.config.session import T0_LEAD
-from roamfree.first_sight import feature_from_reading
+from roamfree.config.session import T0_LEAD, feature_from_reading
 
 TRUE_R, TRUE_L = 0.159, 0.545
 LEVER = (0.3, 0.0, 0.0)

@@ -29,7 +29,6 @@ from pathlib import Path
 import numpy as np
 
 from ..api import FusionProblem, MeasurementResult, ParameterType
-from ..first_sight import feature_from_reading, sensor_pose
 from ..io import Reading
 from ..quaternions import quat_mul, quat_to_rot
 from .build import add_parameter, build_problem
@@ -244,6 +243,30 @@ class Session:
             add_parameter(self.problem, full, ptype, p, values[suffix])
             self.first_sighted[full] = reading.t
         return True
+
+
+def sensor_pose(problem: FusionProblem, sensor: str, pose) -> tuple[np.ndarray, np.ndarray]:
+    """(p_S, q_WS) of ``sensor`` for the robot pose ``pose``: ``p_S = p + R S``, ``q_WS = q ⊗ q_OS``."""
+    pose = np.asarray(pose, dtype=float)
+    d = problem.get_parameter(f"{sensor}_displacement")
+    q_os = problem.get_parameter(f"{sensor}_misalignment")
+    return pose[:3] + quat_to_rot(pose[3:7]) @ d, quat_mul(pose[3:7], q_os)
+
+
+def feature_from_reading(sensor_type: str, p_s, q_ws, z) -> dict[str, np.ndarray]:
+    """The feature parameters that explain reading ``z`` from the sensor pose (p_S, q_WS): the
+    inverse of the ``FIXED_FEATURE_*`` models (docs/sensors.md)."""
+    R = quat_to_rot(q_ws)
+    if sensor_type == "FIXED_FEATURE_RANGE_BEARING":
+        rho, beta = z[0], z[1]
+        eps = z[2] if len(z) > 2 else 0.0
+        local = rho * np.array([math.cos(eps) * math.cos(beta), math.cos(eps) * math.sin(beta), math.sin(eps)])
+        return {"Fposition": p_s + R @ local}
+    if sensor_type == "FIXED_FEATURE_POSITION":
+        return {"Fposition": p_s + R @ z[:3]}
+    if sensor_type == "FIXED_FEATURE_POSE":
+        return {"Fposition": p_s + R @ z[:3], "Forientation": quat_mul(q_ws, z[3:7])}
+    raise ValueError(f"first_sight is not defined for {sensor_type}")
 
 
 def load_config(
