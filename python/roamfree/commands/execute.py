@@ -117,9 +117,7 @@ def _span(session) -> tuple[float, float] | None:
 
 def _parameters(session, report, estimated, varying) -> list[dict]:
     problem = session.problem
-    family_params = {f"{s.name}_Fposition" for s in session.sources.sensors if s.family} | {
-        f"{s.name}_Forientation" for s in session.sources.sensors if s.family
-    }
+    family_params = session.feature_parameters
     out = []
     for e in estimated:
         value = problem.get_parameter(e.name)

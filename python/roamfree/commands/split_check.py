@@ -6,8 +6,8 @@ unmodelled motion, constant parameters). The eigenvalue check
 (:mod:`roamfree.config.observability`) cannot see a model that is wrong in this way: the
 parameter is determined, just not to the precision claimed. Two halves of one log, calibrated
 independently, can. For a consistent estimator the two estimates a, b of a parameter are
-independent with covariances Σa, Σb (disjoint readings; the initial pose of the second half is
-taken from the whole-log solution, which couples them only through the gauge), so per component
+independent with covariances Σa, Σb (disjoint readings; but see below on the second half's
+first pose), so per component
 
     z_k = (b − a)_k / √(σa_k² + σb_k²)  ~  N(0, 1),
 
@@ -35,7 +35,7 @@ import numpy as np
 from ..config.observability import check, estimated_parameters
 from ..config.schema import InitialPose
 from ..config.session import Session
-from ..quaternions import quat_mul
+from ..quaternions import quat_conj, quat_mul
 from .progress import Progress
 from .run import CHUNK, replay, solve_batch
 
@@ -80,8 +80,7 @@ class SplitFinding:
 
 def _rotation_difference_deg(qa, qb) -> np.ndarray:
     """δθ (°) with qb = qa ⊗ exp(δθ)."""
-    qa = np.asarray(qa, dtype=float)
-    d = quat_mul(np.array([qa[0], -qa[1], -qa[2], -qa[3]]), np.asarray(qb, dtype=float))
+    d = quat_mul(quat_conj(qa), np.asarray(qb, dtype=float))
     d = d if d[0] >= 0 else -d
     s = np.linalg.norm(d[1:])
     return np.degrees(2 * np.arctan2(s, d[0]) * d[1:] / s) if s > 0 else np.zeros(3)
@@ -123,22 +122,19 @@ def split_check(session, t: np.ndarray, X: np.ndarray, log_first: float) -> list
     # the second half's readings start after the pose at t_split: half way to the next pose
     start_second = 0.5 * (t[k] + t[k + 1]) - log_first
     config, path = session.config, session.config_path
-    first = _calibrate(config, session.log, path, session.start, t_split - log_first - session.start)
-    second = _calibrate(_second_half_config(config, t_split, X[k]), session.log, path, start_second,
-                        float(t[-1]) - log_first - start_second + 1e-3)  # fmt: skip
-    features = {f"{s.name}_Fposition" for s in session.sources.sensors if s.family} | {
-        f"{s.name}_Forientation" for s in session.sources.sensors if s.family
-    }
-    names_second = {e.name: e for e in second[1]}
+    session_a, estimated_a, report_a = _calibrate(
+        config, session.log, path, session.start, t_split - log_first - session.start
+    )
+    session_b, estimated_b, report_b = _calibrate(_second_half_config(config, t_split, X[k]), session.log, path,
+                                                  start_second, float(t[-1]) - log_first - start_second + 1e-3)  # fmt: skip
+    in_second = {e.name for e in estimated_b} - session.feature_parameters
     findings = []
-    for e in first[1]:
-        if e.name in features or e.name not in names_second:
+    for e in estimated_a:
+        sa, sb = report_a.sigmas.get(e.name), report_b.sigmas.get(e.name)
+        if e.name not in in_second or sa is None or sb is None:
             continue
-        sa, sb = first[2].sigmas.get(e.name), second[2].sigmas.get(e.name)
-        if sa is None or sb is None:
-            continue
-        a = np.atleast_1d(first[0].problem.get_parameter(e.name))
-        b = np.atleast_1d(second[0].problem.get_parameter(e.name))
+        a = np.atleast_1d(session_a.problem.get_parameter(e.name))
+        b = np.atleast_1d(session_b.problem.get_parameter(e.name))
         diff = _rotation_difference_deg(a, b) if e.degrees else b - a
         sa, sb = np.atleast_1d(sa), np.atleast_1d(sb)
         z = diff / np.sqrt(sa**2 + sb**2)

@@ -92,6 +92,14 @@ class Session:
         #: (never estimated): the dead-reckoning baseline
         self.dead_reckoning = self._dead_reckoning_problem()
 
+    @property
+    def feature_parameters(self) -> set[str]:
+        """The names of the features' parameters (the positions and orientations of a
+        ``one_per`` sensor's features), as distinct from calibration parameters."""
+        return {
+            f"{s.name}_{suffix}" for s in self.sources.sensors if s.family for suffix in ("Fposition", "Forientation")
+        }
+
     def _dead_reckoning_problem(self) -> FusionProblem:
         master = self.config.master
         own = {n: p for n, p in self.config.parameters.items() if n.startswith(f"{master}_")}
