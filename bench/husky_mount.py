@@ -32,6 +32,9 @@ from pathlib import Path
 import numpy as np
 import pymap3d
 import yaml
+from roamfree.api import rpy_degrees_to_quaternion
+from roamfree.commands.split_check import _rotation_difference_deg
+from roamfree.quaternions import quat_to_rot
 
 HERE = Path(__file__).resolve().parent
 FOLDER = Path("robot_localization_bags") / "husky_test1"
@@ -46,28 +49,12 @@ VARIANTS = {
 }
 
 
-def rot_x(a):
-    c, s = np.cos(a), np.sin(a)
-    return np.array([[1, 0, 0], [0, c, -s], [0, s, c]])
-
-
-def rot_z(a):
-    c, s = np.cos(a), np.sin(a)
-    return np.array([[c, -s, 0], [s, c, 0], [0, 0, 1]])
-
-
-NOMINAL = rot_z(np.radians(-90)) @ rot_x(np.radians(90))  # R_base←imu
-
-
-def quat_to_rot(q):
-    w, x, y, z = np.moveaxis(np.asarray(q), -1, 0)
-    return np.stack([np.stack([1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)], -1),
-                     np.stack([2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)], -1),
-                     np.stack([2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)], -1)], -2)  # fmt: skip
+#: R_base←imu of the README's nominal mount (roll +90°, yaw −90°)
+NOMINAL = quat_to_rot(rpy_degrees_to_quaternion(90.0, 0.0, -90.0))
 
 
 def box_average(t, x, period):
-    """x averaged over [t − period/2, t + period/2] (trapezoid-free: the samples' running sum)."""
+    """x averaged over [t − period/2, t + period/2] (from the running sum of x·dt)."""
     c = np.concatenate([[0.0], np.cumsum(x[1:] * np.diff(t))])
     return (np.interp(t + period / 2, t, c) - np.interp(t - period / 2, t, c)) / period
 
@@ -141,9 +128,6 @@ def merge(into: dict, change: dict) -> None:
 
 
 def calibrations(bag: Path) -> None:
-    from roamfree.api import rpy_degrees_to_quaternion
-    from roamfree.commands.split_check import _rotation_difference_deg
-
     base = yaml.safe_load((HERE.parent / "examples" / "husky.yaml").read_text())
     print("\n| run | δθ about the IMU's x, y (up), z (°) | 1σ (°) |\n|---|---|---|")
     with tempfile.TemporaryDirectory() as tmp:
