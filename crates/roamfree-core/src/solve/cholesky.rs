@@ -1,9 +1,14 @@
 //! Sparse Cholesky factorization `P H Pᵀ = L Lᵀ` of the normal equations, on the symbolic
 //! analysis cached with the structure ([`super::structure`]).
 //!
-//! The analysis orders the scalar pattern of `H` by approximate minimum degree (P) and computes
-//! the elimination tree. On that one ordering there are two numeric variants, which compute the
-//! same `L` in different orders of floating-point operations:
+//! The analysis orders `H` by approximate minimum degree (P) and computes the elimination tree.
+//! The ordering is computed on the **block graph** — one node per variable, an edge where a
+//! factor couples two — and each variable's coordinates are kept together in it
+//! ([`block_amd`]): the coordinates of a pose are indistinguishable to minimum degree anyway
+//! (they share every neighbour), so the fill is that of the scalar ordering, and the graph is
+//! 9-36 times smaller, which makes the analysis 3-4 times faster on the standard pose graphs
+//! (`examples/factorize_profile.rs`). On that one ordering there are two numeric variants,
+//! which compute the same `L` in different orders of floating-point operations:
 //!
 //! * **supernodal**: columns of `L` with the same structure below the diagonal (the 3 or 6
 //!   columns of a pose, and the chains of poses that fill in together) are grouped into dense
@@ -18,6 +23,12 @@
 //! [`SUPERNODAL_MIN_DIM`] columns; below that the simplicial one, whose bookkeeping is lighter
 //! for the few-pose systems of small windows.
 //!
+//! **One thread.** The numeric factorization and the solves run on the calling thread: on the
+//! two cores this library is measured on, faer's parallel supernodal factorization was 5-40 %
+//! slower than the sequential one on every standard pose graph, the 1.4 Gflop torus3D included
+//! (`examples/factorize_profile.rs`; the supernodes of these graphs are too small to split).
+//! The solver's parallelism is in the linearization.
+//!
 //! **A matrix singular to rounding.** When the smallest eigenvalue of `H` is at the rounding
 //! level of its largest (a direction the readings determine only through rounding errors, such
 //! as the roll about a straight line of GPS fixes), whether some pivot comes out as a tiny
@@ -28,17 +39,19 @@
 //! column of `J`, an exactly rank-deficient factor) gives a zero pivot in both and is reported,
 //! with the column where the simplicial variant broke down.
 
-use std::sync::{Arc, OnceLock};
+use std::sync::{Arc, Mutex, OnceLock};
 
-use faer::dyn_stack::{MemBuffer, MemStack};
+use faer::dyn_stack::{MemBuffer, MemStack, StackReq};
 use faer::linalg::cholesky::llt::factor::LltError as NumericLltError;
+use faer::perm::PermRef;
+use faer::sparse::linalg::amd;
 use faer::sparse::linalg::cholesky::{
     factorize_symbolic_cholesky, CholeskySymbolicParams, LltRef, SymbolicCholesky, SymbolicCholeskyRaw,
     SymmetricOrdering,
 };
 use faer::sparse::linalg::{LltError, SupernodalThreshold};
-use faer::sparse::{SparseColMatRef, SymbolicSparseColMatRef};
-use faer::{get_global_parallelism, Conj, MatMut, Side};
+use faer::sparse::{SparseColMatRef, SymbolicSparseColMat, SymbolicSparseColMatRef};
+use faer::{Conj, MatMut, Par, Side};
 
 /// Smallest system factorized by the supernodal variant (see the module docs).
 pub const SUPERNODAL_MIN_DIM: usize = 64;
@@ -61,29 +74,68 @@ impl NotPositiveDefinite {
 pub struct SymbolicFactorization {
     preferred: Arc<SymbolicCholesky<usize>>,
     simplicial: OnceLock<Arc<SymbolicCholesky<usize>>>,
+    workspace: Arc<Workspace>,
 }
 
-/// A numeric factor `L` of `P H Pᵀ`.
+/// A numeric factor `L` of `P H Pᵀ`; its values go back to the analysis' workspace when it is
+/// dropped.
 pub struct CholeskyFactor {
     symbolic: Arc<SymbolicCholesky<usize>>,
     values: Vec<f64>,
+    workspace: Arc<Workspace>,
+}
+
+/// Buffers kept between factorizations of one pattern: `L`'s values (several megabytes on a
+/// calibration window) and faer's scratch. Fresh ones cost a page fault per 4 KiB on first
+/// touch, which on the LURCH calibration was a third of the factorization's time.
+#[derive(Default)]
+struct Workspace {
+    values: Mutex<Vec<Vec<f64>>>,
+    scratch: Mutex<Option<(StackReq, MemBuffer)>>,
+}
+
+impl std::fmt::Debug for Workspace {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("Workspace").finish_non_exhaustive()
+    }
+}
+
+impl Drop for CholeskyFactor {
+    fn drop(&mut self) {
+        let values = std::mem::take(&mut self.values);
+        self.workspace.values.lock().unwrap_or_else(|poisoned| poisoned.into_inner()).push(values);
+    }
 }
 
 impl SymbolicFactorization {
-    /// Analyse the lower triangle `pattern` (AMD ordering, elimination tree, supernodes), for the
-    /// variant its size calls for (see the module docs).
-    pub fn new(pattern: SymbolicSparseColMatRef<'_, usize>) -> Self {
-        Self::with_variant(pattern, pattern.ncols() > SUPERNODAL_MIN_DIM)
+    /// Analyse the lower triangle `pattern` on the elimination order `ordering` (the columns of
+    /// `pattern` in the order they are eliminated, as [`block_amd`] gives it), for the variant
+    /// its size calls for (see the module docs).
+    pub fn new(pattern: SymbolicSparseColMatRef<'_, usize>, ordering: &[usize]) -> Self {
+        let mut inverse = vec![0; ordering.len()];
+        for (position, &column) in ordering.iter().enumerate() {
+            inverse[column] = position;
+        }
+        let perm = PermRef::new_checked(ordering, &inverse, ordering.len());
+        Self::analyse(pattern, SymmetricOrdering::Custom(perm), pattern.ncols() > SUPERNODAL_MIN_DIM)
     }
 
-    /// The same, with the first variant chosen by the caller.
+    /// The same on faer's scalar AMD ordering, with the first variant chosen by the caller.
     pub fn with_variant(pattern: SymbolicSparseColMatRef<'_, usize>, supernodal: bool) -> Self {
+        Self::analyse(pattern, SymmetricOrdering::Amd, supernodal)
+    }
+
+    fn analyse(
+        pattern: SymbolicSparseColMatRef<'_, usize>,
+        ordering: SymmetricOrdering<'_, usize>,
+        supernodal: bool,
+    ) -> Self {
         let threshold =
             if supernodal { SupernodalThreshold::FORCE_SUPERNODAL } else { SupernodalThreshold::FORCE_SIMPLICIAL };
         let params = CholeskySymbolicParams { supernodal_flop_ratio_threshold: threshold, ..Default::default() };
-        let preferred = factorize_symbolic_cholesky(pattern, Side::Lower, SymmetricOrdering::Amd, params)
+        let preferred = factorize_symbolic_cholesky(pattern, Side::Lower, ordering, params)
             .expect("symbolic Cholesky of a valid pattern");
-        Self { preferred: Arc::new(preferred), simplicial: OnceLock::new() }
+        Self { preferred: Arc::new(preferred), simplicial: OnceLock::new(), workspace: Arc::default() }
     }
 
     /// Whether the first variant is the supernodal one.
@@ -111,12 +163,12 @@ impl SymbolicFactorization {
     /// Factorize `h` (lower triangle, on the analysed pattern), retrying with the simplicial
     /// variant if the supernodal one meets a non-positive pivot (see the module docs).
     pub fn factorize(&self, h: SparseColMatRef<'_, usize, f64>) -> Result<CholeskyFactor, NotPositiveDefinite> {
-        match numeric(&self.preferred, h) {
+        match numeric(&self.preferred, h, &self.workspace) {
             Ok(factor) => Ok(factor),
             Err(error) if !self.is_supernodal() => Err(not_positive_definite(&self.preferred, &error)),
             Err(_) => {
                 let simplicial = self.simplicial(h.symbolic());
-                numeric(simplicial, h).map_err(|error| not_positive_definite(simplicial, &error))
+                numeric(simplicial, h, &self.workspace).map_err(|error| not_positive_definite(simplicial, &error))
             }
         }
     }
@@ -125,7 +177,7 @@ impl SymbolicFactorization {
 impl CholeskyFactor {
     /// Overwrite `rhs` with `H⁻¹ rhs`.
     pub fn solve_in_place(&self, rhs: MatMut<'_, f64>) {
-        let par = get_global_parallelism();
+        let par = Par::Seq;
         let mut memory = MemBuffer::new(self.symbolic.solve_in_place_scratch::<f64>(rhs.ncols(), par));
         LltRef::new(&self.symbolic, &self.values).solve_in_place_with_conj(
             Conj::No,
@@ -139,20 +191,65 @@ impl CholeskyFactor {
 fn numeric(
     symbolic: &Arc<SymbolicCholesky<usize>>,
     h: SparseColMatRef<'_, usize, f64>,
+    workspace: &Arc<Workspace>,
 ) -> Result<CholeskyFactor, LltError> {
-    let par = get_global_parallelism();
-    let mut values = vec![0.0; symbolic.len_val()];
-    let mut memory = MemBuffer::new(symbolic.factorize_numeric_llt_scratch::<f64>(par, Default::default()));
-    symbolic.factorize_numeric_llt(
-        &mut values,
-        h,
-        Side::Lower,
-        Default::default(),
-        par,
-        MemStack::new(&mut memory),
-        Default::default(),
-    )?;
-    Ok(CholeskyFactor { symbolic: Arc::clone(symbolic), values })
+    let par = Par::Seq;
+    let mut values = workspace.values.lock().unwrap_or_else(|poisoned| poisoned.into_inner()).pop().unwrap_or_default();
+    values.clear();
+    values.resize(symbolic.len_val(), 0.0);
+    let result = {
+        let mut scratch = workspace.scratch.lock().unwrap_or_else(|poisoned| poisoned.into_inner());
+        let needed = symbolic.factorize_numeric_llt_scratch::<f64>(par, Default::default());
+        if scratch.as_ref().is_none_or(|(size, _)| *size != needed) {
+            *scratch = Some((needed, MemBuffer::new(needed)));
+        }
+        let (_, memory) = scratch.as_mut().expect("allocated above");
+        symbolic
+            .factorize_numeric_llt(
+                &mut values,
+                h,
+                Side::Lower,
+                Default::default(),
+                par,
+                MemStack::new(memory),
+                Default::default(),
+            )
+            .map(|_| ())
+    };
+    let factor = CholeskyFactor { symbolic: Arc::clone(symbolic), values, workspace: Arc::clone(workspace) };
+    result?;
+    Ok(factor)
+}
+
+/// Approximate minimum degree on the block graph, expanded to coordinates: the columns of `H`
+/// in elimination order, each block's `(offset, size)` in `blocks` contiguous and in its own
+/// order. `below[b]`: the blocks at or below block `b` that share a factor with it (any order,
+/// `b` itself allowed).
+pub fn block_amd(blocks: &[(usize, usize)], below: &[Vec<usize>]) -> Vec<usize> {
+    let count = blocks.len();
+    // AMD reads the whole symmetric pattern, diagonal excluded
+    let mut neighbours: Vec<Vec<usize>> = vec![Vec::new(); count];
+    for (b, adjacent) in below.iter().enumerate() {
+        for &a in adjacent.iter().filter(|&&a| a != b) {
+            neighbours[a].push(b);
+            neighbours[b].push(a);
+        }
+    }
+    let mut col_ptr = Vec::with_capacity(count + 1);
+    let mut row_idx = Vec::new();
+    col_ptr.push(0);
+    for mut column in neighbours {
+        column.sort_unstable();
+        column.dedup();
+        row_idx.extend(column);
+        col_ptr.push(row_idx.len());
+    }
+    let graph = SymbolicSparseColMat::new_checked(count, count, col_ptr, None, row_idx);
+    let (mut order, mut inverse) = (vec![0; count], vec![0; count]);
+    let mut memory = MemBuffer::new(amd::order_scratch::<usize>(count, graph.compute_nnz()));
+    amd::order(&mut order, &mut inverse, graph.as_ref(), amd::Control::default(), MemStack::new(&mut memory))
+        .expect("AMD of a valid pattern");
+    order.iter().flat_map(|&b| blocks[b].0..blocks[b].0 + blocks[b].1).collect()
 }
 
 /// The error naming the column of `h` at which `symbolic`'s factorization failed. The numeric
@@ -213,6 +310,48 @@ mod tests {
             let got = DVector::from_fn(n, |i, _| x[(i, 0)]);
             assert!((&got - &want).amax() < 1e-10 * want.amax(), "n = {n}, supernodal = {supernodal}");
         }
+    }
+
+    #[test]
+    fn block_amd_keeps_blocks_together_and_eliminates_a_hub_last() {
+        // an arrow: blocks 1..=5 each coupled to block 0 only (a calibration parameter that
+        // every reading sees). Eliminating the hub first would fill the whole matrix; minimum
+        // degree leaves it for last, and no block is split
+        let blocks = [(0, 2), (2, 3), (5, 3), (8, 3), (11, 3), (14, 3)];
+        let below: Vec<Vec<usize>> =
+            (0..blocks.len()).map(|b| if b == 0 { (0..6).collect() } else { vec![b] }).collect();
+        let order = block_amd(&blocks, &below);
+        let mut sorted = order.clone();
+        sorted.sort_unstable();
+        assert_eq!(sorted, (0..17).collect::<Vec<_>>(), "a permutation of the columns");
+        assert_eq!(&order[15..], &[0, 1], "the hub is eliminated last");
+        for chunk in order[..15].chunks(3) {
+            assert!(chunk[0] % 3 == 2 && chunk[1] == chunk[0] + 1 && chunk[2] == chunk[0] + 2, "{order:?}");
+        }
+    }
+
+    #[test]
+    fn a_reused_workspace_gives_each_factor_its_own_values() {
+        // two matrices factorized on one analysis, the first factor alive while the second is
+        // computed and after the second is dropped: each solves its own system
+        let mut rng = SampleRng::new(5);
+        let n = 90;
+        let (a, b) = (spd(n, &mut rng), spd(n, &mut rng));
+        let analysis = SymbolicFactorization::with_variant(lower(&a).symbolic(), true);
+        let rhs = DVector::from_vec(rng.normal_vector(n, 1.0));
+        let solve = |factor: &CholeskyFactor| {
+            let mut x = Mat::<f64>::from_fn(n, 1, |i, _| rhs[i]);
+            factor.solve_in_place(x.as_mut());
+            DVector::from_fn(n, |i, _| x[(i, 0)])
+        };
+        let first = analysis.factorize(lower(&a).as_ref()).unwrap();
+        for _ in 0..2 {
+            let second = analysis.factorize(lower(&b).as_ref()).unwrap();
+            let want = b.clone().cholesky().unwrap().solve(&rhs);
+            assert!((solve(&second) - &want).amax() < 1e-10 * want.amax());
+        }
+        let want = a.clone().cholesky().unwrap().solve(&rhs);
+        assert!((solve(&first) - &want).amax() < 1e-10 * want.amax());
     }
 
     #[test]

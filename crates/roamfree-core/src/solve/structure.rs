@@ -15,8 +15,8 @@
 //!   (`hessian_destination`), and for each local column the row of δ it belongs to
 //!   (`gradient_destination`), so numeric assembly is one pass of scatter-adds over flat
 //!   buffers, without sorting or searching;
-//! * the symbolic Cholesky of the pattern ([`super::cholesky`]: AMD ordering, elimination tree,
-//!   supernodes);
+//! * the symbolic Cholesky of the pattern ([`super::cholesky`]: AMD ordering of the block graph,
+//!   elimination tree, supernodes);
 //! * a split of the factors into contiguous chunks of similar work for parallel linearization.
 //!
 //! A change of structure is detected by [`structure_key`], a hash over the layout and each
@@ -29,7 +29,7 @@ use std::ops::Range;
 
 use faer::sparse::SymbolicSparseColMat;
 
-use super::cholesky::SymbolicFactorization;
+use super::cholesky::{block_amd, SymbolicFactorization};
 
 use super::graph::{FactorEntry, FactorGraph, FactorId, VarId};
 use super::normal_equations::Layout;
@@ -157,7 +157,9 @@ impl Structure {
             hessian_len += local_dim * (local_dim + 1) / 2;
         }
 
-        let (col_ptr, row_idx) = lower_pattern(layout, &plans, &gradient_destination);
+        let blocks = layout.blocks();
+        let below = block_adjacency(&blocks, dim, &plans, &gradient_destination);
+        let (col_ptr, row_idx) = lower_pattern(&blocks, &below);
         let mut hessian_destination = Vec::with_capacity(hessian_len);
         for plan in &plans {
             let rows = &gradient_destination[plan.gradient_at..plan.gradient_at + plan.local_dim];
@@ -172,7 +174,7 @@ impl Structure {
         }
         let diagonal_at = col_ptr[..dim].to_vec();
         let symbolic = SymbolicSparseColMat::new_checked(dim, dim, col_ptr, None, row_idx);
-        let cholesky = SymbolicFactorization::new(symbolic.as_ref());
+        let cholesky = SymbolicFactorization::new(symbolic.as_ref(), &block_amd(&blocks, &below));
         let chunks = chunk_factors(&plans);
         Self {
             key,
@@ -204,15 +206,13 @@ impl Structure {
     }
 }
 
-/// CSC pattern of the lower triangle: block adjacency of the variables, expanded to scalars.
-fn lower_pattern(layout: &Layout, plans: &[FactorPlan], rows_of: &[usize]) -> (Vec<usize>, Vec<usize>) {
-    let dim = layout.dim;
-    let blocks = layout.blocks();
+/// For each block of δ, the blocks at or below it (itself included) that share a factor with
+/// it, sorted.
+fn block_adjacency(blocks: &[(usize, usize)], dim: usize, plans: &[FactorPlan], rows_of: &[usize]) -> Vec<Vec<usize>> {
     let mut block_of = vec![0usize; dim];
     for (b, &(offset, size)) in blocks.iter().enumerate() {
         block_of[offset..offset + size].fill(b);
     }
-    // below[b]: the blocks at or below b's diagonal block that share a factor with it
     let mut below: Vec<Vec<usize>> = (0..blocks.len()).map(|b| vec![b]).collect();
     let mut touched = Vec::new();
     for plan in plans {
@@ -227,15 +227,21 @@ fn lower_pattern(layout: &Layout, plans: &[FactorPlan], rows_of: &[usize]) -> (V
             }
         }
     }
-    let mut col_ptr = Vec::with_capacity(dim + 1);
+    for adjacent in &mut below {
+        adjacent.sort_unstable();
+        adjacent.dedup();
+    }
+    below
+}
+
+/// CSC pattern of the lower triangle: the block adjacency expanded to scalars.
+fn lower_pattern(blocks: &[(usize, usize)], below: &[Vec<usize>]) -> (Vec<usize>, Vec<usize>) {
+    let mut col_ptr = Vec::with_capacity(blocks.iter().map(|b| b.1).sum::<usize>() + 1);
     let mut row_idx = Vec::new();
     col_ptr.push(0);
     for (b, &(offset, size)) in blocks.iter().enumerate() {
-        let adjacent = &mut below[b];
-        adjacent.sort_unstable();
-        adjacent.dedup();
         for c in offset..offset + size {
-            for &a in adjacent.iter() {
+            for &a in &below[b] {
                 let (ro, rs) = blocks[a];
                 let first = if a == b { c } else { ro };
                 row_idx.extend(first..ro + rs);

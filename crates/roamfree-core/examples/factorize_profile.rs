@@ -1,0 +1,184 @@
+//! Sparse Cholesky of a problem's normal equations under different orderings, supernode
+//! relaxations and thread counts: nnz(L), flops, symbolic and numeric time (median of 7). For
+//! choosing the factorization's settings (`solve/cholesky.rs`).
+//!
+//! The flop count is that of the supernodal factorization: per supernode of w columns with b
+//! rows below it, w³/3 for its diagonal block, b w² for the triangular solve and b² w for the
+//! update of the columns to its right.
+//!
+//! `cargo run --release -p roamfree-core --example factorize_profile -- FILE…`, where a FILE is a
+//! `.g2o` pose graph (the normal equations at its vertices) or a text dump of a lower triangle:
+//! a line `n nnz`, a line of the variables' tangent sizes, then `row column value` per entry.
+
+use std::time::Instant;
+
+use faer::dyn_stack::{MemBuffer, MemStack};
+use faer::sparse::linalg::amd;
+use faer::sparse::linalg::cholesky::{
+    factorize_symbolic_cholesky, CholeskySymbolicParams, SymbolicCholesky, SymbolicCholeskyRaw, SymmetricOrdering,
+};
+use faer::sparse::linalg::{SupernodalThreshold, SymbolicSupernodalParams};
+use faer::sparse::{SparseColMatRef, SymbolicSparseColMat};
+use faer::{Par, Side};
+use nalgebra::DVector;
+use roamfree_core::posegraph::{PoseGraph, PoseGraphOptions};
+use roamfree_core::solve::normal_equations::{Layout, NormalEquations};
+
+fn flops(symbolic: &SymbolicCholesky<usize>) -> f64 {
+    let SymbolicCholeskyRaw::Supernodal(sn) = symbolic.raw() else { return f64::NAN };
+    let rows = sn.col_ptr_for_row_idx();
+    (0..sn.n_supernodes())
+        .map(|s| {
+            let w = (sn.supernode_end()[s] - sn.supernode_begin()[s]) as f64;
+            let below = (rows[s + 1] - rows[s]) as f64;
+            w * w * w / 3.0 + below * w * w + below * below * w
+        })
+        .sum()
+}
+
+/// AMD on the block graph (one node per variable), expanded to the scalar columns.
+fn block_amd(pattern: &SymbolicSparseColMat<usize>, blocks: &[(usize, usize)]) -> (Vec<usize>, Vec<usize>) {
+    let n = pattern.ncols();
+    let mut block_of = vec![0; n];
+    for (b, &(o, s)) in blocks.iter().enumerate() {
+        block_of[o..o + s].fill(b);
+    }
+    let nb = blocks.len();
+    let mut col_ptr = vec![0];
+    let mut row_idx = Vec::new();
+    for &(o, _) in blocks {
+        let mut rows: Vec<usize> =
+            pattern.row_idx()[pattern.col_ptr()[o]..pattern.col_ptr()[o + 1]].iter().map(|&r| block_of[r]).collect();
+        // the block's first column lists every block below it (block-dense pattern)
+        rows.sort_unstable();
+        rows.dedup();
+        row_idx.extend(rows);
+        col_ptr.push(row_idx.len());
+    }
+    // AMD wants the full symmetric pattern: mirror the lower triangle
+    let mut full: Vec<Vec<usize>> = vec![Vec::new(); nb];
+    for c in 0..nb {
+        for &r in &row_idx[col_ptr[c]..col_ptr[c + 1]] {
+            full[c].push(r);
+            if r != c {
+                full[r].push(c);
+            }
+        }
+    }
+    let mut fc = vec![0];
+    let mut fr = Vec::new();
+    for mut col in full {
+        col.sort_unstable();
+        fr.extend(col);
+        fc.push(fr.len());
+    }
+    let sym = SymbolicSparseColMat::new_checked(nb, nb, fc, None, fr);
+    let (mut perm, mut perm_inv) = (vec![0usize; nb], vec![0usize; nb]);
+    let mut mem = MemBuffer::new(amd::order_scratch::<usize>(nb, sym.compute_nnz()));
+    amd::order(&mut perm, &mut perm_inv, sym.as_ref(), amd::Control::default(), MemStack::new(&mut mem)).unwrap();
+    let mut fwd = Vec::with_capacity(n);
+    for &b in &perm {
+        let (o, s) = blocks[b];
+        fwd.extend(o..o + s);
+    }
+    let mut inv = vec![0; n];
+    for (i, &c) in fwd.iter().enumerate() {
+        inv[c] = i;
+    }
+    (fwd, inv)
+}
+
+fn numeric_seconds(symbolic: &SymbolicCholesky<usize>, h: SparseColMatRef<'_, usize, f64>, par: Par) -> f64 {
+    let mut times = Vec::new();
+    for _ in 0..7 {
+        let start = Instant::now();
+        let mut values = vec![0.0; symbolic.len_val()];
+        let mut mem = MemBuffer::new(symbolic.factorize_numeric_llt_scratch::<f64>(par, Default::default()));
+        symbolic
+            .factorize_numeric_llt(
+                &mut values,
+                h,
+                Side::Lower,
+                Default::default(),
+                par,
+                MemStack::new(&mut mem),
+                Default::default(),
+            )
+            .expect("positive definite");
+        times.push(start.elapsed().as_secs_f64());
+    }
+    times.sort_by(f64::total_cmp);
+    times[times.len() / 2]
+}
+
+fn main() {
+    println!("| file | n | ordering | relax | symbolic ms | nnz(L) | Mflop | numeric ms seq | numeric ms 2 threads |");
+    println!("|---|---|---|---|---|---|---|---|---|");
+    for file in std::env::args().skip(1) {
+        let (h, blocks) = if file.ends_with(".g2o") {
+            let graph = PoseGraph::load(&file, &PoseGraphOptions::default()).expect("a g2o file");
+            let layout = Layout::new(graph.factor_graph());
+            let mut equations = NormalEquations::new();
+            let system = equations.assemble(graph.factor_graph(), &layout);
+            let zero = DVector::zeros(layout.dim);
+            (equations.lower_triangle(&system, &zero), layout.blocks())
+        } else {
+            read_dump(&file)
+        };
+        let name = std::path::Path::new(&file).file_name().unwrap().to_string_lossy().to_string();
+        let layout_dim = h.ncols();
+        let (fwd, inv) = block_amd(&h.symbolic().to_owned().unwrap(), &blocks);
+        let more_relax: &[(usize, f64)] = &[(4, 1.0), (16, 0.8), (48, 0.2), (usize::MAX, 0.1)];
+        for (ordering, relax) in [("scalar AMD", None), ("block AMD", None), ("block AMD", Some(more_relax))] {
+            let start = Instant::now();
+            let perm;
+            let order = if ordering == "block AMD" {
+                perm = faer::perm::PermRef::new_checked(&fwd, &inv, fwd.len());
+                SymmetricOrdering::Custom(perm)
+            } else {
+                SymmetricOrdering::Amd
+            };
+            let mut params = CholeskySymbolicParams {
+                supernodal_flop_ratio_threshold: SupernodalThreshold::FORCE_SUPERNODAL,
+                ..Default::default()
+            };
+            if let Some(relax) = relax {
+                params.supernodal_params = SymbolicSupernodalParams { relax: Some(relax) };
+            }
+            let symbolic = factorize_symbolic_cholesky(h.symbolic(), Side::Lower, order, params).unwrap();
+            let symbolic_ms = start.elapsed().as_secs_f64() * 1e3;
+            let seq = numeric_seconds(&symbolic, h.as_ref(), Par::Seq) * 1e3;
+            let par = numeric_seconds(&symbolic, h.as_ref(), Par::rayon(2)) * 1e3;
+            println!(
+                "| {name} | {} | {ordering} | {} | {symbolic_ms:.1} | {} | {:.1} | {seq:.2} | {par:.2} |",
+                layout_dim,
+                if relax.is_some() { "more" } else { "default" },
+                symbolic.len_val(),
+                flops(&symbolic) / 1e6
+            );
+        }
+    }
+}
+
+/// A lower triangle written as `n nnz`, the block sizes, then `row col value` per entry.
+fn read_dump(path: &str) -> (faer::sparse::SparseColMat<usize, f64>, Vec<(usize, usize)>) {
+    let text = std::fs::read_to_string(path).expect("a dump file");
+    let mut lines = text.lines();
+    let n: usize = lines.next().unwrap().split_whitespace().next().unwrap().parse().unwrap();
+    let mut blocks = Vec::new();
+    let mut offset = 0;
+    for size in lines.next().unwrap().split_whitespace().map(|v| v.parse::<usize>().unwrap()) {
+        blocks.push((offset, size));
+        offset += size;
+    }
+    let triplets: Vec<faer::sparse::Triplet<usize, usize, f64>> = lines
+        .map(|l| {
+            let mut it = l.split_whitespace();
+            let r = it.next().unwrap().parse().unwrap();
+            let c = it.next().unwrap().parse().unwrap();
+            let v = it.next().unwrap().parse().unwrap();
+            faer::sparse::Triplet::new(r, c, v)
+        })
+        .collect();
+    (faer::sparse::SparseColMat::try_new_from_triplets(n, n, &triplets).unwrap(), blocks)
+}
