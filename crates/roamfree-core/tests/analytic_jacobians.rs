@@ -89,6 +89,11 @@ proptest! {
     fn spatial_range_bearing_matches_autodiff(seed in any::<u64>()) {
         check_model(FixedFeatureRangeBearing, seed, 3);
     }
+
+    #[test]
+    fn planar_range_bearing_matches_autodiff(seed in any::<u64>()) {
+        check_model(FixedFeatureRangeBearing, seed, 2);
+    }
 }
 
 /// Straight-line motion: ⊟ between the two poses is at the identity, where `log` and `J_l⁻¹`
@@ -119,8 +124,7 @@ fn declines<M: SensorModel>(factor: &AutoDiffFactor<SensorEdge<M>>, variables: &
 }
 
 /// The cases without a hand-written Jacobian decline it (and the factor differentiates
-/// automatically): an interpolated reading, a time-varying parameter, a planar range-bearing
-/// reading, a model that gives none.
+/// automatically): an interpolated reading, a time-varying parameter.
 #[test]
 fn unsupported_cases_fall_back_to_autodiff() {
     let (mut factor, variables) = case(AbsolutePosition, 1, 3, None);
@@ -147,9 +151,6 @@ fn unsupported_cases_fall_back_to_autodiff() {
         Whitener::identity(3),
     );
     declines(&factor, &two_poses);
-
-    let (factor, variables) = case(FixedFeatureRangeBearing, 2, 2, None);
-    declines(&factor, &variables);
 
     let (mut factor, mut variables) = case(DiffDrive, 3, 2, None);
     // the wheel radius as two samples of a time-varying parameter

@@ -94,17 +94,41 @@ impl SensorModel for FixedFeatureRangeBearing {
         DVector::from_vec(vec![f.norm() - r.z(0), bearing, elevation])
     }
 
-    /// Spatial form only (the planar one keeps the automatic derivative): with
-    /// `f = R_WSᵀ (F − p_S) = [x, y, z]`, `ρ = |f|`, `s = √(x² + y²)`,
-    /// `∂(ρ, β, ε)/∂f = [fᵀ/ρ; [−y, x, 0]/s²; [−x z, −y z, s²]/(ρ² s)]` chained with
-    /// `∂f/∂p_S = −R_WSᵀ`, `∂f/∂θ_S = [f]×`, `∂f/∂F = R_WSᵀ`.
+    /// With `R = R_WS`, `d = F − p_S`:
+    ///
+    /// * spatial form: `f = Rᵀ d = [x, y, z]`, `ρ = |f|`, `s = √(x² + y²)`,
+    ///   `∂(ρ, β, ε)/∂f = [fᵀ/ρ; [−y, x, 0]/s²; [−x z, −y z, s²]/(ρ² s)]` chained with
+    ///   `∂f/∂p_S = −Rᵀ`, `∂f/∂θ_S = [f]×`, `∂f/∂F = Rᵀ`;
+    /// * planar form: `X = [d_x, d_y, h]` with `h = −(n_x d_x + n_y d_y)/n_z`, `n = R e_z`, and
+    ///   `f = Rᵀ X` (whose z is 0). Then `∂X/∂d = A = [e_x, e_y, 0 | row 3: −n_x/n_z, −n_y/n_z, 0]`,
+    ///   `∂h/∂n = −Xᵀ/n_z` and `∂n/∂θ_S = −R [e_z]×`, so `∂f/∂d = Rᵀ A` and
+    ///   `∂f/∂θ_S = [f]× + Rᵀ e_z fᵀ [e_z]× / n_z`; `∂(ρ, β)/∂f = [[x, y, 0]/ρ; [−y, x, 0]/ρ²]`.
     fn error_jacobian(&self, r: &Evaluation<'_, f64>) -> Option<ErrorJacobian> {
+        let rotation = UnitQuaternion::new_unchecked(r.state.orientation).to_rotation_matrix().into_inner();
+        let to_sensor = rotation.transpose();
+        let d = r.parameters.vector3("Fposition") - r.state.position;
+        let to_dynamic = |m: &nalgebra::Matrix2x3<f64>| DMatrix::from_fn(2, 3, |i, j| m[(i, j)]);
+        if r.z.len() == PLANAR_DIM {
+            let n = rotation.column(2).into_owned();
+            let height = -(n.x * d.x + n.y * d.y) / n.z;
+            let f = to_sensor * Vector3::new(d.x, d.y, height);
+            let s2 = f.x * f.x + f.y * f.y;
+            let range = s2.sqrt();
+            let d_polar = nalgebra::Matrix2x3::new(f.x / range, f.y / range, 0.0, -f.y / s2, f.x / s2, 0.0);
+            let a = Matrix3::new(1.0, 0.0, 0.0, 0.0, 1.0, 0.0, -n.x / n.z, -n.y / n.z, 0.0);
+            let df_dd = to_sensor * a;
+            let ez_hat = so3::hat(&Vector3::z());
+            let df_dtheta = so3::hat(&f) + (to_sensor * Vector3::z()) * (f.transpose() * ez_hat) / n.z;
+            let mut de = ErrorJacobian::new(self.error(r), 1);
+            de.position = Some(to_dynamic(&(-d_polar * df_dd)));
+            de.orientation = Some(to_dynamic(&(d_polar * df_dtheta)));
+            de.parameters = vec![Some(to_dynamic(&(d_polar * df_dd)))];
+            return Some(de);
+        }
         if r.z.len() != SPATIAL_DIM {
             return None;
         }
-        let to_sensor =
-            UnitQuaternion::new_unchecked(r.state.orientation).to_rotation_matrix().into_inner().transpose();
-        let f = to_sensor * (r.parameters.vector3("Fposition") - r.state.position);
+        let f = to_sensor * d;
         let (s2, range) = (f.x * f.x + f.y * f.y, f.norm());
         let s = s2.sqrt();
         let d_spherical = Matrix3::new(
