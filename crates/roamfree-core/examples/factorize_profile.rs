@@ -129,7 +129,10 @@ fn main() {
         let layout_dim = h.ncols();
         let (fwd, inv) = block_amd(&h.symbolic().to_owned().unwrap(), &blocks);
         let more_relax: &[(usize, f64)] = &[(4, 1.0), (16, 0.8), (48, 0.2), (usize::MAX, 0.1)];
-        for (ordering, relax) in [("scalar AMD", None), ("block AMD", None), ("block AMD", Some(more_relax))] {
+        let much_more: &[(usize, f64)] = &[(8, 1.0), (32, 0.8), (96, 0.5), (256, 0.3), (usize::MAX, 0.1)];
+        for (ordering, relax) in
+            [("scalar AMD", None), ("block AMD", None), ("block AMD", Some(more_relax)), ("block AMD", Some(much_more))]
+        {
             let start = Instant::now();
             let perm;
             let order = if ordering == "block AMD" {
@@ -152,7 +155,11 @@ fn main() {
             println!(
                 "| {name} | {} | {ordering} | {} | {symbolic_ms:.1} | {} | {:.1} | {seq:.2} | {par:.2} |",
                 layout_dim,
-                if relax.is_some() { "more" } else { "default" },
+                match relax {
+                    None => "default",
+                    Some(r) if r.len() == 4 => "more",
+                    _ => "much more",
+                },
                 symbolic.len_val(),
                 flops(&symbolic) / 1e6
             );

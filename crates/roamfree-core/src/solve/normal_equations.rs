@@ -24,7 +24,7 @@
 //! a factor touching such a variable takes its Jacobian there and its residual at the state
 //! (first-estimate Jacobians, [`super::marginalize`]).
 
-use std::collections::{BTreeMap, BTreeSet};
+use std::collections::BTreeMap;
 use std::time::Instant;
 
 use faer::sparse::{SparseColMat, SparseColMatRef};
@@ -49,12 +49,14 @@ impl Layout {
     /// factor touches (a landmark not seen yet, a sensor with no readings) has nothing to be
     /// estimated from: it is left where it is rather than made to break the factorization.
     pub fn new(graph: &FactorGraph) -> Self {
-        let touched: BTreeSet<VarId> =
+        let mut touched: Vec<VarId> =
             graph.factors.values().filter(|e| e.enabled).flat_map(|e| e.factor.variables().iter().copied()).collect();
+        touched.sort_unstable();
+        touched.dedup();
         let mut offsets = BTreeMap::new();
         let mut dim = 0;
         for (&id, var) in &graph.variables {
-            if !var.fixed && touched.contains(&id) {
+            if !var.fixed && touched.binary_search(&id).is_ok() {
                 offsets.insert(id, dim);
                 dim += var.domain.tangent_dim();
             }
@@ -120,7 +122,7 @@ impl NormalEquations {
     /// the graph's structure changed since the last call.
     pub fn prepare<'g>(&mut self, graph: &'g FactorGraph, layout: &Layout) -> Vec<&'g FactorEntry> {
         let factors = enabled_factors(graph);
-        let key = structure_key(graph, layout, &factors);
+        let key = structure_key(layout, &factors);
         if self.structure.as_ref().map(|s| s.key) != Some(key) {
             let structure = Structure::build(graph, layout, &factors, key);
             self.hessian = vec![0.0; structure.hessian_len()];

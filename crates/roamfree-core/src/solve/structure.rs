@@ -84,18 +84,23 @@ pub fn enabled_factors(graph: &FactorGraph) -> Vec<(FactorId, &FactorEntry)> {
     graph.factors.iter().filter(|(_, e)| e.enabled).map(|(&id, e)| (id, e)).collect()
 }
 
-/// Hash of everything [`Structure`] depends on.
-pub fn structure_key(graph: &FactorGraph, layout: &Layout, factors: &[(FactorId, &FactorEntry)]) -> u64 {
+/// Hash of everything [`Structure`] depends on: the layout (each free variable's id and
+/// offset, and the total size, which fix every block's size since the blocks are contiguous)
+/// and each enabled factor's id, residual size and variable ids. A factor's variables' columns
+/// and sizes follow from those without a look-up per factor (a variable keeps its domain for
+/// life: ids are never reused).
+pub fn structure_key(layout: &Layout, factors: &[(FactorId, &FactorEntry)]) -> u64 {
     let mut h = DefaultHasher::new();
     layout.dim.hash(&mut h);
+    layout.offsets.len().hash(&mut h);
+    for (id, offset) in &layout.offsets {
+        id.hash(&mut h);
+        offset.hash(&mut h);
+    }
     for (id, entry) in factors {
         id.hash(&mut h);
         entry.factor.residual_dim().hash(&mut h);
-        for v in entry.factor.variables() {
-            v.hash(&mut h);
-            layout.offsets.get(v).hash(&mut h);
-            graph.variables[v].domain.tangent_dim().hash(&mut h);
-        }
+        entry.factor.variables().hash(&mut h);
     }
     h.finish()
 }
@@ -163,12 +168,22 @@ impl Structure {
         let mut hessian_destination = Vec::with_capacity(hessian_len);
         for plan in &plans {
             let rows = &gradient_destination[plan.gradient_at..plan.gradient_at + plan.local_dim];
+            // the next row of the same column, when both are in the pattern, is the next stored
+            // entry (rows are sorted within a column): one search per run of consecutive rows
+            let mut last: Option<(usize, usize, usize)> = None;
             for q in 0..plan.local_dim {
                 for p in q..plan.local_dim {
                     let (row, col) = if rows[p] >= rows[q] { (rows[p], rows[q]) } else { (rows[q], rows[p]) };
-                    let column = &row_idx[col_ptr[col]..col_ptr[col + 1]];
-                    let at = column.binary_search(&row).expect("the pattern holds every factor's entries");
-                    hessian_destination.push(col_ptr[col] + at);
+                    let at = match last {
+                        Some((c, r, at)) if c == col && r + 1 == row => at + 1,
+                        _ => {
+                            let column = &row_idx[col_ptr[col]..col_ptr[col + 1]];
+                            col_ptr[col] + column.binary_search(&row).expect("the pattern holds every factor's entries")
+                        }
+                    };
+                    debug_assert_eq!(row_idx[at], row);
+                    last = Some((col, row, at));
+                    hessian_destination.push(at);
                 }
             }
         }
