@@ -710,6 +710,19 @@ pub fn check_factor_jacobians(factor: &dyn Factor, variables: &[&Variable], tol:
             }
         }
     }
+    for (i, c) in factor.unread_coordinates() {
+        ensure!(i < variables.len(), "{kind}: unread coordinate of variable {i}, the factor has {}", variables.len());
+        let k = variables[i].domain.tangent_dim();
+        ensure!(c < k, "{kind}: unread coordinate {c} of variable {i}, whose tangent has {k}");
+        let numerical = numerical_jacobian(factor, variables, i, JACOBIAN_FD_STEP);
+        let analytic = linearization.jacobians[i].as_ref().map_or(0.0, |b| b.column(c).amax());
+        ensure!(
+            analytic == 0.0 && numerical.column(c).amax() <= tol,
+            "{kind}: coordinate {c} of variable {i} is declared unread, but its Jacobian column is {analytic:e} \
+             (central difference {:e})",
+            numerical.column(c).amax()
+        );
+    }
     check_fast_linearization(factor, variables, &linearization)
 }
 

@@ -166,6 +166,98 @@ fn a_factor_naming_one_variable_twice_counts_both_blocks() {
     assert!((&got - &want).amax() < 1e-10, "{got} vs {want}");
 }
 
+/// A [`LinearResidual`] that declares some of its coordinates unread (their columns of A are
+/// zero).
+struct PartlyReadLinear {
+    linear: LinearResidual,
+    unread: Vec<(usize, usize)>,
+}
+
+impl Residual for PartlyReadLinear {
+    fn dim(&self) -> usize {
+        self.linear.dim()
+    }
+    fn evaluate<T: Scalar>(&self, x: &[Vec<T>]) -> DVector<T> {
+        self.linear.evaluate(x)
+    }
+    fn name(&self) -> &'static str {
+        "PARTLY_READ_LINEAR"
+    }
+    fn unread_coordinates(&self) -> Vec<(usize, usize)> {
+        self.unread.clone()
+    }
+}
+
+/// A factor's blocks: (index of the variable, its block of A).
+type Blocks = Vec<(usize, DMatrix<f64>)>;
+
+/// Two Euclidean(3) poses x₀, x₁ and a landmark L whose third coordinate the sightings do not
+/// read (a planar scanner and a landmark's height): priors on x₀ and L, x₀ → x₁, and a sighting
+/// of L from each pose. With `declare`, the sightings say so. Also the dense least-squares
+/// answer over [x₀, x₁, L].
+fn planar_landmark_problem(declare: bool) -> (FactorGraph, DVector<f64>) {
+    let mut rng = SampleRng::new(11);
+    let mut graph = FactorGraph::new();
+    let x: Vec<VarId> =
+        (0..3).map(|_| graph.add_variable(Variable::new(Domain::Euclidean(3), vec![0.0; 3], false))).collect();
+    let mut rows: Vec<(Blocks, DVector<f64>)> = Vec::new();
+    let mut add = |graph: &mut FactorGraph, blocks: Blocks, unread: Vec<(usize, usize)>| {
+        let b = DVector::from_vec(rng.normal_vector(3, 1.0));
+        let linear = LinearResidual { blocks: blocks.iter().map(|(_, a)| a.clone()).collect(), b: b.clone() };
+        let variables = blocks.iter().map(|&(i, _)| x[i]).collect();
+        let unread = if declare { unread } else { Vec::new() };
+        graph.add_factor(Box::new(AutoDiffFactor::new(
+            PartlyReadLinear { linear, unread },
+            variables,
+            Whitener::identity(3),
+        )));
+        rows.push((blocks, b));
+    };
+    let mut matrix_rng = SampleRng::new(12);
+    let mut random = |zero_last: bool| {
+        let mut a = DMatrix::from_fn(3, 3, |_, _| matrix_rng.normal()) + DMatrix::identity(3, 3) * 2.0;
+        if zero_last {
+            a.column_mut(2).fill(0.0);
+        }
+        a
+    };
+    let sighting = random(true);
+    add(&mut graph, vec![(0, DMatrix::identity(3, 3))], vec![]);
+    add(&mut graph, vec![(2, DMatrix::identity(3, 3))], vec![]);
+    add(&mut graph, vec![(0, -DMatrix::identity(3, 3)), (1, random(false))], vec![]);
+    add(&mut graph, vec![(0, DMatrix::identity(3, 3)), (2, sighting.clone())], vec![(1, 2)]);
+    add(&mut graph, vec![(1, DMatrix::identity(3, 3)), (2, sighting)], vec![(1, 2)]);
+    let mut a = DMatrix::zeros(3 * rows.len(), 9);
+    let mut b = DVector::zeros(3 * rows.len());
+    for (k, (blocks, bk)) in rows.iter().enumerate() {
+        for (i, block) in blocks {
+            a.view_mut((3 * k, 3 * i), (3, 3)).copy_from(block);
+        }
+        b.rows_mut(3 * k, 3).copy_from(bk);
+    }
+    let want = (a.transpose() * &a).cholesky().unwrap().solve(&(a.transpose() * b));
+    (graph, want)
+}
+
+#[test]
+fn unread_coordinates_are_left_out_of_the_pattern_and_the_answer_is_unchanged() {
+    use roamfree_core::solve::normal_equations::{Layout, NormalEquations};
+    let mut pattern_sizes = Vec::new();
+    for declare in [false, true] {
+        let (mut graph, want) = planar_landmark_problem(declare);
+        let layout = Layout::new(&graph);
+        let mut equations = NormalEquations::new();
+        let system = equations.assemble(&graph, &layout);
+        pattern_sizes.push(equations.lower_triangle(&system, &DVector::zeros(layout.dim)).compute_nnz());
+        optimize(&mut graph, &options(SolverMethod::GaussNewton, 1)).unwrap();
+        let got = DVector::from_iterator(9, graph.variables.values().flat_map(|v| v.value.clone()));
+        assert!((&got - &want).amax() < 1e-10, "declare = {declare}: {got} vs {want}");
+    }
+    // lower triangle, by blocks of 3 (x₀, x₁, L) or with L split into L_xy and L_z:
+    // x₀: 6 + 9 (x₁) + 9 or 6 (L_xy); x₁: 6 + 9 or 6; L: 6, or L_xy 3 + 2 (L_z, the prior) and L_z 1
+    assert_eq!(pattern_sizes, vec![45, 39]);
+}
+
 // --- a nonlinear problem where Gauss-Newton runs away ---------------------------------------
 
 /// `e_i = exp(a t_i) + b − y_i` over one Euclidean(2) variable [a, b].

@@ -187,6 +187,31 @@ impl<M: SensorModel> Residual for SensorEdge<M> {
         linearize_reading(&self.model, &self.layout, &self.z, x, columns, error, jacobian)
     }
 
+    /// The model's unread parameter coordinates, for every sample of the parameter's slot: a
+    /// Euclidean parameter's samples blend coordinate by coordinate, so a coordinate the blend
+    /// does not reach is read from none of them (other domains blend jointly: one sample only).
+    fn unread_coordinates(&self) -> Vec<(usize, usize)> {
+        let unread = self.model.unread_parameter_coordinates(self.z.len());
+        if unread.is_empty() {
+            return Vec::new();
+        }
+        let mut first_variable = Vec::with_capacity(self.layout.slots.len());
+        let mut next = self.layout.poses.count();
+        for slot in &self.layout.slots {
+            first_variable.push(next);
+            next += slot.weights.len();
+        }
+        let mut coordinates = Vec::new();
+        for &(parameter, coordinate) in unread {
+            let Some(slot) = self.layout.slots.get(2 + parameter) else { continue };
+            if slot.weights.len() == 1 || matches!(slot.domain, Domain::Euclidean(_)) {
+                let first = first_variable[2 + parameter];
+                coordinates.extend((first..first + slot.weights.len()).map(|v| (v, coordinate)));
+            }
+        }
+        coordinates
+    }
+
     fn name(&self) -> &'static str {
         // the factor's kind, for reports: the model's name (built-in names are 'static)
         match &self.model.spec().name {

@@ -94,6 +94,15 @@ impl SensorModel for FixedFeatureRangeBearing {
         DVector::from_vec(vec![f.norm() - r.z(0), bearing, elevation])
     }
 
+    /// A planar reading does not see the feature's height (the module docs).
+    fn unread_parameter_coordinates(&self, reading_len: usize) -> &'static [(usize, usize)] {
+        if reading_len == PLANAR_DIM {
+            &[(0, 2)]
+        } else {
+            &[]
+        }
+    }
+
     /// With `R = R_WS`, `d = F − p_S`:
     ///
     /// * spatial form: `f = Rᵀ d = [x, y, z]`, `ρ = |f|`, `s = √(x² + y²)`,

@@ -362,4 +362,12 @@ pub trait SensorModel: Send + Sync + 'static {
     fn unseen_prior_std(&self, _suffix: &str, _z: &[f64]) -> Option<Vec<f64>> {
         None
     }
+
+    /// The tangent coordinates of the parameters that the error of a reading of `reading_len`
+    /// values never depends on, as `(parameter index in the spec, coordinate)` (a planar
+    /// scanner and a landmark's height): the solver leaves them out of the pattern of the
+    /// normal equations ([`crate::solve::Factor::unread_coordinates`]). The default: none.
+    fn unread_parameter_coordinates(&self, _reading_len: usize) -> &'static [(usize, usize)] {
+        &[]
+    }
 }

@@ -75,6 +75,13 @@ pub trait Factor: Send + Sync {
     }
     /// A short name of the kind of factor, for reports.
     fn kind(&self) -> &str;
+    /// The tangent coordinates the residual never depends on, whatever the values, as
+    /// `(variable index in `variables()`, coordinate)`: their Jacobian columns are identically
+    /// zero, and the solver leaves them out of the pattern of the normal equations (a planar
+    /// scanner and a landmark's height). The default: none.
+    fn unread_coordinates(&self) -> Vec<(usize, usize)> {
+        Vec::new()
+    }
 }
 
 /// An error function `e(x₁, …, x_m)` over the ambient values of its variables, written once and
@@ -100,6 +107,10 @@ pub trait Residual: Send + Sync + 'static {
         _jacobian: &mut [f64],
     ) -> bool {
         false
+    }
+    /// [`Factor::unread_coordinates`] of the factor built on this error function.
+    fn unread_coordinates(&self) -> Vec<(usize, usize)> {
+        Vec::new()
     }
 }
 
@@ -186,6 +197,10 @@ impl<R: Residual> Factor for AutoDiffFactor<R> {
 
     fn kind(&self) -> &str {
         self.residual.name()
+    }
+
+    fn unread_coordinates(&self) -> Vec<(usize, usize)> {
+        self.residual.unread_coordinates()
     }
 }
 

@@ -222,7 +222,8 @@ impl NormalEquations {
         let linearize_seconds = start.elapsed().as_secs_f64();
 
         let start = Instant::now();
-        let mut values = vec![0.0; structure.nnz()];
+        // one entry past the pattern takes the products of unread coordinates (identically zero)
+        let mut values = vec![0.0; structure.nnz() + 1];
         for (&d, &h) in structure.hessian_destination.iter().zip(&self.hessian) {
             values[d] += h;
         }
@@ -230,6 +231,7 @@ impl NormalEquations {
         for (&d, &g) in structure.gradient_destination.iter().zip(&self.gradient) {
             gradient[d] += g;
         }
+        values.truncate(structure.nnz());
         let cost = self.costs.iter().sum();
         let diagonal = DVector::from_iterator(structure.dim, structure.diagonal_at.iter().map(|&i| values[i]));
         let assembly_seconds = start.elapsed().as_secs_f64();

@@ -9,10 +9,16 @@
 //!   gets one block);
 //! * the CSC pattern of the lower triangle of `H = Σ_f J_fᵀ J_f` (a diagonal entry in every
 //!   column, so that damping always has a place), built at block level from the variable
-//!   adjacency and expanded to scalars — rows sorted within each column;
+//!   adjacency and expanded to scalars — rows sorted within each column. A factor may declare
+//!   coordinates its residual never reads ([`Factor::unread_coordinates`](super::Factor)):
+//!   their columns of `J_f` are zero, so are their products, and a variable's block is split
+//!   where the factors reading its coordinates differ, so that the pattern leaves them out (a
+//!   planar scanner's landmarks: their heights, held by a prior only, no longer couple every
+//!   pose that sees them to the others, which halves the fill on a planar SLAM log);
 //! * for every entry of each factor's local lower triangle, in the order
 //!   `for q in 0..m_f { for p in q..m_f }`, the index of the CSC value it adds to
-//!   (`hessian_destination`), and for each local column the row of δ it belongs to
+//!   (`hessian_destination`; one past the pattern for a product with an unread coordinate,
+//!   which is zero and dropped), and for each local column the row of δ it belongs to
 //!   (`gradient_destination`), so numeric assembly is one pass of scatter-adds over flat
 //!   buffers, without sorting or searching;
 //! * the symbolic Cholesky of the pattern ([`super::cholesky`]: AMD ordering of the block graph,
@@ -126,6 +132,8 @@ impl Structure {
         let mut slot_variables = Vec::new();
         let mut slot_columns = Vec::new();
         let mut gradient_destination = Vec::new();
+        // beside each local column: whether the factor's residual reads it
+        let mut read = Vec::new();
         let mut hessian_len = 0;
         let (mut max_jacobian_len, mut max_residual_dim) = (0, 0);
         for (id, entry) in factors {
@@ -148,6 +156,20 @@ impl Structure {
                 });
                 slot_columns.push(column);
             }
+            let unread = entry.factor.unread_coordinates();
+            let reads_from = read.len();
+            read.resize(reads_from + local_dim, unread.is_empty());
+            if !unread.is_empty() {
+                // a variable named twice: a column is read if one of its occurrences reads it
+                for (i, (&v, column)) in entry.factor.variables().iter().zip(&slot_columns[start..]).enumerate() {
+                    let Some(first) = *column else { continue };
+                    for c in 0..graph.variables[&v].domain.tangent_dim() {
+                        if !unread.contains(&(i, c)) {
+                            read[reads_from + first + c] = true;
+                        }
+                    }
+                }
+            }
             let residual_dim = entry.factor.residual_dim();
             max_jacobian_len = max_jacobian_len.max(residual_dim * local_dim);
             max_residual_dim = max_residual_dim.max(residual_dim);
@@ -162,17 +184,25 @@ impl Structure {
             hessian_len += local_dim * (local_dim + 1) / 2;
         }
 
-        let blocks = layout.blocks();
-        let below = block_adjacency(&blocks, dim, &plans, &gradient_destination);
+        let blocks = blocks_by_readers(&layout.blocks(), dim, &plans, &gradient_destination, &read);
+        let below = block_adjacency(&blocks, dim, &plans, &gradient_destination, &read);
         let (col_ptr, row_idx) = lower_pattern(&blocks, &below);
+        let unread_entry = row_idx.len();
         let mut hessian_destination = Vec::with_capacity(hessian_len);
         for plan in &plans {
             let rows = &gradient_destination[plan.gradient_at..plan.gradient_at + plan.local_dim];
+            let reads = &read[plan.gradient_at..plan.gradient_at + plan.local_dim];
             // the next row of the same column, when both are in the pattern, is the next stored
             // entry (rows are sorted within a column): one search per run of consecutive rows
             let mut last: Option<(usize, usize, usize)> = None;
             for q in 0..plan.local_dim {
                 for p in q..plan.local_dim {
+                    if !(reads[p] && reads[q]) {
+                        // identically zero, and not in the pattern
+                        hessian_destination.push(unread_entry);
+                        last = None;
+                        continue;
+                    }
                     let (row, col) = if rows[p] >= rows[q] { (rows[p], rows[q]) } else { (rows[q], rows[p]) };
                     let at = match last {
                         Some((c, r, at)) if c == col && r + 1 == row => at + 1,
@@ -221,9 +251,61 @@ impl Structure {
     }
 }
 
+/// The variables' blocks split where the factors reading their coordinates differ: two
+/// coordinates of one variable stay in one block if the same factors read them. Each
+/// coordinate gets the wrapping sum of a hash of every factor that reads it; a block is cut
+/// between two neighbouring coordinates whose sums differ. (Equal sums of different reader
+/// sets only keep a block whole, which is safe: the pattern is then a superset.) Without
+/// unread coordinates, every block stays whole.
+fn blocks_by_readers(
+    blocks: &[(usize, usize)],
+    dim: usize,
+    plans: &[FactorPlan],
+    rows_of: &[usize],
+    read: &[bool],
+) -> Vec<(usize, usize)> {
+    if read.iter().all(|&r| r) {
+        return blocks.to_vec();
+    }
+    let mut readers = vec![0u64; dim];
+    for (f, plan) in plans.iter().enumerate() {
+        let mark = splitmix64(f as u64);
+        let local = plan.gradient_at..plan.gradient_at + plan.local_dim;
+        for (&row, _) in rows_of[local.clone()].iter().zip(&read[local]).filter(|(_, &r)| r) {
+            readers[row] = readers[row].wrapping_add(mark);
+        }
+    }
+    let mut split = Vec::with_capacity(blocks.len());
+    for &(offset, size) in blocks {
+        let mut start = offset;
+        for c in offset + 1..offset + size {
+            if readers[c] != readers[c - 1] {
+                split.push((start, c - start));
+                start = c;
+            }
+        }
+        split.push((start, offset + size - start));
+    }
+    split
+}
+
+/// A 64-bit mix of `x` (Steele, Lea and Flood's SplitMix64 finalizer).
+fn splitmix64(x: u64) -> u64 {
+    let mut z = x.wrapping_add(0x9e37_79b9_7f4a_7c15);
+    z = (z ^ (z >> 30)).wrapping_mul(0xbf58_476d_1ce4_e5b9);
+    z = (z ^ (z >> 27)).wrapping_mul(0x94d0_49bb_1331_11eb);
+    z ^ (z >> 31)
+}
+
 /// For each block of δ, the blocks at or below it (itself included) that share a factor with
-/// it, sorted.
-fn block_adjacency(blocks: &[(usize, usize)], dim: usize, plans: &[FactorPlan], rows_of: &[usize]) -> Vec<Vec<usize>> {
+/// it (one that reads a coordinate of each), sorted.
+fn block_adjacency(
+    blocks: &[(usize, usize)],
+    dim: usize,
+    plans: &[FactorPlan],
+    rows_of: &[usize],
+    read: &[bool],
+) -> Vec<Vec<usize>> {
     let mut block_of = vec![0usize; dim];
     for (b, &(offset, size)) in blocks.iter().enumerate() {
         block_of[offset..offset + size].fill(b);
@@ -232,7 +314,8 @@ fn block_adjacency(blocks: &[(usize, usize)], dim: usize, plans: &[FactorPlan], 
     let mut touched = Vec::new();
     for plan in plans {
         touched.clear();
-        touched.extend(rows_of[plan.gradient_at..plan.gradient_at + plan.local_dim].iter().map(|&r| block_of[r]));
+        let local = plan.gradient_at..plan.gradient_at + plan.local_dim;
+        touched.extend(rows_of[local.clone()].iter().zip(&read[local]).filter(|(_, &r)| r).map(|(&r, _)| block_of[r]));
         touched.dedup();
         for &a in &touched {
             for &b in &touched {
