@@ -25,6 +25,12 @@ split of one roamfree iteration. ``--results bench/RESULTS.md`` writes the "Pose
 
 from __future__ import annotations
 
+import os
+
+# numpy's OpenBLAS threads spin for a while after each call; on a 2-core machine they take a core
+# from whichever solver runs next (measured: sphere2500 in 0.38 s instead of 0.23 s). Before numpy.
+os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
+
 import argparse
 import datetime
 import math

@@ -35,6 +35,12 @@ values. Copy the tables into bench/RESULTS.md with the machine and the date.
 
 from __future__ import annotations
 
+import os
+
+# numpy's OpenBLAS threads spin for a while after each call; on a 2-core machine they take a core
+# from whichever solver runs next (measured: sphere2500 in 0.38 s instead of 0.23 s). Before numpy.
+os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
+
 import argparse
 import pickle
 import platform

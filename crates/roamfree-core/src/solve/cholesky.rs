@@ -5,9 +5,10 @@
 //! The ordering is computed on the **block graph** — one node per variable, an edge where a
 //! factor couples two — and each variable's coordinates are kept together in it
 //! ([`block_amd`]): the coordinates of a pose are indistinguishable to minimum degree anyway
-//! (they share every neighbour), so the fill is that of the scalar ordering, and the graph is
-//! 9-36 times smaller, which makes the analysis 3-4 times faster on the standard pose graphs
-//! (`examples/factorize_profile.rs`). On that one ordering there are two numeric variants,
+//! (they share every neighbour), so the fill is that of the scalar ordering (less on the LURCH
+//! calibration, whose dense calibration columns the scalar ordering handles worse), and the
+//! graph has 9-36 times fewer entries, which makes the analysis 1.5-5 times faster
+//! (`examples/factorize_profile.rs`: the standard pose graphs, the LURCH and Woods windows). On that one ordering there are two numeric variants,
 //! which compute the same `L` in different orders of floating-point operations:
 //!
 //! * **supernodal**: columns of `L` with the same structure below the diagonal (the 3 or 6
@@ -24,9 +25,11 @@
 //! for the few-pose systems of small windows.
 //!
 //! **One thread.** The numeric factorization and the solves run on the calling thread: on the
-//! two cores this library is measured on, faer's parallel supernodal factorization was 5-40 %
-//! slower than the sequential one on every standard pose graph, the 1.4 Gflop torus3D included
-//! (`examples/factorize_profile.rs`; the supernodes of these graphs are too small to split).
+//! two cores this library is measured on, faer's parallel supernodal factorization was up to
+//! twice as slow as the sequential one (Woods 222 vs 107 ms, sphere2500 39 vs 29 ms, torus3D
+//! 112 vs 77 ms) and never more than 5 % faster on the block ordering, on the standard pose
+//! graphs and the LURCH and Woods windows (`examples/factorize_profile.rs`; their supernodes
+//! are too small to split).
 //! The solver's parallelism is in the linearization.
 //!
 //! **A matrix singular to rounding.** When the smallest eigenvalue of `H` is at the rounding
