@@ -13,15 +13,15 @@
 use std::time::Instant;
 
 use faer::dyn_stack::{MemBuffer, MemStack};
-use faer::sparse::linalg::amd;
 use faer::sparse::linalg::cholesky::{
     factorize_symbolic_cholesky, CholeskySymbolicParams, SymbolicCholesky, SymbolicCholeskyRaw, SymmetricOrdering,
 };
 use faer::sparse::linalg::{SupernodalThreshold, SymbolicSupernodalParams};
-use faer::sparse::{SparseColMatRef, SymbolicSparseColMat};
+use faer::sparse::{SparseColMatRef, SymbolicSparseColMatRef};
 use faer::{Par, Side};
 use nalgebra::DVector;
 use roamfree_core::posegraph::{PoseGraph, PoseGraphOptions};
+use roamfree_core::solve::cholesky::block_amd;
 use roamfree_core::solve::normal_equations::{Layout, NormalEquations};
 
 fn flops(symbolic: &SymbolicCholesky<usize>) -> f64 {
@@ -36,56 +36,27 @@ fn flops(symbolic: &SymbolicCholesky<usize>) -> f64 {
         .sum()
 }
 
-/// AMD on the block graph (one node per variable), expanded to the scalar columns.
-fn block_amd(pattern: &SymbolicSparseColMat<usize>, blocks: &[(usize, usize)]) -> (Vec<usize>, Vec<usize>) {
-    let n = pattern.ncols();
-    let mut block_of = vec![0; n];
-    for (b, &(o, s)) in blocks.iter().enumerate() {
-        block_of[o..o + s].fill(b);
+/// The library's block ordering ([`block_amd`]) from the pattern: the blocks below each block
+/// are read off its first column (the pattern is block-dense).
+fn block_ordering(pattern: SymbolicSparseColMatRef<'_, usize>, blocks: &[(usize, usize)]) -> (Vec<usize>, Vec<usize>) {
+    let mut block_of = vec![0; pattern.ncols()];
+    for (b, &(offset, size)) in blocks.iter().enumerate() {
+        block_of[offset..offset + size].fill(b);
     }
-    let nb = blocks.len();
-    let mut col_ptr = vec![0];
-    let mut row_idx = Vec::new();
-    for &(o, _) in blocks {
-        let mut rows: Vec<usize> =
-            pattern.row_idx()[pattern.col_ptr()[o]..pattern.col_ptr()[o + 1]].iter().map(|&r| block_of[r]).collect();
-        // the block's first column lists every block below it (block-dense pattern)
-        rows.sort_unstable();
-        rows.dedup();
-        row_idx.extend(rows);
-        col_ptr.push(row_idx.len());
+    let below: Vec<Vec<usize>> = blocks
+        .iter()
+        .map(|&(offset, _)| {
+            let mut rows: Vec<usize> = pattern.row_idx_of_col(offset).map(|r| block_of[r]).collect();
+            rows.dedup();
+            rows
+        })
+        .collect();
+    let order = block_amd(blocks, &below);
+    let mut inverse = vec![0; order.len()];
+    for (position, &column) in order.iter().enumerate() {
+        inverse[column] = position;
     }
-    // AMD wants the full symmetric pattern: mirror the lower triangle
-    let mut full: Vec<Vec<usize>> = vec![Vec::new(); nb];
-    for c in 0..nb {
-        for &r in &row_idx[col_ptr[c]..col_ptr[c + 1]] {
-            full[c].push(r);
-            if r != c {
-                full[r].push(c);
-            }
-        }
-    }
-    let mut fc = vec![0];
-    let mut fr = Vec::new();
-    for mut col in full {
-        col.sort_unstable();
-        fr.extend(col);
-        fc.push(fr.len());
-    }
-    let sym = SymbolicSparseColMat::new_checked(nb, nb, fc, None, fr);
-    let (mut perm, mut perm_inv) = (vec![0usize; nb], vec![0usize; nb]);
-    let mut mem = MemBuffer::new(amd::order_scratch::<usize>(nb, sym.compute_nnz()));
-    amd::order(&mut perm, &mut perm_inv, sym.as_ref(), amd::Control::default(), MemStack::new(&mut mem)).unwrap();
-    let mut fwd = Vec::with_capacity(n);
-    for &b in &perm {
-        let (o, s) = blocks[b];
-        fwd.extend(o..o + s);
-    }
-    let mut inv = vec![0; n];
-    for (i, &c) in fwd.iter().enumerate() {
-        inv[c] = i;
-    }
-    (fwd, inv)
+    (order, inverse)
 }
 
 fn numeric_seconds(symbolic: &SymbolicCholesky<usize>, h: SparseColMatRef<'_, usize, f64>, par: Par) -> f64 {
@@ -127,7 +98,7 @@ fn main() {
         };
         let name = std::path::Path::new(&file).file_name().unwrap().to_string_lossy().to_string();
         let layout_dim = h.ncols();
-        let (fwd, inv) = block_amd(&h.symbolic().to_owned().unwrap(), &blocks);
+        let (fwd, inv) = block_ordering(h.symbolic(), &blocks);
         let more_relax: &[(usize, f64)] = &[(4, 1.0), (16, 0.8), (48, 0.2), (usize::MAX, 0.1)];
         let much_more: &[(usize, f64)] = &[(8, 1.0), (32, 0.8), (96, 0.5), (256, 0.3), (usize::MAX, 0.1)];
         for (ordering, relax) in
