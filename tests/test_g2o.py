@@ -159,7 +159,8 @@ def test_unknown_tags_are_counted_and_fix_sets_the_gauge(tmp_path):
 
 
 def test_optimize_releases_the_gil(data):
-    problem = rf.g2o.load(data / "M3500.g2o")
+    # sphere2500: ~0.2 s of solving on an idle 2-core machine (M3500 now takes 0.04 s, too short)
+    problem = rf.g2o.load(data / "sphere2500.g2o")
     ticks = []
     worker = threading.Thread(target=lambda: problem.optimize(max_iterations=100))
     start = time.perf_counter()
