@@ -116,8 +116,8 @@ impl SensorModel for FixedFeatureRangeBearing {
         let rotation = UnitQuaternion::new_unchecked(r.state.orientation).to_rotation_matrix().into_inner();
         let to_sensor = rotation.transpose();
         let d = r.parameters.vector3("Fposition") - r.state.position;
-        let to_dynamic = |m: &nalgebra::Matrix2x3<f64>| DMatrix::from_fn(2, 3, |i, j| m[(i, j)]);
         if r.z.len() == PLANAR_DIM {
+            let to_dynamic = |m: &nalgebra::Matrix2x3<f64>| DMatrix::from_column_slice(2, 3, m.as_slice());
             let n = rotation.column(2).into_owned();
             let height = -(n.x * d.x + n.y * d.y) / n.z;
             let f = to_sensor * Vector3::new(d.x, d.y, height);

@@ -8,8 +8,9 @@
 //! (they share every neighbour), so the fill is that of the scalar ordering (less on the LURCH
 //! calibration, whose dense calibration columns the scalar ordering handles worse), and the
 //! graph has 9-36 times fewer entries, which makes the analysis 1.5-5 times faster
-//! (`examples/factorize_profile.rs`: the standard pose graphs, the LURCH and Woods windows). On that one ordering there are two numeric variants,
-//! which compute the same `L` in different orders of floating-point operations:
+//! (`examples/factorize_profile.rs`: the standard pose graphs, the LURCH and Woods windows).
+//! On that one ordering there are two numeric variants, which compute the same `L` in
+//! different orders of floating-point operations:
 //!
 //! * **supernodal**: columns of `L` with the same structure below the diagonal (the 3 or 6
 //!   columns of a pose, and the chains of poses that fill in together) are grouped into dense
@@ -29,8 +30,7 @@
 //! twice as slow as the sequential one (Woods 222 vs 107 ms, sphere2500 39 vs 29 ms, torus3D
 //! 112 vs 77 ms) and never more than 5 % faster on the block ordering, on the standard pose
 //! graphs and the LURCH and Woods windows (`examples/factorize_profile.rs`; their supernodes
-//! are too small to split).
-//! The solver's parallelism is in the linearization.
+//! are too small to split). The solver's parallelism is in the linearization.
 //!
 //! **A matrix singular to rounding.** When the smallest eigenvalue of `H` is at the rounding
 //! level of its largest (a direction the readings determine only through rounding errors, such

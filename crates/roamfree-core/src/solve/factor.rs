@@ -75,8 +75,8 @@ pub trait Factor: Send + Sync {
     }
     /// A short name of the kind of factor, for reports.
     fn kind(&self) -> &str;
-    /// The tangent coordinates the residual never depends on, whatever the values, as
-    /// `(variable index in `variables()`, coordinate)`: their Jacobian columns are identically
+    /// The tangent coordinates the residual never depends on, whatever the values, as pairs
+    /// (index in [`Factor::variables`], coordinate): their Jacobian columns are identically
     /// zero, and the solver leaves them out of the pattern of the normal equations (a planar
     /// scanner and a landmark's height). The default: none.
     fn unread_coordinates(&self) -> Vec<(usize, usize)> {

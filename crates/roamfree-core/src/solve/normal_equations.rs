@@ -97,8 +97,6 @@ pub struct NormalEquations {
     hessian: Vec<f64>,
     gradient: Vec<f64>,
     costs: Vec<f64>,
-    /// The damped values of the last factorization.
-    damped: std::sync::Mutex<Vec<f64>>,
 }
 
 /// One rayon task's share of the flat per-factor buffers.
@@ -289,12 +287,7 @@ impl NormalEquations {
         damping: &DVector<f64>,
     ) -> Result<CholeskyFactor, NotPositiveDefinite> {
         let s = self.structure();
-        // a buffer kept between calls: a fresh one costs a page fault per 4 KiB (see cholesky.rs)
-        let mut values = self.damped.lock().unwrap_or_else(|poisoned| poisoned.into_inner());
-        values.clone_from(&system.values);
-        for (k, &i) in s.diagonal_at.iter().enumerate() {
-            values[i] += damping[k];
-        }
+        let values = self.damped_values(system, damping);
         s.cholesky.factorize(SparseColMatRef::new(s.symbolic.as_ref(), &values))
     }
 
