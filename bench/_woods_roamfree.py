@@ -26,7 +26,11 @@ import numpy as np
 import roamfree as rf
 
 LANDMARK_PRIOR_VAR = [1e4, 1e4, 1e-6]
-SOLVERS = {"GN": rf.SolverMethod.GAUSS_NEWTON, "LM": rf.SolverMethod.LEVENBERG_MARQUARDT}
+SOLVERS = {
+    "GN": rf.SolverMethod.GAUSS_NEWTON,
+    "LM": rf.SolverMethod.LEVENBERG_MARQUARDT,
+    "INC": rf.SolverMethod.INCREMENTAL,
+}
 
 
 @dataclass
@@ -139,6 +143,8 @@ class OnlineConfig:
     defer: float | None = 0.01
     #: first-estimate Jacobians on (True) or off (False); None: the library's default
     fej: bool | None = None
+    #: INC's relinearization threshold; None: the library's default
+    threshold: float | None = None
 
     @property
     def label(self) -> str:
@@ -159,6 +165,8 @@ class OnlineConfig:
             parts.append("no deferral" if self.defer is None else f"deferral {self.defer:g} m")
         if self.fej is not None:
             parts.append("FEJ" if self.fej else "no FEJ")
+        if self.threshold is not None:
+            parts.append(f"relinearization threshold {self.threshold:g}")
         return "roamfree fixed-lag " + ", ".join(parts)
 
 
@@ -169,6 +177,8 @@ def run_online(log: W.WoodsLog, cfg: OnlineConfig, track_landmarks=False):
     RF.set_deferred_marginalization(cfg.defer)
     if cfg.fej is not None:
         RF.first_estimate_jacobians = cfg.fej
+    if cfg.threshold is not None:
+        RF.set_relinearization_threshold(cfg.threshold)
     rec = OnlineRecord()
     seen: dict = {}
     init = (lambda j, i, pose: log.landmarks[j]) if cfg.init == "truth" else None

@@ -125,8 +125,10 @@ def window_rmse(scenario, times, positions):
 # ---------------------------------------------------------------------------------------------
 
 
-def run_roamfree(scenario, groups, method, full_budget=False):
+def run_roamfree(scenario, groups, method, full_budget=False, threshold=None):
     RF = rf.FusionProblem(fixed_lag_length=LAG, t0=0.0, solver=method, keep_history=False)
+    if threshold is not None:
+        RF.set_relinearization_threshold(threshold)
     if full_budget:
         RF.set_tolerances(0.0, 0.0, 0.0, 0.0)  # always run the 5 iterations
     RF.add_sensor("Odo", type=rf.SensorType.DIFF_DRIVE_KINEMATIC, master=True)
@@ -300,6 +302,17 @@ def main():
     parser.add_argument("--duration", type=float, default=60.0, help="simulated seconds")
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--no-gtsam", action="store_true")
+    parser.add_argument(
+        "--methods",
+        default="GAUSS_NEWTON,LEVENBERG_MARQUARDT,PCG,INCREMENTAL",
+        help="roamfree solvers, comma-separated (rf.SolverMethod names)",
+    )
+    parser.add_argument(
+        "--threshold",
+        type=float,
+        default=None,
+        help="INCREMENTAL's relinearization threshold (default: the library's)",
+    )
     args = parser.parse_args()
 
     print(
@@ -329,16 +342,14 @@ def main():
                 runners[("peer", kind)] = run_gtsam(scenario, groups, kind)
         except ImportError:
             print("gtsam is not installed (pip install gtsam): no peer columns")
-    methods = [rf.SolverMethod.GAUSS_NEWTON, rf.SolverMethod.LEVENBERG_MARQUARDT]
-    if hasattr(rf.SolverMethod, "PCG"):
-        methods.append(rf.SolverMethod.PCG)
-    else:
-        print("rf.SolverMethod has no PCG in this build: not measured")
+    methods = [rf.SolverMethod(name.strip()) for name in args.methods.split(",") if name.strip()]
     for m in methods:
-        # PCG costs ~10x a Cholesky solve here: its all-5-iterations variant is left out
-        for full in (False, True) if m != getattr(rf.SolverMethod, "PCG", None) else (False,):
+        # PCG costs ~10x a Cholesky solve here: its all-5-iterations variant is left out; the
+        # incremental method has no cost-based stop rules to switch off
+        single = m in (rf.SolverMethod.PCG, rf.SolverMethod.INCREMENTAL)
+        for full in (False,) if single else (False, True):
             label = m.value + (" (tolerances 0: all 5 iterations)" if full else "")
-            runners[("roamfree", label)] = run_roamfree(scenario, groups, m, full_budget=full)
+            runners[("roamfree", label)] = run_roamfree(scenario, groups, m, full_budget=full, threshold=args.threshold)
     done = {}
     while runners:
         for key in list(runners):

@@ -89,7 +89,7 @@ def parse_variant(words) -> R.OnlineConfig:
     """``solver=LM iterations=20 lag=20 huber=none tol=1e-6 init=truth delay=5 every=100
     defer=none fej=on``."""
     kw = {}
-    names = {"tol": "function_tolerance", "it": "iterations"}
+    names = {"tol": "function_tolerance", "it": "iterations", "thr": "threshold"}
     for word in words:
         key, _, value = word.partition("=")
         key = names.get(key, key)
@@ -97,7 +97,7 @@ def parse_variant(words) -> R.OnlineConfig:
             kw[key] = value
         elif key in ("iterations", "delay", "every"):
             kw[key] = int(value)
-        elif key in ("lag", "huber", "function_tolerance", "defer"):
+        elif key in ("lag", "huber", "function_tolerance", "defer", "threshold"):
             kw[key] = None if value.lower() in ("none", "full") else float(value)
         elif key == "fej":
             if value.lower() not in ("on", "off"):
@@ -353,7 +353,7 @@ def main(argv=None) -> None:
         nargs="+",
         action="append",
         metavar="KEY=VALUE",
-        help="a roamfree fixed-lag configuration (repeatable): solver=GN|LM iterations=N lag=S huber=K|none tol=F init=reading|truth delay=N every=N defer=S|none fej=on|off",
+        help="a roamfree fixed-lag configuration (repeatable): solver=GN|LM|INC iterations=N lag=S huber=K|none tol=F init=reading|truth delay=N every=N defer=S|none fej=on|off thr=F (INC's relinearization threshold)",
     )
     parser.add_argument(
         "--no-huber", action="store_true", help="least squares on the range-bearing readings (every method)"

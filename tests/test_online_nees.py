@@ -37,6 +37,7 @@ from __future__ import annotations
 import math
 
 import numpy as np
+import pytest
 import roamfree as rf
 
 RUNS = 20
@@ -89,8 +90,9 @@ def tangent_error(x, truth) -> np.ndarray:
     return np.concatenate([dp, dtheta])
 
 
-def run(seed: int) -> list[float]:
-    """ε of the newest pose at every EVERY-th update after START of one run."""
+def run(seed: int, solver: rf.SolverMethod = rf.SolverMethod.GAUSS_NEWTON, fej: bool | None = None) -> list[float]:
+    """ε of the newest pose at every EVERY-th update after START of one run, by ``solver``
+    (first-estimate Jacobians as ``fej`` says; ``None``: the library's default)."""
     scenario = rf.sim.DiffDriveScenario(duration=DURATION, encoder_rate=ODOMETER_RATE, seed=1000 + seed)
     odo_t = scenario.tick_times[1:]
     v, w = scenario.body_twist_at(odo_t)
@@ -100,7 +102,9 @@ def run(seed: int) -> list[float]:
     rb = scenario.range_bearing(
         positions=landmark_grid(), rate=READING_RATE, max_range=MAX_RANGE, std_range=RANGE_STD, std_bearing=BEARING_STD
     )
-    RF = rf.FusionProblem(fixed_lag_length=LAG, t0=0.0, keep_history=False)
+    RF = rf.FusionProblem(fixed_lag_length=LAG, t0=0.0, keep_history=False, solver=solver)
+    if fej is not None:
+        RF.first_estimate_jacobians = fej
     RF.add_sensor("Odo", type=rf.SensorType.GENERIC_ODOMETER, master=True)
     RF.add_sensor("Radio", type=rf.SensorType.FIXED_FEATURE_RANGE_BEARING)
     seen: set[int] = set()
@@ -133,8 +137,18 @@ def run(seed: int) -> list[float]:
     return nees
 
 
-def test_newest_pose_nees_over_the_whole_run_is_within_the_chi_square_bounds():
-    eps = np.array([run(seed) for seed in range(RUNS)])  # (runs, sampled updates)
+#: the methods the bounds hold for: Gauss-Newton as set up by default, and the incremental
+#: method with its linearization points pinned at the first estimates (solve/relinearization.rs)
+CONFIGURATIONS = {
+    "gauss-newton": (rf.SolverMethod.GAUSS_NEWTON, None),
+    "incremental-first-estimates": (rf.SolverMethod.INCREMENTAL, True),
+}
+
+
+@pytest.mark.parametrize("configuration", sorted(CONFIGURATIONS))
+def test_newest_pose_nees_over_the_whole_run_is_within_the_chi_square_bounds(configuration):
+    solver, fej = CONFIGURATIONS[configuration]
+    eps = np.array([run(seed, solver, fej) for seed in range(RUNS)])  # (runs, sampled updates)
     low = chi2_quantile(ALPHA / 2, DOF * RUNS) / RUNS
     high = chi2_quantile(1 - ALPHA / 2, DOF * RUNS) / RUNS
     per_update = eps.mean(axis=0)

@@ -536,6 +536,13 @@ class FusionProblem:
             _real(gradient_tolerance, "gradient_tolerance"),
         )
 
+    def set_relinearization_threshold(self, threshold: float = 0.01) -> None:
+        """:attr:`SolverMethod.INCREMENTAL`'s rule: a variable's edges are linearized again when
+        its estimate has moved more than ``threshold`` from where they were linearized, in any
+        coordinate of its tangent space (metres, radians, or the parameter's units). 0
+        relinearizes every edge at every iteration; iSAM2's default is 0.1."""
+        self._core.set_relinearization_threshold(_real(threshold, "relinearization threshold"))
+
     def set_pcg_options(self, relative_tolerance: float = 1e-8, max_iterations: int | None = None) -> None:
         """:attr:`SolverMethod.PCG`'s stop rule per linear solve: relative residual
         ``|b - H d| / |b|`` and an iteration cap (``None``: 10 times the number of unknowns)."""

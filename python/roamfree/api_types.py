@@ -156,7 +156,7 @@ class ProcessModel(str, enum.Enum):
 
 
 class SolverMethod(str, enum.Enum):
-    """The non-linear least-squares solvers (the paper's three)."""
+    """The non-linear least-squares solvers (the paper's three, and an incremental one)."""
 
     #: fixed cost per iteration, for online tracking
     GAUSS_NEWTON = "GAUSS_NEWTON"
@@ -167,6 +167,13 @@ class SolverMethod(str, enum.Enum):
     #: step, to a relative residual of 1e-8 (:meth:`FusionProblem.set_pcg_options`); no sparse
     #: factorization. ``stats.cg_iterations`` counts the CG iterations.
     PCG = "PCG"
+    #: Gauss-Newton that keeps each edge's linearization until one of its variables moves past
+    #: the relinearization threshold (:meth:`FusionProblem.set_relinearization_threshold`, iSAM2's
+    #: rule): an update linearizes only the new edges and those of what moved. It takes full
+    #: steps and evaluates no non-linear cost (the costs in ``stats`` are its linear model's);
+    #: ``stats.termination`` is ``"linearization_converged"`` when every estimate is within the
+    #: threshold of its linearization point. For online tracking from a converged window.
+    INCREMENTAL = "INCREMENTAL"
 
 
 class RobustKernel(str, enum.Enum):
@@ -231,6 +238,8 @@ class SolveStats:
     cg_iterations: int = 0
     #: Gauss-Newton steps that raised the cost and were replaced by damped ones
     damped_steps: int = 0
+    #: INCREMENTAL: edges linearized by this estimate (the others reused their linearization)
+    relinearized_edges: int = 0
     #: fixed lag: poses marginalized at the start of this estimate (the window's slide)
     marginalized_poses: int = 0
     #: fixed lag: the slide waited because the update before stopped at its iteration cap

@@ -53,8 +53,9 @@ fn parse_method(name: &str) -> PyResult<SolverMethod> {
         "GAUSS_NEWTON" => Ok(SolverMethod::GaussNewton),
         "LEVENBERG_MARQUARDT" => Ok(SolverMethod::LevenbergMarquardt),
         "PCG" => Ok(SolverMethod::Pcg),
+        "INCREMENTAL" => Ok(SolverMethod::Incremental),
         other => Err(PyValueError::new_err(format!(
-            "solver: unknown method '{other}' (GAUSS_NEWTON, LEVENBERG_MARQUARDT or PCG)"
+            "solver: unknown method '{other}' (GAUSS_NEWTON, LEVENBERG_MARQUARDT, PCG or INCREMENTAL)"
         ))),
     }
 }
@@ -64,6 +65,7 @@ fn method_name(method: SolverMethod) -> &'static str {
         SolverMethod::GaussNewton => "GAUSS_NEWTON",
         SolverMethod::LevenbergMarquardt => "LEVENBERG_MARQUARDT",
         SolverMethod::Pcg => "PCG",
+        SolverMethod::Incremental => "INCREMENTAL",
     }
 }
 
@@ -105,6 +107,7 @@ fn termination_name(t: Termination) -> &'static str {
         Termination::StepConverged => "step_converged",
         Termination::NothingToSolve => "nothing_to_solve",
         Termination::NoDescent => "no_descent",
+        Termination::LinearizationConverged => "linearization_converged",
     }
 }
 
@@ -210,6 +213,19 @@ impl Problem {
             o.step_tolerance = step_tolerance;
             o.absolute_function_tolerance = absolute_function_tolerance;
             o.gradient_tolerance = gradient_tolerance;
+            Ok(())
+        })
+    }
+
+    /// INCREMENTAL's relinearization threshold on ‖x ⊟ θ̄‖∞ (see roamfree_core::solve::relinearization).
+    fn set_relinearization_threshold(&self, threshold: f64) -> PyResult<()> {
+        if !(threshold.is_finite() && threshold >= 0.0) {
+            return Err(PyValueError::new_err(format!(
+                "relinearization threshold must be a finite number >= 0, got {threshold}"
+            )));
+        }
+        self.with(|p| {
+            p.solver_options_mut().relinearization_threshold = threshold;
             Ok(())
         })
     }
@@ -594,6 +610,7 @@ impl Problem {
         d.set_item("symbolic_factorizations", s.symbolic_factorizations)?;
         d.set_item("cg_iterations", s.cg_iterations)?;
         d.set_item("damped_steps", s.damped_steps)?;
+        d.set_item("relinearized_edges", s.relinearized_factors)?;
         let timings = PyDict::new(py);
         timings.set_item("setup", s.timings.setup)?;
         timings.set_item("linearize", s.timings.linearize)?;

@@ -132,6 +132,8 @@ def build_problem(
     problem.set_tolerances(solver.function_tolerance, solver.step_tolerance)
     if solver.pcg is not None:
         problem.set_pcg_options(solver.pcg.relative_tolerance, solver.pcg.max_iterations)
+    if solver.relinearization_threshold is not None:
+        problem.set_relinearization_threshold(solver.relinearization_threshold)
     first_sight: dict[str, list[tuple[str, str]]] = {}
     families_done: set[str] = set()
     for logical in sensors:

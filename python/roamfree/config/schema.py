@@ -11,7 +11,7 @@ from __future__ import annotations
 from pathlib import Path
 from typing import Literal
 
-from pydantic import Field, PositiveFloat, PositiveInt, ValidationError, model_validator
+from pydantic import Field, NonNegativeFloat, PositiveFloat, PositiveInt, ValidationError, model_validator
 
 from ..api import SENSOR_SPECS, SolverMethod
 from ..ros2.spec import NodeSpec
@@ -43,6 +43,8 @@ class Solver(Model):
     keep_history: bool = True
     max_time_gap: PositiveFloat | None = None
     pcg: Pcg | None = None
+    #: INCREMENTAL: relinearize a variable's edges when it moves more than this (null: 0.01)
+    relinearization_threshold: NonNegativeFloat | None = None
 
 
 def _calibrate_defaults() -> Solver:
@@ -66,6 +68,7 @@ class PartialSolver(Model):
     keep_history: bool | None = None
     max_time_gap: PositiveFloat | None = None
     pcg: Pcg | None = None
+    relinearization_threshold: NonNegativeFloat | None = None
 
     def over(self, defaults: Solver) -> Solver:
         return defaults.model_copy(update={k: getattr(self, k) for k in self.model_fields_set})

@@ -88,9 +88,14 @@ pub struct CholeskyFactor {
     workspace: Arc<Workspace>,
 }
 
-/// Buffers kept between factorizations of one pattern: `L`'s values (several megabytes on a
-/// calibration window) and faer's scratch. Fresh ones cost a page fault per 4 KiB on first
-/// touch, which on the LURCH calibration was a third of the factorization's time.
+/// Buffers kept between factorizations: `L`'s values (several megabytes on a calibration
+/// window) and faer's scratch. Fresh ones cost a page fault per 4 KiB on first touch, which on
+/// the LURCH calibration was a third of the factorization's time. Shared by the analyses of
+/// successive patterns ([`SymbolicFactorization::new_in`]): a sliding window changes its pattern
+/// at every update, and its buffers then keep their capacity from one to the next.
+#[derive(Clone, Debug, Default)]
+pub struct CholeskyWorkspace(Arc<Workspace>);
+
 #[derive(Default)]
 struct Workspace {
     values: Mutex<Vec<Vec<f64>>>,
@@ -115,12 +120,24 @@ impl SymbolicFactorization {
     /// `pattern` in the order they are eliminated, as [`block_amd`] gives it), for the variant
     /// its size calls for (see the module docs).
     pub fn new(pattern: SymbolicSparseColMatRef<'_, usize>, ordering: &[usize]) -> Self {
+        Self::new_in(pattern, ordering, &CholeskyWorkspace::default())
+    }
+
+    /// [`Self::new`], its factorizations using `workspace`'s buffers.
+    pub fn new_in(
+        pattern: SymbolicSparseColMatRef<'_, usize>,
+        ordering: &[usize],
+        workspace: &CholeskyWorkspace,
+    ) -> Self {
         let mut inverse = vec![0; ordering.len()];
         for (position, &column) in ordering.iter().enumerate() {
             inverse[column] = position;
         }
         let perm = PermRef::new_checked(ordering, &inverse, ordering.len());
-        Self::analyse(pattern, SymmetricOrdering::Custom(perm), pattern.ncols() > SUPERNODAL_MIN_DIM)
+        let mut analysis =
+            Self::analyse(pattern, SymmetricOrdering::Custom(perm), pattern.ncols() > SUPERNODAL_MIN_DIM);
+        analysis.workspace = Arc::clone(&workspace.0);
+        analysis
     }
 
     /// The same on faer's scalar AMD ordering, with the first variant chosen by the caller.
@@ -203,8 +220,12 @@ fn numeric(
     let result = {
         let mut scratch = workspace.scratch.lock().unwrap_or_else(|poisoned| poisoned.into_inner());
         let needed = symbolic.factorize_numeric_llt_scratch::<f64>(par, Default::default());
-        if scratch.as_ref().is_none_or(|(size, _)| *size != needed) {
-            *scratch = Some((needed, MemBuffer::new(needed)));
+        // a buffer kept from a larger pattern serves a smaller one
+        let fits =
+            |size: &StackReq| size.size_bytes() >= needed.size_bytes() && size.align_bytes() >= needed.align_bytes();
+        if !scratch.as_ref().is_some_and(|(size, _)| fits(size)) {
+            let size = scratch.as_ref().map_or(needed, |(old, _)| needed.or(*old));
+            *scratch = Some((size, MemBuffer::new(size)));
         }
         let (_, memory) = scratch.as_mut().expect("allocated above");
         symbolic
@@ -226,26 +247,51 @@ fn numeric(
 
 /// Approximate minimum degree on the block graph, expanded to coordinates: the columns of `H`
 /// in elimination order, each block's `(offset, size)` in `blocks` contiguous and in its own
-/// order. `below[b]`: the blocks at or below block `b` that share a factor with it (any order,
-/// `b` itself allowed).
+/// order. `below[b]`: the blocks at or below block `b` (index ≥ b) that share a factor with it
+/// (any order, `b` itself allowed).
 pub fn block_amd(blocks: &[(usize, usize)], below: &[Vec<usize>]) -> Vec<usize> {
     let count = blocks.len();
-    // AMD reads the whole symmetric pattern, diagonal excluded
-    let mut neighbours: Vec<Vec<usize>> = vec![Vec::new(); count];
+    // AMD reads the whole symmetric pattern, diagonal excluded: column b holds the blocks above
+    // it (those whose `below` names b, in increasing order as they are visited) and then its own
+    // `below` ones, so every column comes out sorted without a sort
+    let mut below_sorted: Vec<Vec<usize>> = Vec::new();
+    let below: &[Vec<usize>] = if below.iter().all(|column| column.windows(2).all(|w| w[0] < w[1])) {
+        below
+    } else {
+        below_sorted.extend(below.iter().map(|column| {
+            let mut column = column.clone();
+            column.sort_unstable();
+            column.dedup();
+            column
+        }));
+        &below_sorted
+    };
+    debug_assert!(below.iter().enumerate().all(|(b, column)| column.iter().all(|&a| a >= b)));
+    let mut degree = vec![0usize; count];
     for (b, adjacent) in below.iter().enumerate() {
         for &a in adjacent.iter().filter(|&&a| a != b) {
-            neighbours[a].push(b);
-            neighbours[b].push(a);
+            degree[a] += 1;
+            degree[b] += 1;
         }
     }
     let mut col_ptr = Vec::with_capacity(count + 1);
-    let mut row_idx = Vec::new();
     col_ptr.push(0);
-    for mut column in neighbours {
-        column.sort_unstable();
-        column.dedup();
-        row_idx.extend(column);
-        col_ptr.push(row_idx.len());
+    for d in &degree {
+        col_ptr.push(col_ptr.last().copied().unwrap_or(0) + d);
+    }
+    let mut next = col_ptr[..count].to_vec();
+    let mut row_idx = vec![0usize; col_ptr[count]];
+    for (b, adjacent) in below.iter().enumerate() {
+        for &a in adjacent.iter().filter(|&&a| a > b) {
+            row_idx[next[a]] = b;
+            next[a] += 1;
+        }
+    }
+    for (b, adjacent) in below.iter().enumerate() {
+        for &a in adjacent.iter().filter(|&&a| a > b) {
+            row_idx[next[b]] = a;
+            next[b] += 1;
+        }
     }
     let graph = SymbolicSparseColMat::new_checked(count, count, col_ptr, None, row_idx);
     let (mut order, mut inverse) = (vec![0; count], vec![0; count]);

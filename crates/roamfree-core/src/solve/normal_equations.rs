@@ -32,8 +32,8 @@ use faer::Mat;
 use nalgebra::DVector;
 use rayon::prelude::*;
 
-use super::cholesky::CholeskyFactor;
 pub use super::cholesky::NotPositiveDefinite;
+use super::cholesky::{CholeskyFactor, CholeskyWorkspace};
 use super::graph::{FactorEntry, FactorGraph, VarId, Variable};
 use super::structure::{enabled_factors, structure_key, Structure};
 
@@ -88,6 +88,16 @@ pub struct LinearSystem {
     pub assembly_seconds: f64,
 }
 
+/// One factor's share of the normal equations at its linearization point: the lower triangle
+/// of `J_fᵀJ_f` (in the order `for q in 0..m { for p in q..m }`), `J_fᵀr_f` and its cost term,
+/// its Jacobian and residual reweighted by its robust kernel there.
+#[derive(Clone, Debug)]
+pub struct LocalSystem {
+    pub hessian: Vec<f64>,
+    pub gradient: Vec<f64>,
+    pub cost: f64,
+}
+
 /// Normal-equation builder that keeps the structure (and its buffers) between solves.
 #[derive(Default)]
 pub struct NormalEquations {
@@ -97,6 +107,8 @@ pub struct NormalEquations {
     hessian: Vec<f64>,
     gradient: Vec<f64>,
     costs: Vec<f64>,
+    /// The Cholesky buffers, kept across changes of structure.
+    workspace: CholeskyWorkspace,
 }
 
 /// One rayon task's share of the flat per-factor buffers.
@@ -122,10 +134,16 @@ impl NormalEquations {
         let factors = enabled_factors(graph);
         let key = structure_key(layout, &factors);
         if self.structure.as_ref().map(|s| s.key) != Some(key) {
-            let structure = Structure::build(graph, layout, &factors, key);
-            self.hessian = vec![0.0; structure.hessian_len()];
-            self.gradient = vec![0.0; structure.gradient_destination.len()];
-            self.costs = vec![0.0; structure.factors.len()];
+            let structure = Structure::build(graph, layout, &factors, key, &self.workspace);
+            // the buffers keep their capacity (and their pages) from the structure before
+            for (buffer, len) in [
+                (&mut self.hessian, structure.hessian_len()),
+                (&mut self.gradient, structure.gradient_destination.len()),
+                (&mut self.costs, structure.factors.len()),
+            ] {
+                buffer.clear();
+                buffer.resize(len, 0.0);
+            }
             self.structure = Some(structure);
             self.symbolic_factorizations += 1;
         }
@@ -208,10 +226,23 @@ impl NormalEquations {
         state: &[Variable],
         first: &[Option<Vec<f64>>],
     ) -> LinearSystem {
+        self.linearize_reusing(factors, state, first, &[])
+    }
+
+    /// [`Self::linearize`], except that the factors with `Some` in `reuse` (in the structure's
+    /// order; an empty slice reuses nothing) are not linearized: their local system is copied
+    /// from it ([`super::relinearization`]).
+    pub fn linearize_reusing(
+        &mut self,
+        factors: &[&FactorEntry],
+        state: &[Variable],
+        first: &[Option<Vec<f64>>],
+        reuse: &[Option<&LocalSystem>],
+    ) -> LinearSystem {
         let start = Instant::now();
         let structure = self.structure.as_ref().expect("prepare before assembling");
         let tasks = Self::tasks(structure, &mut self.hessian, &mut self.gradient, &mut self.costs);
-        let run = |task: Task<'_>| linearize_task(structure, factors, state, first, task);
+        let run = |task: Task<'_>| linearize_task(structure, factors, state, first, reuse, task);
         if tasks.len() == 1 {
             tasks.into_iter().for_each(run);
         } else {
@@ -234,6 +265,35 @@ impl NormalEquations {
         let diagonal = DVector::from_iterator(structure.dim, structure.diagonal_at.iter().map(|&i| values[i]));
         let assembly_seconds = start.elapsed().as_secs_f64();
         LinearSystem { values, gradient, diagonal, cost, linearize_seconds, assembly_seconds }
+    }
+
+    /// The local system of the `f`-th factor of the structure, as the last
+    /// [`Self::linearize`] left it.
+    pub fn local_system(&self, f: usize) -> LocalSystem {
+        let plan = &self.structure().factors[f];
+        let m = plan.local_dim;
+        LocalSystem {
+            hessian: self.hessian[plan.hessian_at..plan.hessian_at + m * (m + 1) / 2].to_vec(),
+            gradient: self.gradient[plan.gradient_at..plan.gradient_at + m].to_vec(),
+            cost: self.costs[f],
+        }
+    }
+
+    /// `H v` for the `H = JᵀJ` of `system` (its lower triangle stored).
+    pub fn hessian_product(&self, system: &LinearSystem, v: &DVector<f64>) -> DVector<f64> {
+        let s = self.structure();
+        let (col_ptr, row_idx) = (s.symbolic.col_ptr(), s.symbolic.row_idx());
+        let mut out = DVector::zeros(v.len());
+        for c in 0..v.len() {
+            let entries = col_ptr[c]..col_ptr[c + 1];
+            for (&r, &h) in row_idx[entries.clone()].iter().zip(&system.values[entries]) {
+                out[r] += h * v[c];
+                if r != c {
+                    out[c] += h * v[r];
+                }
+            }
+        }
+        out
     }
 
     /// `F(x) = ½ Σ ρ(‖r‖²)` at `state`, the factors evaluated as in [`Self::linearize`].
@@ -319,6 +379,7 @@ fn linearize_task(
     factors: &[&FactorEntry],
     state: &[Variable],
     first_estimates: &[Option<Vec<f64>>],
+    reuse: &[Option<&LocalSystem>],
     task: Task<'_>,
 ) {
     let mut refs: Vec<&Variable> = Vec::with_capacity(8);
@@ -331,6 +392,13 @@ fn linearize_task(
         let plan = &structure.factors[f];
         let entry = factors[f];
         let (n, m) = (plan.residual_dim, plan.local_dim);
+        if let Some(Some(local)) = reuse.get(f) {
+            task.hessian[plan.hessian_at - h0..plan.hessian_at - h0 + local.hessian.len()]
+                .copy_from_slice(&local.hessian);
+            task.gradient[plan.gradient_at - g0..plan.gradient_at - g0 + m].copy_from_slice(&local.gradient);
+            *cost = local.cost;
+            continue;
+        }
         refs.clear();
         refs.extend(structure.slot_variables[plan.slots.clone()].iter().map(|&i| &state[i]));
         let r = &mut residual[..n];

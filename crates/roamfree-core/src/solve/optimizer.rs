@@ -54,6 +54,7 @@ use super::covariance::{marginal_covariances, CovarianceRecoveryError};
 use super::graph::{FactorEntry, FactorGraph, VarId, Variable};
 use super::normal_equations::{Layout, LinearSystem, NormalEquations, NotPositiveDefinite};
 use super::pcg::{self, PcgOptions};
+use super::relinearization::{incremental_gauss_newton, LinearizationCache, DEFAULT_RELINEARIZATION_THRESHOLD};
 use super::stopping::{decrease_converged, free_norm, gradient_converged, step_converged};
 
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -62,6 +63,9 @@ pub enum SolverMethod {
     LevenbergMarquardt,
     /// Gauss-Newton steps solved by block-Jacobi preconditioned conjugate gradients.
     Pcg,
+    /// Gauss-Newton that relinearizes only the factors whose variables moved past
+    /// `relinearization_threshold` ([`super::relinearization`]).
+    Incremental,
 }
 
 #[derive(Clone, Debug)]
@@ -81,6 +85,8 @@ pub struct SolverOptions {
     pub initial_lambda: f64,
     /// Stop rule and preconditioner of the CG solves of [`SolverMethod::Pcg`].
     pub pcg: PcgOptions,
+    /// [`SolverMethod::Incremental`]: a variable is relinearized when `‖x ⊟ θ̄‖∞` exceeds this.
+    pub relinearization_threshold: f64,
 }
 
 impl Default for SolverOptions {
@@ -94,6 +100,7 @@ impl Default for SolverOptions {
             step_tolerance: 1e-8,
             initial_lambda: 1e-8,
             pcg: PcgOptions::default(),
+            relinearization_threshold: DEFAULT_RELINEARIZATION_THRESHOLD,
         }
     }
 }
@@ -114,6 +121,9 @@ pub enum Termination {
     NothingToSolve,
     /// No step lowered the cost (λ grew past its limit): a minimum to working precision.
     NoDescent,
+    /// [`SolverMethod::Incremental`]: every estimate is within the relinearization threshold of
+    /// its linearization point.
+    LinearizationConverged,
 }
 
 /// Where the time of a solve went (seconds, summed over its iterations).
@@ -150,6 +160,9 @@ pub struct SolveStats {
     pub symbolic_factorizations: usize,
     /// Conjugate-gradient iterations, summed over the linear solves (0 unless PCG).
     pub cg_iterations: usize,
+    /// Factors linearized ([`SolverMethod::Incremental`]: the others were reused; 0 for the
+    /// other methods, which linearize every factor at every iteration).
+    pub relinearized_factors: usize,
     pub timings: SolveTimings,
 }
 
@@ -177,8 +190,8 @@ pub const MAX_RETRIES: usize = 10;
 /// Smallest entry of Marquardt's scaling `D`, relative to the largest.
 const MIN_SCALING: f64 = 1e-9;
 /// λ of Gauss-Newton's first damped re-solve, and its growth per retry.
-const FALLBACK_LAMBDA: f64 = 1e-3;
-const FALLBACK_GROWTH: f64 = 10.0;
+pub(super) const FALLBACK_LAMBDA: f64 = 1e-3;
+pub(super) const FALLBACK_GROWTH: f64 = 10.0;
 
 /// Marquardt's scaling `D = diag(JᵀJ)`, clamped away from 0 so that unobserved directions are
 /// damped too.
@@ -247,10 +260,12 @@ impl Run<'_> {
     }
 }
 
-/// A solver that keeps its structure and symbolic factorization between calls.
+/// A solver that keeps its structure and symbolic factorization between calls, and the
+/// linearizations of [`SolverMethod::Incremental`].
 #[derive(Default)]
 pub struct Solver {
     normal_equations: NormalEquations,
+    linearizations: LinearizationCache,
 }
 
 impl Solver {
@@ -282,6 +297,7 @@ impl Solver {
             tangent_dim: layout.dim,
             symbolic_factorizations: 0,
             cg_iterations: 0,
+            relinearized_factors: 0,
             timings: SolveTimings::default(),
         };
         if layout.dim == 0 || stats.factors == 0 {
@@ -306,7 +322,9 @@ impl Solver {
             options,
             stats: &mut stats,
         };
-        let cost = run.normal_equations.cost(&run.factors, &run.state);
+        let incremental = options.method == SolverMethod::Incremental;
+        // the incremental method evaluates no nonlinear cost: it reports its model's
+        let cost = if incremental { 0.0 } else { run.normal_equations.cost(&run.factors, &run.state) };
         run.stats.timings.setup = start.elapsed().as_secs_f64();
         if !cost.is_finite() {
             return Err(SolveError::NonFiniteCost);
@@ -315,6 +333,7 @@ impl Solver {
         let result = match options.method {
             SolverMethod::GaussNewton | SolverMethod::Pcg => gauss_newton(&mut run),
             SolverMethod::LevenbergMarquardt => super::levenberg_marquardt::levenberg_marquardt(&mut run),
+            SolverMethod::Incremental => incremental_gauss_newton(&mut run, &mut self.linearizations),
         };
         let state = std::mem::take(&mut run.state);
         drop(run);
@@ -324,7 +343,7 @@ impl Solver {
         if !stats.final_cost.is_finite() {
             return Err(SolveError::NonFiniteCost);
         }
-        if stats.final_cost > stats.initial_cost * (1.0 + 1e-9) {
+        if !incremental && stats.final_cost > stats.initial_cost * (1.0 + 1e-9) {
             return Err(SolveError::CostIncreased { initial: stats.initial_cost, final_cost: stats.final_cost });
         }
         self.normal_equations.write_back(&state, graph);

@@ -29,13 +29,12 @@
 //! enabled factor's id, variables, their columns and sizes.
 
 use std::collections::hash_map::DefaultHasher;
-use std::collections::BTreeMap;
 use std::hash::{Hash, Hasher};
 use std::ops::Range;
 
 use faer::sparse::SymbolicSparseColMat;
 
-use super::cholesky::{block_amd, SymbolicFactorization};
+use super::cholesky::{block_amd, CholeskyWorkspace, SymbolicFactorization};
 
 use super::graph::{FactorEntry, FactorGraph, FactorId, VarId};
 use super::normal_equations::Layout;
@@ -112,20 +111,23 @@ pub fn structure_key(layout: &Layout, factors: &[(FactorId, &FactorEntry)]) -> u
 }
 
 impl Structure {
-    pub fn build(graph: &FactorGraph, layout: &Layout, factors: &[(FactorId, &FactorEntry)], key: u64) -> Self {
+    /// The structure of `factors` on `layout`; its factorizations use `workspace`'s buffers.
+    pub fn build(
+        graph: &FactorGraph,
+        layout: &Layout,
+        factors: &[(FactorId, &FactorEntry)],
+        key: u64,
+        workspace: &CholeskyWorkspace,
+    ) -> Self {
         let dim = layout.dim;
-        let mut dense: BTreeMap<VarId, usize> = BTreeMap::new();
-        for (_, entry) in factors {
-            for &v in entry.factor.variables() {
-                dense.insert(v, 0);
-            }
-        }
-        let variable_ids: Vec<VarId> = dense.keys().copied().collect();
-        for (i, v) in dense.values_mut().enumerate() {
-            *v = i;
-        }
+        let mut variable_ids: Vec<VarId> =
+            factors.iter().flat_map(|(_, entry)| entry.factor.variables().iter().copied()).collect();
+        variable_ids.sort_unstable();
+        variable_ids.dedup();
+        let dense = |v: VarId| variable_ids.binary_search(&v).expect("a factor's variable is in the list");
         let variable_offsets: Vec<Option<usize>> =
             variable_ids.iter().map(|id| layout.offsets.get(id).copied()).collect();
+        let tangent_dims: Vec<usize> = variable_ids.iter().map(|id| graph.variables[id].domain.tangent_dim()).collect();
 
         // per factor: slots, local columns, and the global row of each local column
         let mut plans = Vec::with_capacity(factors.len());
@@ -136,19 +138,20 @@ impl Structure {
         let mut read = Vec::new();
         let mut hessian_len = 0;
         let (mut max_jacobian_len, mut max_residual_dim) = (0, 0);
+        let mut seen: Vec<(VarId, usize)> = Vec::new();
         for (id, entry) in factors {
             let start = slot_variables.len();
             let mut local_dim = 0;
-            let mut seen: Vec<(VarId, usize)> = Vec::new();
+            seen.clear();
             for &v in entry.factor.variables() {
-                let d = dense[&v];
+                let d = dense(v);
                 slot_variables.push(d);
                 let column = variable_offsets[d].map(|offset| {
                     if let Some(&(_, c)) = seen.iter().find(|(w, _)| *w == v) {
                         return c;
                     }
                     let c = local_dim;
-                    let k = graph.variables[&v].domain.tangent_dim();
+                    let k = tangent_dims[d];
                     seen.push((v, c));
                     gradient_destination.extend(offset..offset + k);
                     local_dim += k;
@@ -161,9 +164,9 @@ impl Structure {
             read.resize(reads_from + local_dim, unread.is_empty());
             if !unread.is_empty() {
                 // a variable named twice: a column is read if one of its occurrences reads it
-                for (i, (&v, column)) in entry.factor.variables().iter().zip(&slot_columns[start..]).enumerate() {
+                for (i, (&d, column)) in slot_variables[start..].iter().zip(&slot_columns[start..]).enumerate() {
                     let Some(first) = *column else { continue };
-                    for c in 0..graph.variables[&v].domain.tangent_dim() {
+                    for c in 0..tangent_dims[d] {
                         if !unread.contains(&(i, c)) {
                             read[reads_from + first + c] = true;
                         }
@@ -188,38 +191,27 @@ impl Structure {
         let below = block_adjacency(&blocks, dim, &plans, &gradient_destination, &read);
         let (col_ptr, row_idx) = lower_pattern(&blocks, &below);
         let unread_entry = row_idx.len();
+        let positions = BlockPositions::new(&blocks, &below, &col_ptr, dim);
         let mut hessian_destination = Vec::with_capacity(hessian_len);
+        let mut last = (usize::MAX, usize::MAX, 0);
         for plan in &plans {
             let rows = &gradient_destination[plan.gradient_at..plan.gradient_at + plan.local_dim];
             let reads = &read[plan.gradient_at..plan.gradient_at + plan.local_dim];
-            // the next row of the same column, when both are in the pattern, is the next stored
-            // entry (rows are sorted within a column): one search per run of consecutive rows
-            let mut last: Option<(usize, usize, usize)> = None;
             for q in 0..plan.local_dim {
                 for p in q..plan.local_dim {
-                    if !(reads[p] && reads[q]) {
-                        // identically zero, and not in the pattern
-                        hessian_destination.push(unread_entry);
-                        last = None;
-                        continue;
-                    }
-                    let (row, col) = if rows[p] >= rows[q] { (rows[p], rows[q]) } else { (rows[q], rows[p]) };
-                    let at = match last {
-                        Some((c, r, at)) if c == col && r + 1 == row => at + 1,
-                        _ => {
-                            let column = &row_idx[col_ptr[col]..col_ptr[col + 1]];
-                            col_ptr[col] + column.binary_search(&row).expect("the pattern holds every factor's entries")
-                        }
+                    let at = if reads[p] && reads[q] {
+                        positions.at(rows[p].max(rows[q]), rows[p].min(rows[q]), &mut last)
+                    } else {
+                        unread_entry // identically zero, and not in the pattern
                     };
-                    debug_assert_eq!(row_idx[at], row);
-                    last = Some((col, row, at));
+                    debug_assert!(at == unread_entry || row_idx[at] == rows[p].max(rows[q]));
                     hessian_destination.push(at);
                 }
             }
         }
         let diagonal_at = col_ptr[..dim].to_vec();
         let symbolic = SymbolicSparseColMat::new_checked(dim, dim, col_ptr, None, row_idx);
-        let cholesky = SymbolicFactorization::new(symbolic.as_ref(), &block_amd(&blocks, &below));
+        let cholesky = SymbolicFactorization::new_in(symbolic.as_ref(), &block_amd(&blocks, &below), workspace);
         let chunks = chunk_factors(&plans);
         Self {
             key,
@@ -330,6 +322,58 @@ fn block_adjacency(
         adjacent.dedup();
     }
     below
+}
+
+/// Where an entry of the lower triangle is stored, from the block pattern of
+/// [`lower_pattern`]: column `c` of block B holds the rows `c..` of B, then every row of each
+/// block of `below[B]` after B, in order. So the entry (r, c) of block A ≠ B sits at
+/// `col_ptr[c] + starts[B][k] − (c − B's first column) + (r − A's first row)`, with k the
+/// place of A in `below[B]` and `starts[B][k]` the rows of the blocks before it.
+struct BlockPositions<'a> {
+    blocks: &'a [(usize, usize)],
+    below: &'a [Vec<usize>],
+    col_ptr: &'a [usize],
+    block_of: Vec<usize>,
+    starts: Vec<Vec<usize>>,
+}
+
+impl<'a> BlockPositions<'a> {
+    fn new(blocks: &'a [(usize, usize)], below: &'a [Vec<usize>], col_ptr: &'a [usize], dim: usize) -> Self {
+        let mut block_of = vec![0usize; dim];
+        for (b, &(offset, size)) in blocks.iter().enumerate() {
+            block_of[offset..offset + size].fill(b);
+        }
+        let starts = below
+            .iter()
+            .map(|adjacent| {
+                let mut at = 0;
+                adjacent
+                    .iter()
+                    .map(|&a| {
+                        let start = at;
+                        at += blocks[a].1;
+                        start
+                    })
+                    .collect()
+            })
+            .collect();
+        Self { blocks, below, col_ptr, block_of, starts }
+    }
+
+    /// Index in the CSC values of (row, col), row ≥ col, an entry of the pattern. `last`: the
+    /// block pair of the call before and the place of A in `below[B]` it found (a factor's
+    /// entries come block pair by block pair, so the search is rarely needed).
+    fn at(&self, row: usize, col: usize, last: &mut (usize, usize, usize)) -> usize {
+        let (a, b) = (self.block_of[row], self.block_of[col]);
+        if a == b {
+            return self.col_ptr[col] + row - col;
+        }
+        if (last.0, last.1) != (a, b) {
+            let k = self.below[b].binary_search(&a).expect("the pattern holds every factor's entries");
+            *last = (a, b, k);
+        }
+        self.col_ptr[col] + self.starts[b][last.2] - (col - self.blocks[b].0) + (row - self.blocks[a].0)
+    }
 }
 
 /// CSC pattern of the lower triangle: the block adjacency expanded to scalars.

@@ -1,0 +1,346 @@
+//! Incremental Gauss-Newton: each factor keeps its linearization until one of its variables
+//! moves past a threshold (the relinearization rule of iSAM2: Kaess et al. 2012, "iSAM2:
+//! Incremental smoothing and mapping using the Bayes tree", §V.B).
+//!
+//! Every variable v has a linearization point θ̄_v and the estimate is `x_v = θ̄_v ⊞ Δ_v`.
+//! Each factor f is linearized once at the θ̄ of its variables and its share of the normal
+//! equations kept ([`LocalSystem`]: `H_f = J̄_fᵀ J̄_f`, `ḡ_f = J̄_fᵀ r̄_f`, its cost term c̄_f,
+//! the Jacobian and residual reweighted by its robust kernel at θ̄). The model minimised is
+//!
+//! ```text
+//!   F̃(Δ) = Σ_f c̄_f + ḡᵀ Δ + ½ Δᵀ H Δ,      H = Σ_f H_f,  ḡ = Σ_f ḡ_f
+//!   Δ* = −H⁻¹ ḡ,   x = θ̄ ⊞ Δ*,   F̃(Δ*) = Σ_f c̄_f + ½ ḡᵀ Δ*
+//! ```
+//!
+//! An iteration first moves the linearization point of each variable that has drifted from it,
+//! `‖x_v ⊟ θ̄_v‖∞ > threshold` (θ̄_v ← x_v; a fixed variable whose value changed at all), and
+//! relinearizes only the factors touching those, and the factors new since the last solve; the
+//! others are copied from the cache. Then one sparse Cholesky solve of the whole system gives
+//! Δ*. The solve stops when every variable's new estimate is within the threshold of its
+//! linearization point ([`Termination::LinearizationConverged`]: the next iteration would
+//! relinearize nothing, so it would give the same Δ*), or at the iteration cap.
+//!
+//! **The one-solve update.** When the first solve already settles (new readings on a converged
+//! window: the usual case online), the update evaluates no nonlinear cost at all and the costs
+//! it reports are those of the model, `F̃` at the start and at Δ*. With a threshold of 0 every
+//! factor is relinearized at every iteration and this is Gauss-Newton.
+//!
+//! **Checked steps.** When it does not settle, a full step of the model can overshoot where the
+//! problem is strongly nonlinear (the out-of-plane coordinates of a planar robot's 3-D poses,
+//! which only the kinematic constraints hold, were seen to swing between two values, 0.5 m
+//! apart, at every relinearization). So from then on each step is checked as Gauss-Newton checks
+//! it ([`super::optimizer`]): on the nonlinear cost `F(x)` (the costs reported are then `F`),
+//! a step that raises it replaced by damped ones, `(H + λD) δ = −(ḡ + H Δ₀)` from the current
+//! `Δ₀ = x ⊟ θ̄`, and the solve stopped by the decrease rules as well.
+//!
+//! *First estimates* ([`super::marginalize`]): a variable in a marginal prior's blanket that has
+//! one keeps it as its linearization point for as long as it has it, and is never relinearized.
+//! Every factor on it, the prior included, is then linearized at the same point, so the model
+//! is one quadratic and the prior's information is not counted again along directions the
+//! others see at another point (Dong-Si & Mourikis 2011; GTSAM's batch fixed-lag smoother keeps
+//! the linearization points of its separator the same way). Unlike the Gauss-Newton method's
+//! first-estimate Jacobians, whose residuals move while their Jacobians do not, the iteration
+//! is that of a fixed model and converges as one.
+//!
+//! Identity of what is cached: variables and factors keep their id for life (ids are never
+//! reused, [`super::graph`]), so a cached factor is valid as long as the *generation* of the
+//! linearization point of each of its variables is the one it was linearized at.
+
+use std::collections::HashMap;
+use std::time::Instant;
+
+use nalgebra::DVector;
+
+use super::graph::{FactorId, VarId, Variable};
+use super::normal_equations::{LinearSystem, LocalSystem};
+use super::optimizer::{
+    marquardt_scaling, Run, SolveError, Termination, FALLBACK_GROWTH, FALLBACK_LAMBDA, MAX_RETRIES, ROUNDING_SLACK,
+};
+use super::stopping::decrease_converged;
+
+/// Relinearization threshold by default, on `‖x_v ⊟ θ̄_v‖∞` (metres, radians, or the units of a
+/// parameter): a tenth of iSAM2's default 0.1, which on the online benchmarks costs accuracy.
+pub const DEFAULT_RELINEARIZATION_THRESHOLD: f64 = 0.01;
+
+/// A variable's linearization point, whether it was fixed there, and its generation.
+#[derive(Clone, Debug)]
+struct Point {
+    value: Vec<f64>,
+    fixed: bool,
+    generation: u64,
+}
+
+/// A factor's local system and the generations of its variables' points it was computed at.
+#[derive(Clone, Debug)]
+struct CachedFactor {
+    local: LocalSystem,
+    generations: Vec<u64>,
+}
+
+/// The linearization points and the cached factors, kept by the solver between solves.
+#[derive(Clone, Debug, Default)]
+pub struct LinearizationCache {
+    points: HashMap<VarId, Point>,
+    factors: HashMap<FactorId, CachedFactor>,
+    next_generation: u64,
+}
+
+impl LinearizationCache {
+    /// Forget every linearization (the next solve relinearizes all factors).
+    pub fn clear(&mut self) {
+        self.points.clear();
+        self.factors.clear();
+    }
+
+    /// Number of cached factors.
+    pub fn len(&self) -> usize {
+        self.factors.len()
+    }
+
+    pub fn is_empty(&self) -> bool {
+        self.factors.is_empty()
+    }
+
+    fn generation(&mut self) -> u64 {
+        self.next_generation += 1;
+        self.next_generation
+    }
+}
+
+/// Incremental Gauss-Newton over the run's factors (see the module docs).
+pub(super) fn incremental_gauss_newton(run: &mut Run<'_>, cache: &mut LinearizationCache) -> Result<(), SolveError> {
+    let threshold = run.options.relinearization_threshold;
+    let (variable_ids, offsets, plan_ids, slots) = {
+        let s = run.normal_equations.structure();
+        let plan_ids: Vec<FactorId> = s.factors.iter().map(|p| p.id).collect();
+        let slots: Vec<Vec<usize>> = s.factors.iter().map(|p| s.slot_variables[p.slots.clone()].to_vec()).collect();
+        (s.variable_ids.clone(), s.variable_offsets.clone(), plan_ids, slots)
+    };
+    // what left the graph leaves the cache (both id lists are sorted)
+    cache.points.retain(|id, _| variable_ids.binary_search(id).is_ok());
+    cache.factors.retain(|id, _| plan_ids.binary_search(id).is_ok());
+
+    // linearization points in the structure's dense order: a variable new to the cache (or
+    // fixed or freed since) where it is, one with a first estimate pinned there
+    let mut points: Vec<Variable> = run.state.clone();
+    let mut generations = vec![0u64; points.len()];
+    let pinned: Vec<bool> = (0..points.len()).map(|i| run.first.get(i).is_some_and(|f| f.is_some())).collect();
+    for (i, id) in variable_ids.iter().enumerate() {
+        let want = run.first.get(i).and_then(|f| f.as_ref());
+        match cache.points.get(id) {
+            Some(p) if p.fixed == points[i].fixed && want.is_none_or(|w| *w == p.value) => {
+                points[i].value.clone_from(&p.value);
+                generations[i] = p.generation;
+            }
+            _ => {
+                if let Some(w) = want {
+                    points[i].value.clone_from(w);
+                }
+                generations[i] = cache.generation();
+                let point =
+                    Point { value: points[i].value.clone(), fixed: points[i].fixed, generation: generations[i] };
+                cache.points.insert(*id, point);
+            }
+        }
+    }
+
+    for iteration in 0..run.options.max_iterations {
+        // move the points the estimate has drifted from
+        for i in 0..points.len() {
+            if !pinned[i] && drifted(&run.state[i], &points[i], offsets[i].is_some(), threshold) {
+                points[i].value.clone_from(&run.state[i].value);
+                generations[i] = cache.generation();
+                let point =
+                    Point { value: points[i].value.clone(), fixed: points[i].fixed, generation: generations[i] };
+                cache.points.insert(variable_ids[i], point);
+            }
+        }
+        let reuse: Vec<Option<&LocalSystem>> = plan_ids
+            .iter()
+            .zip(&slots)
+            .map(|(id, slots)| {
+                let cached = cache.factors.get(id)?;
+                let current = slots.iter().map(|&i| generations[i]);
+                cached.generations.iter().copied().eq(current).then_some(&cached.local)
+            })
+            .collect();
+        let stale: Vec<usize> = (0..reuse.len()).filter(|&f| reuse[f].is_none()).collect();
+        // the points hold the first estimates already: no first-estimate pass of its own
+        let system = run.normal_equations.linearize_reusing(&run.factors, &points, &[], &reuse);
+        run.stats.timings.linearize += system.linearize_seconds;
+        run.stats.timings.assembly += system.assembly_seconds;
+        drop(reuse);
+        for &f in &stale {
+            let generations = slots[f].iter().map(|&i| generations[i]).collect();
+            cache
+                .factors
+                .insert(plan_ids[f], CachedFactor { local: run.normal_equations.local_system(f), generations });
+        }
+        run.stats.relinearized_factors += stale.len();
+
+        // the model's full step, and x there
+        let dim = system.gradient.len();
+        let at_start = tangent_offsets(&run.state, &points, &offsets, dim);
+        let delta = run.solve(&system, &DVector::zeros(dim)).map_err(|e| run.not_positive_definite(e))?;
+        run.stats.iterations += 1;
+        let mut moved = points.clone();
+        run.normal_equations.apply(&mut moved, &delta);
+        let settled = |state: &[Variable]| {
+            (0..points.len()).all(|i| pinned[i] || !drifted(&state[i], &points[i], offsets[i].is_some(), threshold))
+        };
+        if iteration == 0 && settled(&moved) {
+            // the one-solve update: the costs are the model's
+            let h_start = run.normal_equations.hessian_product(&system, &at_start);
+            run.stats.initial_cost = system.cost + system.gradient.dot(&at_start) + 0.5 * at_start.dot(&h_start);
+            run.stats.final_cost = system.cost + 0.5 * system.gradient.dot(&delta);
+            run.state = moved;
+            run.stats.termination = Termination::LinearizationConverged;
+            return Ok(());
+        }
+        // a second solve is needed: from here on each step is checked on the cost
+        let start = Instant::now();
+        let locals: Vec<Option<&LocalSystem>> = plan_ids
+            .iter()
+            .zip(&slots)
+            .map(|(id, slots)| slots.iter().any(|&i| pinned[i]).then(|| &cache.factors[id].local))
+            .collect();
+        let checked = CheckedCost { run: &*run, locals: &locals, points: &points };
+        let cost = checked.at(&run.state);
+        let new_cost = checked.at(&moved);
+        if iteration == 0 {
+            run.stats.initial_cost = cost;
+        }
+        run.stats.timings.cost += start.elapsed().as_secs_f64();
+        let (moved, new_cost) = if new_cost.is_finite() && new_cost <= cost + ROUNDING_SLACK * cost.abs() {
+            (moved, new_cost)
+        } else {
+            run.stats.rejected_steps += 1;
+            match damped_step(run, system, &locals, &points, &at_start, cost) {
+                Some(step) => step,
+                None => {
+                    run.stats.final_cost = cost;
+                    run.stats.termination = Termination::NoDescent;
+                    return Ok(());
+                }
+            }
+        };
+        run.state = moved;
+        run.stats.final_cost = new_cost;
+        if settled(&run.state) {
+            run.stats.termination = Termination::LinearizationConverged;
+            return Ok(());
+        }
+        if let Some(rule) = decrease_converged(cost, new_cost, run.options) {
+            run.stats.termination = rule;
+            return Ok(());
+        }
+    }
+    run.stats.termination = Termination::MaxIterations;
+    Ok(())
+}
+
+/// The answer to a full step that raised the cost, as Gauss-Newton's: steps of the model
+/// damped by a growing λ, from the current estimate (its `Δ₀ = x ⊟ θ̄` is `at_start`),
+/// `(H + λD) δ = −(ḡ + H Δ₀)`, until one lowers the cost (`None` if none does).
+fn damped_step(
+    run: &mut Run<'_>,
+    mut system: LinearSystem,
+    locals: &[Option<&LocalSystem>],
+    points: &[Variable],
+    at_start: &DVector<f64>,
+    cost: f64,
+) -> Option<(Vec<Variable>, f64)> {
+    let scaling = marquardt_scaling(&system);
+    system.gradient += run.normal_equations.hessian_product(&system, at_start);
+    let mut lambda = FALLBACK_LAMBDA;
+    for _ in 0..MAX_RETRIES {
+        let damping = &scaling * lambda;
+        lambda *= FALLBACK_GROWTH;
+        let Ok(delta) = run.solve(&system, &damping) else { continue };
+        let mut moved = points.to_vec();
+        run.normal_equations.apply(&mut moved, &(at_start + delta));
+        let start = Instant::now();
+        let new_cost = CheckedCost { run: &*run, locals, points }.at(&moved);
+        run.stats.timings.cost += start.elapsed().as_secs_f64();
+        if new_cost.is_finite() && new_cost < cost {
+            run.stats.damped_steps += 1;
+            return Some((moved, new_cost));
+        }
+        run.stats.rejected_steps += 1;
+    }
+    None
+}
+
+/// The cost the checked steps compare. A factor on a pinned variable enters through its model,
+/// `c̄_f + ḡ_fᵀ d + ½ dᵀ H_f d` with `d = x ⊟ θ̄` over its variables: that is the cost the
+/// iteration minimises for it (its linearization stays at the first estimates), and the
+/// nonlinear one has another minimum, so no step of the model might lower it. Every other
+/// factor enters with its nonlinear cost term.
+struct CheckedCost<'a, 'r> {
+    run: &'a Run<'r>,
+    /// The model of each factor on a pinned variable (structure order; `None`: the others).
+    locals: &'a [Option<&'a LocalSystem>],
+    points: &'a [Variable],
+}
+
+impl CheckedCost<'_, '_> {
+    fn at(&self, state: &[Variable]) -> f64 {
+        let s = self.run.normal_equations.structure();
+        let mut refs: Vec<&Variable> = Vec::with_capacity(8);
+        let mut d: Vec<f64> = Vec::new();
+        let mut total = 0.0;
+        for (f, plan) in s.factors.iter().enumerate() {
+            let slots = &s.slot_variables[plan.slots.clone()];
+            let Some(local) = self.locals[f] else {
+                refs.clear();
+                refs.extend(slots.iter().map(|&i| &state[i]));
+                total += self.run.factors[f].cost(&refs);
+                continue;
+            };
+            d.clear();
+            d.resize(plan.local_dim, 0.0);
+            for (&i, column) in slots.iter().zip(&s.slot_columns[plan.slots.clone()]) {
+                if let Some(c) = *column {
+                    let x = &state[i];
+                    for (k, v) in x.domain.minus(&x.value, &self.points[i].value).into_iter().enumerate() {
+                        d[c + k] = v;
+                    }
+                }
+            }
+            let mut quadratic = 0.0;
+            let mut at = 0;
+            for q in 0..plan.local_dim {
+                for p in q..plan.local_dim {
+                    let h = local.hessian[at] * d[p] * d[q];
+                    quadratic += if p == q { h } else { 2.0 * h };
+                    at += 1;
+                }
+            }
+            total += local.cost + local.gradient.iter().zip(&d).map(|(g, v)| g * v).sum::<f64>() + 0.5 * quadratic;
+        }
+        total
+    }
+}
+
+/// Whether `x` has moved from its linearization point past the threshold (`‖x ⊟ θ̄‖∞`); a fixed
+/// variable, at any change of its value.
+fn drifted(x: &Variable, point: &Variable, free: bool, threshold: f64) -> bool {
+    if !free {
+        return x.value != point.value;
+    }
+    let delta = x.domain.minus(&x.value, &point.value);
+    delta.iter().any(|d| d.abs() > threshold || !d.is_finite())
+}
+
+/// `x ⊟ θ̄` of the free variables, stacked in the layout's columns.
+fn tangent_offsets(state: &[Variable], points: &[Variable], offsets: &[Option<usize>], dim: usize) -> DVector<f64> {
+    let mut out = DVector::zeros(dim);
+    for ((x, point), offset) in state.iter().zip(points).zip(offsets) {
+        if let Some(o) = *offset {
+            for (k, d) in x.domain.minus(&x.value, &point.value).into_iter().enumerate() {
+                out[o + k] = d;
+            }
+        }
+    }
+    out
+}
