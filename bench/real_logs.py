@@ -14,9 +14,12 @@ Methods (``--methods``):
   most 100 iterations, stopped at a relative cost decrease of 1e-5 (GTSAM's default rule;
   roamfree ``set_tolerances(1e-5)``).
 * ``rf-fls``: roamfree's fixed-lag smoother, 10 s window, one ``estimate(iterations=5)`` per
-  0.1 s of log (Gauss-Newton, deferred marginalization at its default 1 cm; ``--variant``
-  replaces it by other configurations, e.g. ``--variant solver=LM iterations=20``,
-  ``--variant iterations=5 --variant defer=none`` for the default beside no deferral).
+  0.1 s of log, in two configurations: the incremental method with first-estimate Jacobians,
+  relinearization threshold 0.001 and no deferred marginalization (the set-up
+  ``docs/online.md`` recommends for this log), and Gauss-Newton with deferred marginalization
+  at its default 1 cm; ``--variant`` replaces them by other configurations, e.g. ``--variant
+  solver=LM iterations=20``, ``--variant iterations=5 --variant defer=none`` for Gauss-Newton
+  beside no deferral).
 * ``gtsam-bfls``: ``BatchFixedLagSmoother`` (10 s, LM to GTSAM's default convergence every
   update); ``gtsam-ifls``: ``IncrementalFixedLagSmoother`` (iSAM2, default parameters);
   ``gtsam-full`` (diagnosis): iSAM2 without marginalization, relinearized every update, the
@@ -372,7 +375,12 @@ def main(argv=None) -> None:
     if unknown:
         raise SystemExit(f"--methods: unknown {sorted(unknown)}; choose from {BATCH + ONLINE}")
     huber = None if args.no_huber else W.HUBER_K
-    variants = [parse_variant(v) for v in args.variant] if args.variant else [R.OnlineConfig(lag=args.lag, huber=huber)]
+    # by default the recommended incremental set-up (docs/online.md) beside Gauss-Newton
+    defaults = [
+        R.OnlineConfig(solver="INC", lag=args.lag, huber=huber, defer=None, fej=True, threshold=0.001),
+        R.OnlineConfig(lag=args.lag, huber=huber),
+    ]
+    variants = [parse_variant(v) for v in args.variant] if args.variant else defaults
     log = W.load(W.data_folder(args.data), args.duration)
     print(f"machine: {machine()}, date {time.strftime('%Y-%m-%d %H:%M UTC', time.gmtime())}")
     print(f"command: python bench/real_logs.py {' '.join(sys.argv[1:] if argv is None else argv)}")

@@ -12,7 +12,12 @@ use proptest::prelude::*;
 use roamfree_core::solve::SolverMethod;
 
 fn method() -> impl Strategy<Value = SolverMethod> {
-    prop::sample::select(vec![SolverMethod::GaussNewton, SolverMethod::LevenbergMarquardt, SolverMethod::Pcg])
+    prop::sample::select(vec![
+        SolverMethod::GaussNewton,
+        SolverMethod::LevenbergMarquardt,
+        SolverMethod::Pcg,
+        SolverMethod::Incremental,
+    ])
 }
 
 fn run(window: Option<f64>, free_rl: bool, method: SolverMethod, calls: &[Call]) {

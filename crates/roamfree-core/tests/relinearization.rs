@@ -9,7 +9,8 @@
 //! * on an SE(3) loop with exact measurements the optimum is the truth: the converged estimate
 //!   must be there, to the second order of the threshold;
 //! * what is relinearized: exactly the factors of a variable moved past the threshold, or of a
-//!   fixed variable whose value changed, and nothing for a move below it.
+//!   fixed variable whose value changed, or whose robust kernel changed, and nothing for a move
+//!   below it; a non-finite start is an error that moves nothing.
 
 mod common;
 
@@ -18,7 +19,8 @@ use nalgebra::{DMatrix, DVector};
 use roamfree_core::manifold::Domain;
 use roamfree_core::solve::optimizer::Solver;
 use roamfree_core::solve::{
-    AutoDiffFactor, FactorGraph, SolverMethod, SolverOptions, Termination, VarId, Variable, Whitener,
+    AutoDiffFactor, FactorGraph, KernelShape, RobustKernel, SolveError, SolverMethod, SolverOptions, Termination,
+    VarId, Variable, Whitener,
 };
 use roamfree_core::testing::SampleRng;
 
@@ -204,4 +206,24 @@ fn only_the_factors_of_a_variable_moved_past_the_threshold_are_relinearized() {
     graph.variable_mut(anchor).value = shifted;
     let stats = solver.solve(&mut graph, &incremental(1e9, 1)).unwrap();
     assert_eq!(stats.relinearized_factors, 2, "{stats:?}");
+}
+
+#[test]
+fn a_changed_robust_kernel_relinearizes_its_factor_and_a_non_finite_start_is_an_error() {
+    let (mut graph, ids, _) = exact_loop(2);
+    let mut solver = Solver::new();
+    let options = incremental(1e9, 5);
+    solver.solve(&mut graph, &options).unwrap();
+    let factor = *graph.factors.keys().next().unwrap();
+    graph.set_robust_kernel(factor, Some(RobustKernel::new(KernelShape::Huber, 1.0).unwrap()));
+    let stats = solver.solve(&mut graph, &options).unwrap();
+    assert_eq!(stats.relinearized_factors, 1, "{stats:?}");
+
+    let before: Vec<Vec<f64>> = ids.iter().map(|id| graph.variable(*id).value.clone()).collect();
+    graph.variable_mut(ids[3]).value[0] = f64::NAN;
+    let error = solver.solve(&mut graph, &options).unwrap_err();
+    assert_eq!(error, SolveError::NonFiniteCost);
+    for (id, value) in ids.iter().zip(&before).filter(|(id, _)| **id != ids[3]) {
+        assert_eq!(&graph.variable(*id).value, value, "a failed solve moved variable {id}");
+    }
 }

@@ -215,7 +215,8 @@ fn numeric(
 ) -> Result<CholeskyFactor, LltError> {
     let par = Par::Seq;
     let mut values = workspace.values.lock().unwrap_or_else(|poisoned| poisoned.into_inner()).pop().unwrap_or_default();
-    values.clear();
+    // the old contents may stay: faer's supernodal variant zeroes the values before it
+    // factorizes, and the simplicial one writes each entry before it reads it
     values.resize(symbolic.len_val(), 0.0);
     let result = {
         let mut scratch = workspace.scratch.lock().unwrap_or_else(|poisoned| poisoned.into_inner());

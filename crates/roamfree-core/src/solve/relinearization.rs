@@ -56,6 +56,7 @@ use super::normal_equations::{LinearSystem, LocalSystem};
 use super::optimizer::{
     marquardt_scaling, Run, SolveError, Termination, FALLBACK_GROWTH, FALLBACK_LAMBDA, MAX_RETRIES, ROUNDING_SLACK,
 };
+use super::robust::RobustKernel;
 use super::stopping::decrease_converged;
 
 /// Relinearization threshold by default, on `‖x_v ⊟ θ̄_v‖∞` (metres, radians, or the units of a
@@ -70,11 +71,13 @@ struct Point {
     generation: u64,
 }
 
-/// A factor's local system and the generations of its variables' points it was computed at.
+/// A factor's local system, the generations of its variables' points it was computed at, and
+/// the robust kernel it was reweighted by (a kernel changed since makes it stale too).
 #[derive(Clone, Debug)]
 struct CachedFactor {
     local: LocalSystem,
     generations: Vec<u64>,
+    kernel: Option<RobustKernel>,
 }
 
 /// The linearization points and the cached factors, kept by the solver between solves.
@@ -158,10 +161,12 @@ pub(super) fn incremental_gauss_newton(run: &mut Run<'_>, cache: &mut Linearizat
         let reuse: Vec<Option<&LocalSystem>> = plan_ids
             .iter()
             .zip(&slots)
-            .map(|(id, slots)| {
+            .zip(&run.factors)
+            .map(|((id, slots), entry)| {
                 let cached = cache.factors.get(id)?;
                 let current = slots.iter().map(|&i| generations[i]);
-                cached.generations.iter().copied().eq(current).then_some(&cached.local)
+                let valid = cached.generations.iter().copied().eq(current) && cached.kernel == entry.robust;
+                valid.then_some(&cached.local)
             })
             .collect();
         let stale: Vec<usize> = (0..reuse.len()).filter(|&f| reuse[f].is_none()).collect();
@@ -172,9 +177,11 @@ pub(super) fn incremental_gauss_newton(run: &mut Run<'_>, cache: &mut Linearizat
         drop(reuse);
         for &f in &stale {
             let generations = slots[f].iter().map(|&i| generations[i]).collect();
-            cache
-                .factors
-                .insert(plan_ids[f], CachedFactor { local: run.normal_equations.local_system(f), generations });
+            let local = run.normal_equations.local_system(f);
+            cache.factors.insert(plan_ids[f], CachedFactor { local, generations, kernel: run.factors[f].robust });
+        }
+        if !system.cost.is_finite() {
+            return Err(SolveError::NonFiniteCost);
         }
         run.stats.relinearized_factors += stale.len();
 
