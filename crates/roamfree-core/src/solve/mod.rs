@@ -13,7 +13,8 @@
 //! Levenberg-Marquardt on the block-sparse normal equations `(JᵀJ + λD) δ = −Jᵀr`, factorized by
 //! `faer`'s sparse Cholesky with the symbolic analysis reused while the structure is unchanged,
 //! or by Gauss-Newton with block-Jacobi preconditioned conjugate gradients ([`pcg`]), and
-//! applies `x ← x ⊞ δ`. A factor may carry a robust kernel ([`robust`]): its term becomes
+//! applies `x ← x ⊞ δ`. For online updates, an incremental Gauss-Newton keeps each factor's
+//! linearization until its variables move past a threshold ([`relinearization`]). A factor may carry a robust kernel ([`robust`]): its term becomes
 //! `½ ρ(‖r_k‖²)`, minimised by iteratively reweighted least squares. On request, marginal
 //! covariances are recovered from the same normal equations ([`covariance`]).
 

@@ -104,9 +104,42 @@ impl LinearizationCache {
         self.factors.is_empty()
     }
 
-    fn generation(&mut self) -> u64 {
+    /// `point` as the linearization point of `id`, under a new generation (returned).
+    fn set_point(&mut self, id: VarId, point: &Variable) -> u64 {
         self.next_generation += 1;
-        self.next_generation
+        let generation = self.next_generation;
+        self.points.insert(id, Point { value: point.value.clone(), fixed: point.fixed, generation });
+        generation
+    }
+
+    /// The linearization points of the variables `ids` (whose current values are `state`, their
+    /// first estimates `first`, in the same order; `first` may be empty) and their generations:
+    /// the cached point, or for a variable new to the cache, fixed or freed since, or whose
+    /// first estimate is not its point, a new one — its first estimate, else where it is.
+    fn points_of(
+        &mut self,
+        ids: &[VarId],
+        state: &[Variable],
+        first: &[Option<Vec<f64>>],
+    ) -> (Vec<Variable>, Vec<u64>) {
+        let mut points = state.to_vec();
+        let mut generations = vec![0; points.len()];
+        for (i, id) in ids.iter().enumerate() {
+            let want = first.get(i).and_then(|f| f.as_ref());
+            match self.points.get(id) {
+                Some(p) if p.fixed == points[i].fixed && want.is_none_or(|w| *w == p.value) => {
+                    points[i].value.clone_from(&p.value);
+                    generations[i] = p.generation;
+                }
+                _ => {
+                    if let Some(w) = want {
+                        points[i].value.clone_from(w);
+                    }
+                    generations[i] = self.set_point(*id, &points[i]);
+                }
+            }
+        }
+        (points, generations)
     }
 }
 
@@ -123,39 +156,15 @@ pub(super) fn incremental_gauss_newton(run: &mut Run<'_>, cache: &mut Linearizat
     cache.points.retain(|id, _| variable_ids.binary_search(id).is_ok());
     cache.factors.retain(|id, _| plan_ids.binary_search(id).is_ok());
 
-    // linearization points in the structure's dense order: a variable new to the cache (or
-    // fixed or freed since) where it is, one with a first estimate pinned there
-    let mut points: Vec<Variable> = run.state.clone();
-    let mut generations = vec![0u64; points.len()];
-    let pinned: Vec<bool> = (0..points.len()).map(|i| run.first.get(i).is_some_and(|f| f.is_some())).collect();
-    for (i, id) in variable_ids.iter().enumerate() {
-        let want = run.first.get(i).and_then(|f| f.as_ref());
-        match cache.points.get(id) {
-            Some(p) if p.fixed == points[i].fixed && want.is_none_or(|w| *w == p.value) => {
-                points[i].value.clone_from(&p.value);
-                generations[i] = p.generation;
-            }
-            _ => {
-                if let Some(w) = want {
-                    points[i].value.clone_from(w);
-                }
-                generations[i] = cache.generation();
-                let point =
-                    Point { value: points[i].value.clone(), fixed: points[i].fixed, generation: generations[i] };
-                cache.points.insert(*id, point);
-            }
-        }
-    }
+    let pinned: Vec<bool> = (0..run.state.len()).map(|i| run.first.get(i).is_some_and(|f| f.is_some())).collect();
+    let (mut points, mut generations) = cache.points_of(&variable_ids, &run.state, &run.first);
 
     for iteration in 0..run.options.max_iterations {
         // move the points the estimate has drifted from
         for i in 0..points.len() {
             if !pinned[i] && drifted(&run.state[i], &points[i], offsets[i].is_some(), threshold) {
                 points[i].value.clone_from(&run.state[i].value);
-                generations[i] = cache.generation();
-                let point =
-                    Point { value: points[i].value.clone(), fixed: points[i].fixed, generation: generations[i] };
-                cache.points.insert(variable_ids[i], point);
+                generations[i] = cache.set_point(variable_ids[i], &points[i]);
             }
         }
         let reuse: Vec<Option<&LocalSystem>> = plan_ids
