@@ -2,9 +2,9 @@
 simulator's truth and against Gauss-Newton on the same readings.
 
 The robot of ``rf.sim.DiffDriveScenario`` drives its eight for 30 s with 10 Hz wheel encoders
-(the master, r and L known) past a 6 × 5 grid of landmarks whose positions are unknown (each
-added where its first reading puts it from the current pose estimate); a planar range-bearing
-sensor reads those within 3 m at 5 Hz (σ 2 cm, 0.02 rad). A 5 s window, one
+(the master, r and L known) past a 6 × 5 grid of landmarks whose positions are unknown (the
+problem places each where its first reading puts it from the current pose estimate); a planar
+range-bearing sensor reads those within 3 m at 5 Hz (σ 2 cm, 0.02 rad). A 5 s window, one
 ``estimate(iterations=5)`` per tick.
 
 What must hold:
@@ -51,21 +51,14 @@ def run(solver: rf.SolverMethod, seed: int = 4):
     RF.add_parameter(rf.ParameterType.EUCLIDEAN_1D, "Odo_r", [scenario.r], fixed=True)
     RF.add_parameter(rf.ParameterType.EUCLIDEAN_1D, "Odo_L", [scenario.L], fixed=True)
     RF.add_sensor("Radio", type=rf.SensorType.FIXED_FEATURE_RANGE_BEARING)
-    seen: set[int] = set()
+    for i in sorted(set(rb.ids.tolist())):
+        # no position given: the problem places each landmark at its first reading
+        RF.add_sensor(f"L{i}", type=rf.SensorType.FIXED_FEATURE_RANGE_BEARING)
     errors, stats, j = [], [], 0
     for t, z in zip(enc.t, enc.z):
         RF.add_measurement("Odo", t, z, enc.cov)
         while j < len(rb.t) and rb.t[j] <= t + 1e-9:
-            i, name = int(rb.ids[j]), f"L{int(rb.ids[j])}"
-            if i not in seen:
-                p = RF.get_newest_pose()[1]
-                yaw = 2 * np.arctan2(p[6], p[3])
-                guess = [p[0] + rb.z[j][0] * np.cos(yaw + rb.z[j][1]), p[1] + rb.z[j][0] * np.sin(yaw + rb.z[j][1]), 0]
-                RF.add_sensor(name, type=rf.SensorType.FIXED_FEATURE_RANGE_BEARING)
-                RF.add_parameter(rf.ParameterType.EUCLIDEAN_3D, f"{name}_Fposition", guess, fixed=False)
-                RF.share_geometric_parameters(name, "Radio")
-                RF.add_prior(f"{name}_Fposition", guess, [1e4, 1e4, 1e-6])  # the height: not seen
-                seen.add(i)
+            name = f"L{int(rb.ids[j])}"
             assert RF.add_measurement(name, rb.t[j], rb.z[j], rb.cov) == rf.MeasurementStatus.ATTACHED
             j += 1
         RF.estimate(iterations=5)
