@@ -17,7 +17,9 @@
 //! Block-Jacobi leaves the conditioning of long pose chains alone: there a step takes on the
 //! order of n CG iterations (bench/RESULTS.md), so it pays where fill-in is the problem.
 //!
-//! **Levenberg-Marquardt** is in [`super::levenberg_marquardt`].
+//! **Levenberg-Marquardt** is in [`super::levenberg_marquardt`]; **incremental** Gauss-Newton,
+//! which keeps each factor's linearization until its variables move past a threshold, in
+//! [`super::relinearization`].
 //!
 //! **Stop rules** ([`super::stopping`]), each with the option that sets it and its default:
 //!
@@ -42,7 +44,8 @@
 //!
 //! **Safety.** The solve works on a copy of the values and writes it back only on success: a
 //! solve that fails — a singular system, a non-finite cost, or a final cost above the initial
-//! one ([`SolveError::CostIncreased`], which the step rules above should make impossible) —
+//! one ([`SolveError::CostIncreased`], which the step rules above should make impossible; not
+//! for the incremental method, whose one-solve updates report the costs of its model) —
 //! leaves the variables where they were.
 
 use std::time::Instant;
