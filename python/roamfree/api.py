@@ -620,8 +620,11 @@ class FusionProblem:
         """Fixed lag: whether every factor touching a variable a marginal prior reaches takes its
         Jacobian at the estimate the prior was linearized at (first-estimate Jacobians; its
         residual is still evaluated at the current estimate), so that the prior and the factors
-        that stay see the same linearization (``docs/online.md``). Set it before the first
-        estimate; turned off later, the first estimates kept so far are dropped."""
+        that stay see the same linearization (``docs/online.md``). With
+        :attr:`SolverMethod.INCREMENTAL` the first estimate is the variable's linearization point
+        for every factor on it, residual included (the set-up recommended with that method). Set
+        it before the first estimate; turned off later, the first estimates kept so far are
+        dropped."""
         return self._core.first_estimate_jacobians()
 
     @first_estimate_jacobians.setter
