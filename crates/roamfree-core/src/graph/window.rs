@@ -45,6 +45,10 @@ pub struct Slide {
 /// How far (× the lag) the window may stretch while its slide waits for a converged update.
 pub const MAX_STRETCH: f64 = 2.0;
 
+/// Poses marginalized together in one slide: a slide that removes more does it in groups of
+/// this many, oldest first.
+pub const MARGINALIZATION_GROUP: usize = 10;
+
 /// First-estimate Jacobians by default (see [`PoseGraph::set_first_estimate_jacobians`]).
 pub const DEFAULT_FIRST_ESTIMATE_JACOBIANS: bool = false;
 
@@ -173,11 +177,33 @@ impl PoseGraph {
         if old.is_empty() {
             return None;
         }
-        let report = if self.window.first_estimate_jacobians {
-            marginalize_keeping_first_estimates(&mut self.factors, &old)
-        } else {
-            marginalize(&mut self.factors, &old)
-        };
+        // oldest first, a few poses at a time (the samples with the last few): eliminating
+        // them one group after the other gives the same prior as all at once (the Schur
+        // complement of a chain of eliminations), while the dense elimination of each group
+        // stays small; all at once, the 100 poses of a window that had stretched took 0.25 s
+        let mut poses: Vec<(f64, VarId)> = old_nodes;
+        poses.sort_by(|a, b| a.0.total_cmp(&b.0));
+        let pose_ids: BTreeSet<VarId> = poses.iter().map(|p| p.1).collect();
+        let samples: BTreeSet<VarId> = old.iter().filter(|v| !pose_ids.contains(v)).copied().collect();
+        let mut groups: Vec<BTreeSet<VarId>> =
+            poses.chunks(MARGINALIZATION_GROUP).map(|g| g.iter().map(|p| p.1).collect()).collect();
+        match groups.last_mut() {
+            Some(last) => last.extend(samples),
+            None => groups.push(samples),
+        }
+        let mut report = Marginalization::default();
+        for group in &groups {
+            let step = if self.window.first_estimate_jacobians {
+                marginalize_keeping_first_estimates(&mut self.factors, group)
+            } else {
+                marginalize(&mut self.factors, group)
+            };
+            report = Marginalization {
+                removed_variables: report.removed_variables + step.removed_variables,
+                removed_factors: report.removed_factors + step.removed_factors,
+                ..step
+            };
+        }
         let live = &self.factors.factors;
         self.origins.retain(|f, _| live.contains_key(f));
         self.outliers.retain(|f| live.contains_key(f));
