@@ -157,8 +157,7 @@ impl PoseGraph {
         let leaving = self.timeline.split_off_before(start);
         let old_nodes = self.poses_to_marginalize(leaving);
         self.window.last_slide.marginalized_poses = old_nodes.len();
-        let mut old: BTreeSet<VarId> = old_nodes.iter().map(|n| n.1).collect();
-        old.extend(self.parameters.split_off_samples_before(start));
+        let samples = self.parameters.split_off_samples_before(start);
         if let Some(history) = &mut self.window.history {
             for &(t, id) in &old_nodes {
                 // a deferred pose is older than some already kept: insert it in time order
@@ -174,7 +173,7 @@ impl PoseGraph {
                 self.pending.push(reading);
             }
         }
-        if old.is_empty() {
+        if old_nodes.is_empty() && samples.is_empty() {
             return None;
         }
         // oldest first, a few poses at a time (the samples with the last few): eliminating
@@ -183,8 +182,6 @@ impl PoseGraph {
         // stays small; all at once, the 100 poses of a window that had stretched took 0.25 s
         let mut poses: Vec<(f64, VarId)> = old_nodes;
         poses.sort_by(|a, b| a.0.total_cmp(&b.0));
-        let pose_ids: BTreeSet<VarId> = poses.iter().map(|p| p.1).collect();
-        let samples: BTreeSet<VarId> = old.iter().filter(|v| !pose_ids.contains(v)).copied().collect();
         let mut groups: Vec<BTreeSet<VarId>> =
             poses.chunks(MARGINALIZATION_GROUP).map(|g| g.iter().map(|p| p.1).collect()).collect();
         match groups.last_mut() {

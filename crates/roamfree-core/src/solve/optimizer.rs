@@ -193,8 +193,8 @@ pub const MAX_RETRIES: usize = 10;
 /// Smallest entry of Marquardt's scaling `D`, relative to the largest.
 const MIN_SCALING: f64 = 1e-9;
 /// λ of Gauss-Newton's first damped re-solve, and its growth per retry.
-pub(super) const FALLBACK_LAMBDA: f64 = 1e-3;
-pub(super) const FALLBACK_GROWTH: f64 = 10.0;
+const FALLBACK_LAMBDA: f64 = 1e-3;
+const FALLBACK_GROWTH: f64 = 10.0;
 
 /// Marquardt's scaling `D = diag(JᵀJ)`, clamped away from 0 so that unobserved directions are
 /// damped too.
@@ -401,7 +401,7 @@ fn gauss_newton(run: &mut Run<'_>) -> Result<(), SolveError> {
                 run.stats.termination = Termination::StepConverged;
                 return Ok(());
             }
-            damped_fallback(run, &system, cost)
+            damped_retries(run, &system, cost, |run, delta| run.candidate(delta))
         };
         let Some((moved, new_cost, delta)) = step else {
             run.stats.termination = Termination::NoDescent;
@@ -424,18 +424,24 @@ fn gauss_newton(run: &mut Run<'_>) -> Result<(), SolveError> {
 }
 
 /// A step taken: the moved values, their cost, and δ.
-type Step = (Vec<Variable>, f64, DVector<f64>);
+pub(super) type Step = (Vec<Variable>, f64, DVector<f64>);
 
-/// Gauss-Newton's answer to a full step that raised the cost: damped steps of growing λ until
-/// one lowers it (`None` if none does).
-fn damped_fallback(run: &mut Run<'_>, system: &LinearSystem, cost: f64) -> Option<Step> {
+/// Gauss-Newton's answer to a full step that raised the cost: damped steps of growing λ,
+/// `(JᵀJ + λD) δ = −g` with g `system`'s gradient, until one lowers it (`None` if none does).
+/// `candidate` maps δ to the values it moves to and their cost.
+pub(super) fn damped_retries(
+    run: &mut Run<'_>,
+    system: &LinearSystem,
+    cost: f64,
+    mut candidate: impl FnMut(&mut Run<'_>, &DVector<f64>) -> (Vec<Variable>, f64),
+) -> Option<Step> {
     let scaling = marquardt_scaling(system);
     let mut lambda = FALLBACK_LAMBDA;
     for _ in 0..MAX_RETRIES {
         let damping = &scaling * lambda;
         lambda *= FALLBACK_GROWTH;
         let Ok(delta) = run.solve(system, &damping) else { continue };
-        let (moved, new_cost) = run.candidate(&delta);
+        let (moved, new_cost) = candidate(run, &delta);
         if new_cost.is_finite() && new_cost < cost {
             run.stats.damped_steps += 1;
             return Some((moved, new_cost, delta));

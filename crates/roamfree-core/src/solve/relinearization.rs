@@ -53,9 +53,7 @@ use nalgebra::DVector;
 
 use super::graph::{FactorId, VarId, Variable};
 use super::normal_equations::{LinearSystem, LocalSystem};
-use super::optimizer::{
-    marquardt_scaling, Run, SolveError, Termination, FALLBACK_GROWTH, FALLBACK_LAMBDA, MAX_RETRIES, ROUNDING_SLACK,
-};
+use super::optimizer::{damped_retries, Run, SolveError, Termination, ROUNDING_SLACK};
 use super::robust::RobustKernel;
 use super::stopping::decrease_converged;
 
@@ -89,21 +87,6 @@ pub struct LinearizationCache {
 }
 
 impl LinearizationCache {
-    /// Forget every linearization (the next solve relinearizes all factors).
-    pub fn clear(&mut self) {
-        self.points.clear();
-        self.factors.clear();
-    }
-
-    /// Number of cached factors.
-    pub fn len(&self) -> usize {
-        self.factors.len()
-    }
-
-    pub fn is_empty(&self) -> bool {
-        self.factors.is_empty()
-    }
-
     /// `point` as the linearization point of `id`, under a new generation (returned).
     fn set_point(&mut self, id: VarId, point: &Variable) -> u64 {
         self.next_generation += 1;
@@ -266,25 +249,16 @@ fn damped_step(
     at_start: &DVector<f64>,
     cost: f64,
 ) -> Option<(Vec<Variable>, f64)> {
-    let scaling = marquardt_scaling(&system);
     system.gradient += run.normal_equations.hessian_product(&system, at_start);
-    let mut lambda = FALLBACK_LAMBDA;
-    for _ in 0..MAX_RETRIES {
-        let damping = &scaling * lambda;
-        lambda *= FALLBACK_GROWTH;
-        let Ok(delta) = run.solve(&system, &damping) else { continue };
+    let step = damped_retries(run, &system, cost, |run, delta| {
         let mut moved = points.to_vec();
         run.normal_equations.apply(&mut moved, &(at_start + delta));
         let start = Instant::now();
         let new_cost = CheckedCost { run: &*run, locals, points }.at(&moved);
         run.stats.timings.cost += start.elapsed().as_secs_f64();
-        if new_cost.is_finite() && new_cost < cost {
-            run.stats.damped_steps += 1;
-            return Some((moved, new_cost));
-        }
-        run.stats.rejected_steps += 1;
-    }
-    None
+        (moved, new_cost)
+    });
+    step.map(|(moved, new_cost, _)| (moved, new_cost))
 }
 
 /// The cost the checked steps compare. A factor on a pinned variable enters through its model,
@@ -302,27 +276,19 @@ struct CheckedCost<'a, 'r> {
 impl CheckedCost<'_, '_> {
     fn at(&self, state: &[Variable]) -> f64 {
         let s = self.run.normal_equations.structure();
+        // x ⊟ θ̄ once per variable; a factor's d is its local columns of it
+        let delta = tangent_offsets(state, self.points, &s.variable_offsets, s.dim);
         let mut refs: Vec<&Variable> = Vec::with_capacity(8);
-        let mut d: Vec<f64> = Vec::new();
         let mut total = 0.0;
         for (f, plan) in s.factors.iter().enumerate() {
-            let slots = &s.slot_variables[plan.slots.clone()];
             let Some(local) = self.locals[f] else {
                 refs.clear();
-                refs.extend(slots.iter().map(|&i| &state[i]));
+                refs.extend(s.slot_variables[plan.slots.clone()].iter().map(|&i| &state[i]));
                 total += self.run.factors[f].cost(&refs);
                 continue;
             };
-            d.clear();
-            d.resize(plan.local_dim, 0.0);
-            for (&i, column) in slots.iter().zip(&s.slot_columns[plan.slots.clone()]) {
-                if let Some(c) = *column {
-                    let x = &state[i];
-                    for (k, v) in x.domain.minus(&x.value, &self.points[i].value).into_iter().enumerate() {
-                        d[c + k] = v;
-                    }
-                }
-            }
+            let rows = &s.gradient_destination[plan.gradient_at..plan.gradient_at + plan.local_dim];
+            let d: Vec<f64> = rows.iter().map(|&row| delta[row]).collect();
             let mut quadratic = 0.0;
             let mut at = 0;
             for q in 0..plan.local_dim {

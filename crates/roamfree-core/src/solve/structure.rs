@@ -188,10 +188,11 @@ impl Structure {
         }
 
         let blocks = blocks_by_readers(&layout.blocks(), dim, &plans, &gradient_destination, &read);
-        let below = block_adjacency(&blocks, dim, &plans, &gradient_destination, &read);
+        let block_of = block_of(&blocks, dim);
+        let below = block_adjacency(&blocks, &block_of, &plans, &gradient_destination, &read);
         let (col_ptr, row_idx) = lower_pattern(&blocks, &below);
         let unread_entry = row_idx.len();
-        let positions = BlockPositions::new(&blocks, &below, &col_ptr, dim);
+        let positions = BlockPositions::new(&blocks, &below, &col_ptr, block_of);
         let mut hessian_destination = Vec::with_capacity(hessian_len);
         let mut last = (usize::MAX, usize::MAX, 0);
         for plan in &plans {
@@ -293,15 +294,11 @@ fn splitmix64(x: u64) -> u64 {
 /// it (one that reads a coordinate of each), sorted.
 fn block_adjacency(
     blocks: &[(usize, usize)],
-    dim: usize,
+    block_of: &[usize],
     plans: &[FactorPlan],
     rows_of: &[usize],
     read: &[bool],
 ) -> Vec<Vec<usize>> {
-    let mut block_of = vec![0usize; dim];
-    for (b, &(offset, size)) in blocks.iter().enumerate() {
-        block_of[offset..offset + size].fill(b);
-    }
     let mut below: Vec<Vec<usize>> = (0..blocks.len()).map(|b| vec![b]).collect();
     let mut touched = Vec::new();
     for plan in plans {
@@ -338,11 +335,8 @@ struct BlockPositions<'a> {
 }
 
 impl<'a> BlockPositions<'a> {
-    fn new(blocks: &'a [(usize, usize)], below: &'a [Vec<usize>], col_ptr: &'a [usize], dim: usize) -> Self {
-        let mut block_of = vec![0usize; dim];
-        for (b, &(offset, size)) in blocks.iter().enumerate() {
-            block_of[offset..offset + size].fill(b);
-        }
+    /// `block_of`: the block of each row of δ ([`block_of`]).
+    fn new(blocks: &'a [(usize, usize)], below: &'a [Vec<usize>], col_ptr: &'a [usize], block_of: Vec<usize>) -> Self {
         let starts = below
             .iter()
             .map(|adjacent| {
@@ -374,6 +368,15 @@ impl<'a> BlockPositions<'a> {
         }
         self.col_ptr[col] + self.starts[b][last.2] - (col - self.blocks[b].0) + (row - self.blocks[a].0)
     }
+}
+
+/// The block of each of the `dim` rows of δ.
+fn block_of(blocks: &[(usize, usize)], dim: usize) -> Vec<usize> {
+    let mut block_of = vec![0usize; dim];
+    for (b, &(offset, size)) in blocks.iter().enumerate() {
+        block_of[offset..offset + size].fill(b);
+    }
+    block_of
 }
 
 /// CSC pattern of the lower triangle: the block adjacency expanded to scalars.
