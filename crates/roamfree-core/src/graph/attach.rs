@@ -161,8 +161,8 @@ impl PoseGraph {
         self.pending.len()
     }
 
-    /// Whether the sensor's latency parameter exists, and so its readings are timed exactly.
-    fn exact_timing(&self, sensor: SensorId) -> Option<Option<String>> {
+    /// Whether the sensor's readings are timed exactly, and with its latency parameter.
+    fn exact_timing(&self, sensor: SensorId) -> Option<bool> {
         let s = self.sensors.get(sensor);
         s.exact_timing(self.parameters.contains(&s.delay))
     }
@@ -171,8 +171,8 @@ impl PoseGraph {
     /// timing; for a relative sensor, the nearest to its previous reading and the nearest to it.
     fn poses_for_reading(&self, reading: &Reading) -> Option<Vec<Node>> {
         let order = self.sensors.get(reading.sensor).spec().order;
-        if let Some(delay) = self.exact_timing(reading.sensor) {
-            let d = delay.map_or(0.0, |name| self.value_at(&name, reading.t)[0]);
+        if let Some(with_delay) = self.exact_timing(reading.sensor) {
+            let d = if with_delay { self.value_at(&self.sensors.get(reading.sensor).delay, reading.t)[0] } else { 0.0 };
             return self.timeline.nodes_for(1, reading.t - d);
         }
         match (order, reading.previous_t) {
@@ -190,13 +190,15 @@ impl PoseGraph {
     /// makes this reading exact at the current estimate of the sensor's state there.
     fn initialize_from_reading(&mut self, reading: &Reading, poses: &[Node]) {
         let sensor = self.sensors.get(reading.sensor);
+        // the sensor's parameter names are in the spec's order: nothing is formatted or
+        // allocated per reading when none is missing
         let missing: Vec<(String, String, Domain)> = sensor
             .spec()
             .parameters
             .iter()
-            .filter(|p| p.from_first_reading)
-            .map(|p| (p.name_for(sensor.name()), p.suffix.to_string(), p.domain))
-            .filter(|(name, _, _)| !self.parameters.contains(name))
+            .zip(sensor.parameter_names())
+            .filter(|(p, name)| p.from_first_reading && !self.parameters.contains(name))
+            .map(|(p, name)| (name.clone(), p.suffix.to_string(), p.domain))
             .collect();
         if missing.is_empty() {
             return;
@@ -235,7 +237,7 @@ impl PoseGraph {
         let names = [&sensor.displacement, &sensor.misalignment]
             .into_iter()
             .chain(&sensor.parameters)
-            .chain(timing.as_ref().and_then(|delay| delay.as_ref()));
+            .chain(timing.filter(|&with_delay| with_delay).map(|_| &sensor.delay));
         let mut variables: Vec<VarId> = poses.iter().map(|p| p.1).collect();
         let mut slots = Vec::with_capacity(sensor.parameters.len() + 3);
         for name in names {
@@ -248,12 +250,9 @@ impl PoseGraph {
         }
         let pose_times: Vec<f64> = poses.iter().map(|p| p.0).collect();
         let pose_inputs = match timing {
-            Some(delay) => PoseInputs::Interpolated {
-                t: reading.t,
-                t_a: pose_times[0],
-                t_b: pose_times[1],
-                with_delay: delay.is_some(),
-            },
+            Some(with_delay) => {
+                PoseInputs::Interpolated { t: reading.t, t_a: pose_times[0], t_b: pose_times[1], with_delay }
+            }
             None => PoseInputs::Nodes(pose_times.clone()),
         };
         let layout = EdgeLayout { poses: pose_inputs, slots };

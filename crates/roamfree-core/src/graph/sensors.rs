@@ -104,11 +104,11 @@ impl Sensor {
         &self.parameters
     }
 
-    /// Whether its order-0 readings are evaluated at their own timestamp; `Some(delay)` names
-    /// the latency parameter when there is one to estimate.
-    pub(super) fn exact_timing(&self, has_delay: bool) -> Option<Option<String>> {
+    /// Whether its order-0 readings are evaluated at their own timestamp; `Some(true)` when
+    /// the latency parameter (named `self.delay`) exists and is estimated with them.
+    pub(super) fn exact_timing(&self, has_delay: bool) -> Option<bool> {
         let spec = self.spec();
-        (spec.order == Order::Pose && (self.interpolate || has_delay)).then(|| has_delay.then(|| self.delay.clone()))
+        (spec.order == Order::Pose && (self.interpolate || has_delay)).then_some(has_delay)
     }
 }
 

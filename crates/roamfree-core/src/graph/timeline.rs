@@ -11,48 +11,71 @@
 //!
 //! A reading after the newest node needs a node that does not exist yet.
 
-use std::collections::BTreeMap;
-use std::ops::Bound::{Excluded, Unbounded};
+use std::cmp::Ordering;
+use std::collections::VecDeque;
 
-use super::time::Time;
 use crate::solve::VarId;
 
 /// A pose node: its time and its variable.
 pub type Node = (f64, VarId);
 
+/// The nodes in time order. Poses are created newest last and leave oldest first (the window's
+/// slide), so a deque kept sorted serves every query with one binary search over contiguous
+/// memory, where a tree would walk several levels of pointers per query.
 pub struct Timeline {
-    nodes: BTreeMap<Time, VarId>,
+    nodes: VecDeque<Node>,
+}
+
+/// Whether `a` is strictly before `b`, in the total order of the timestamps (which are finite).
+fn earlier(a: f64, b: f64) -> bool {
+    a.total_cmp(&b) == Ordering::Less
 }
 
 impl Timeline {
     /// A timeline with its first node.
     pub fn new(t0: f64, first: VarId) -> Self {
-        Self { nodes: BTreeMap::from([(Time(t0), first)]) }
+        Self { nodes: VecDeque::from([(t0, first)]) }
     }
 
+    /// Index of the first node at or after `t`.
+    fn lower_bound(&self, t: f64) -> usize {
+        self.nodes.partition_point(|n| earlier(n.0, t))
+    }
+
+    /// Add a node at `t` (replacing the node at exactly `t`, if any). The newest position is
+    /// the one of every new pose, and costs no move.
     pub fn insert(&mut self, t: f64, id: VarId) {
-        self.nodes.insert(Time(t), id);
+        if self.nodes.back().is_none_or(|newest| earlier(newest.0, t)) {
+            self.nodes.push_back((t, id));
+            return;
+        }
+        let i = self.lower_bound(t);
+        match self.nodes.get_mut(i) {
+            Some(node) if node.0.total_cmp(&t) == Ordering::Equal => node.1 = id,
+            _ => self.nodes.insert(i, (t, id)),
+        }
     }
 
     pub fn remove(&mut self, t: f64) -> Option<VarId> {
-        self.nodes.remove(&Time(t))
+        let i = self.lower_bound(t);
+        match self.nodes.get(i) {
+            Some(node) if node.0.total_cmp(&t) == Ordering::Equal => self.nodes.remove(i).map(|n| n.1),
+            _ => None,
+        }
     }
 
     /// Take out the nodes before `t`, oldest first.
     pub fn split_off_before(&mut self, t: f64) -> Vec<Node> {
-        let kept = self.nodes.split_off(&Time(t));
-        let old = std::mem::replace(&mut self.nodes, kept);
-        old.into_iter().map(|(k, v)| (k.0, v)).collect()
+        let count = self.lower_bound(t);
+        self.nodes.drain(..count).collect()
     }
 
     pub fn newest(&self) -> Node {
-        let (t, id) = self.nodes.iter().next_back().expect("the timeline always has a node");
-        (t.0, *id)
+        *self.nodes.back().expect("the timeline always has a node")
     }
 
     pub fn first(&self) -> Node {
-        let (t, id) = self.nodes.iter().next().expect("the timeline always has a node");
-        (t.0, *id)
+        *self.nodes.front().expect("the timeline always has a node")
     }
 
     pub fn len(&self) -> usize {
@@ -64,41 +87,41 @@ impl Timeline {
     }
 
     pub fn at(&self, t: f64) -> Option<VarId> {
-        self.nodes.get(&Time(t)).copied()
+        let node = self.nodes.get(self.lower_bound(t))?;
+        (node.0.total_cmp(&t) == Ordering::Equal).then_some(node.1)
     }
 
     /// Every node, oldest first.
     pub fn iter(&self) -> impl DoubleEndedIterator<Item = Node> + '_ {
-        self.nodes.iter().map(|(t, id)| (t.0, *id))
+        self.nodes.iter().copied()
     }
 
     /// The nodes after `t`, oldest first.
     pub fn after(&self, t: f64) -> impl Iterator<Item = Node> + '_ {
-        self.nodes.range((Excluded(Time(t)), Unbounded)).map(|(t, id)| (t.0, *id))
-    }
-
-    fn before(&self, t: f64) -> Option<Node> {
-        self.nodes.range(..Time(t)).next_back().map(|(t, id)| (t.0, *id))
-    }
-
-    fn at_or_after(&self, t: f64) -> Option<Node> {
-        self.nodes.range(Time(t)..).next().map(|(t, id)| (t.0, *id))
+        let i = self.nodes.partition_point(|n| n.0.total_cmp(&t) != Ordering::Greater);
+        self.nodes.range(i..).copied()
     }
 
     /// The nodes `t_a < t ≤ t_b` around `t`, if `t` is inside the timeline.
     pub fn bracket(&self, t: f64) -> Option<(Node, Node)> {
-        let b = self.at_or_after(t)?;
-        let a = self.before(t)?;
-        Some((a, b))
+        let i = self.lower_bound(t);
+        Some((*self.nodes.get(i.checked_sub(1)?)?, *self.nodes.get(i)?))
+    }
+
+    /// Index of the node nearest to `t` (the earlier one on a tie), given the index `i` of the
+    /// first node at or after `t` (which exists).
+    fn nearest_index(&self, t: f64, i: usize) -> usize {
+        match i.checked_sub(1) {
+            Some(b) if t - self.nodes[b].0 <= self.nodes[i].0 - t => b,
+            _ => i,
+        }
     }
 
     /// The node nearest to `t` (the earlier one on a tie), for `t` ≤ the newest node.
     pub fn nearest(&self, t: f64) -> Option<Node> {
-        let at_or_after = self.at_or_after(t)?;
-        Some(match self.before(t) {
-            Some(b) if t - b.0 <= at_or_after.0 - t => b,
-            _ => at_or_after,
-        })
+        let i = self.lower_bound(t);
+        self.nodes.get(i)?;
+        Some(self.nodes[self.nearest_index(t, i)])
     }
 
     /// The nodes a reading of derivative order `order` (0, 1, 2) at `t` needs, if they all exist.
@@ -106,23 +129,95 @@ impl Timeline {
         if t > self.newest().0 {
             return None;
         }
-        let at_or_after = self.at_or_after(t)?;
-        let next = |from: f64| self.after(from).next();
+        let i = self.lower_bound(t);
+        self.nodes.get(i)?;
+        let node = |k: usize| self.nodes.get(k).copied();
         match order {
-            0 => Some(vec![self.nearest(t)?]),
-            1 => match self.before(t) {
-                Some(b) => Some(vec![b, at_or_after]),
-                None => Some(vec![at_or_after, next(at_or_after.0)?]),
+            0 => Some(vec![self.nodes[self.nearest_index(t, i)]]),
+            1 => match i.checked_sub(1) {
+                Some(b) => Some(vec![self.nodes[b], self.nodes[i]]),
+                None => Some(vec![self.nodes[i], node(i + 1)?]),
             },
             2 => {
-                let nearest = self.nearest(t)?;
-                let centre = match self.before(nearest.0) {
-                    Some(_) => nearest,
-                    None => next(nearest.0)?,
-                };
-                Some(vec![self.before(centre.0)?, centre, next(centre.0)?])
+                let nearest = self.nearest_index(t, i);
+                let centre = nearest.max(1);
+                Some(vec![self.nodes[centre - 1], node(centre)?, node(centre + 1)?])
             }
             _ => unreachable!("sensor orders are 0, 1 or 2"),
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use proptest::prelude::*;
+
+    use super::*;
+
+    /// The rules of the module's top comment, by brute force over a sorted list.
+    fn reference(nodes: &[Node], order: usize, t: f64) -> Option<Vec<Node>> {
+        if t > nodes.last()?.0 {
+            return None;
+        }
+        let nearest = (0..nodes.len()).min_by(|&a, &b| (nodes[a].0 - t).abs().total_cmp(&(nodes[b].0 - t).abs()))?;
+        match order {
+            0 => Some(vec![nodes[nearest]]),
+            1 => {
+                let k = (1..nodes.len()).find(|&k| nodes[k - 1].0 < t && t <= nodes[k].0).unwrap_or(1);
+                Some(vec![nodes[k - 1], *nodes.get(k)?])
+            }
+            _ => {
+                let centre = nearest.max(1);
+                Some(vec![nodes[centre - 1], *nodes.get(centre)?, *nodes.get(centre + 1)?])
+            }
+        }
+    }
+
+    fn timeline(times: &[f64]) -> (Timeline, Vec<Node>) {
+        let nodes: Vec<Node> = times.iter().enumerate().map(|(k, &t)| (t, k as VarId)).collect();
+        let mut timeline = Timeline::new(nodes[0].0, nodes[0].1);
+        for &(t, id) in &nodes[1..] {
+            timeline.insert(t, id);
+        }
+        (timeline, nodes)
+    }
+
+    proptest! {
+        /// Every order's nodes equal the brute-force reading of the rules, at query times
+        /// before, between, on and after the nodes (integer times: ties and exact hits happen).
+        #[test]
+        fn nodes_for_follows_the_rules(
+            steps in prop::collection::vec(1u32..4, 1..12),
+            queries in prop::collection::vec(-2i32..40, 1..20),
+        ) {
+            let times: Vec<f64> = steps.iter().scan(0.0, |t, &d| { *t += f64::from(d); Some(*t) }).collect();
+            let (timeline, nodes) = timeline(&times);
+            for q in queries {
+                let t = f64::from(q) * 0.5;
+                for order in 0..3 {
+                    prop_assert_eq!(timeline.nodes_for(order, t), reference(&nodes, order, t), "order {} at t={}", order, t);
+                }
+                let bracket = (1..nodes.len()).find(|&k| nodes[k - 1].0 < t && t <= nodes[k].0).map(|k| (nodes[k - 1], nodes[k]));
+                prop_assert_eq!(timeline.bracket(t), bracket);
+                prop_assert_eq!(timeline.at(t), nodes.iter().find(|n| n.0 == t).map(|n| n.1));
+                let after: Vec<Node> = nodes.iter().copied().filter(|n| n.0 > t).collect();
+                prop_assert_eq!(timeline.after(t).collect::<Vec<_>>(), after);
+            }
+        }
+
+        /// Splitting off the old nodes and taking back the newest leave the rest in order.
+        #[test]
+        fn split_and_remove_keep_the_rest(steps in prop::collection::vec(1u32..4, 2..12), cut in 0i32..40) {
+            let times: Vec<f64> = steps.iter().scan(0.0, |t, &d| { *t += f64::from(d); Some(*t) }).collect();
+            let (mut timeline, nodes) = timeline(&times);
+            let newest = *nodes.last().unwrap();
+            prop_assert_eq!(timeline.remove(newest.0), Some(newest.1));
+            prop_assert_eq!(timeline.remove(newest.0), None);
+            let cut = f64::from(cut) * 0.5;
+            let old = timeline.split_off_before(cut);
+            let kept = &nodes[..nodes.len() - 1];
+            prop_assert_eq!(old, kept.iter().copied().filter(|n| n.0 < cut).collect::<Vec<_>>());
+            prop_assert_eq!(timeline.iter().collect::<Vec<_>>(), kept.iter().copied().filter(|n| n.0 >= cut).collect::<Vec<_>>());
         }
     }
 }
