@@ -53,7 +53,7 @@ from pathlib import Path
 
 import numpy as np
 import roamfree as rf
-from roamfree import api_types, sim
+from roamfree import sim
 from roamfree.experiments import lurch_setup as setup
 from roamfree.sim import lurch
 
@@ -264,15 +264,20 @@ def _per_call(adds, name, readings, first, chunk=200):
 
 def _python_pieces(name):
     """The pieces of api.py's add_measurement around the binding call, each best of 5 x 20000
-    calls (microseconds): the sensor lookup and type checks, and building the ATTACHED result."""
+    calls (microseconds): the sensor lookup and type checks, and the call of a Python method of
+    the same four arguments that does nothing (the floor of any Python layer)."""
 
     def best(stmt):
         return min(timeit.repeat(stmt, number=20000, repeat=5)) / 20000 * 1e6
 
-    sensors = {name: 0}
+    class Empty:
+        def add_measurement(self, sensor, t, z, cov):
+            return None
+
+    sensors, empty, args = {name: 0}, Empty().add_measurement, (name, 1.0, None, None)
     return {
         "lookup": best(lambda: sensors.get(name) if type(name) is str else None),
-        "result": best(lambda: api_types._attached((1.0, 1.02))),
+        "call": best(lambda: empty(*args)),
     }
 
 
@@ -391,12 +396,12 @@ def add_measurement_section(scenario):
     print("\n### add_measurement per call, batch mode (best chunk, microseconds)\n")
     rows, round_trip = add_measurement_breakdown(scenario)
     print(
-        "| reading | API call | binding call | Python in api.py (API - binding) | sensor lookup | MeasurementResult |"
+        "| reading | API call | binding call | Python in api.py (API - binding) | sensor lookup | empty Python method call |"
     )
     print("|---|---|---|---|---|---|")
     for kind, api_us, core_us, v in rows:
         print(
-            f"| {kind} | {api_us:.2f} | {core_us:.2f} | {api_us - core_us:.2f} | {v['lookup']:.2f} | {v['result']:.2f} |"
+            f"| {kind} | {api_us:.2f} | {core_us:.2f} | {api_us - core_us:.2f} | {v['lookup']:.2f} | {v['call']:.2f} |"
         )
     print(f"\nan empty PyO3 round trip (_core.window_info()): {round_trip:.2f} us")
 

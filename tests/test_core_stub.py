@@ -3,6 +3,7 @@ same methods, the same argument names (checked against the signatures PyO3 gives
 editors and type checkers see the real API."""
 
 import ast
+import inspect
 from pathlib import Path
 
 from roamfree import _core
@@ -10,6 +11,14 @@ from roamfree import _core
 STUB = Path(_core.__file__).with_name("_core.pyi")
 if not STUB.exists():  # an installed (non-editable) package keeps the stub beside the sources
     STUB = Path(__file__).resolve().parents[1] / "python" / "roamfree" / "_core.pyi"
+
+
+#: What the stub's entry of a read-only attribute (``@property``) is recorded as.
+_PROPERTY = "property"
+
+
+def _is_property(node: ast.FunctionDef) -> bool:
+    return any(isinstance(d, ast.Name) and d.id == "property" for d in node.decorator_list)
 
 
 def _stub():
@@ -20,7 +29,9 @@ def _stub():
             functions[node.name] = [a.arg for a in node.args.args]
         elif isinstance(node, ast.ClassDef):
             classes[node.name] = {
-                item.name: [a.arg for a in item.args.args] for item in node.body if isinstance(item, ast.FunctionDef)
+                item.name: _PROPERTY if _is_property(item) else [a.arg for a in item.args.args]
+                for item in node.body
+                if isinstance(item, ast.FunctionDef)
             }
     return functions, classes
 
@@ -45,6 +56,11 @@ def test_the_stub_lists_each_class_s_methods_with_their_arguments():
         stubbed = {n for n in methods if not n.startswith("_")}
         assert stubbed == runtime, (cls_name, sorted(stubbed ^ runtime))
         for name in stubbed:
+            # a getter has no signature: the stub must declare it a property, and only it
+            getter = inspect.isdatadescriptor(inspect.getattr_static(cls, name))
+            assert getter == (methods[name] == _PROPERTY), (cls_name, name, "property" if getter else "method")
+            if getter:
+                continue
             text = getattr(cls, name).__text_signature__
             runtime_args = [a.strip().split("=")[0] for a in text.strip("()").split(",") if a.strip()]
             runtime_args = ["self" if a == "$self" else ("from_" if a == "from" else a) for a in runtime_args]

@@ -31,8 +31,6 @@ from ._validate import real as _real
 from ._validate import vector as _vector
 from .api_types import (
     _DOMAINS,
-    _OUTCOMES,
-    _attached,
     _solver_method,
 )
 from .api_types import LIMITS as LIMITS
@@ -335,12 +333,10 @@ class FusionProblem:
             raise KeyError(f"unknown sensor '{sensor}'")
         # the hot path: a float t and float64 arrays go to the core as they are; anything else
         # (None back, nothing added) is converted and checked here first
-        outcome = self._core.add_measurement_as_is(sensor, t, z, cov)
-        if outcome is None:
-            outcome = self._core.add_measurement(sensor, *self._reading(sensor, t, z, cov, quaternion))
-        if type(outcome) is tuple:
-            return _attached(outcome)
-        return _OUTCOMES[outcome]
+        result = self._core.add_measurement_as_is(sensor, t, z, cov)
+        if result is None:
+            result = self._core.add_measurement(sensor, *self._reading(sensor, t, z, cov, quaternion))
+        return result
 
     def _reading(self, sensor: str, t, z, cov, quaternion: int) -> tuple:
         """``t``, ``z`` and ``cov`` of a reading as the core takes them: a float, a float64

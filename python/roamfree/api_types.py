@@ -193,30 +193,10 @@ class MeasurementStatus(str, enum.Enum):
     REJECTED = "REJECTED"  #: not used; ``reason`` says why
 
 
-@dataclass(frozen=True)
-class MeasurementResult:
-    """What :meth:`FusionProblem.add_measurement` did with a reading.
-
-    Compares equal to its :class:`MeasurementStatus`, so ``RF.add_measurement(...) ==
-    MeasurementStatus.ATTACHED`` reads naturally.
-    """
-
-    status: MeasurementStatus
-    #: why it was rejected (``None`` unless REJECTED)
-    reason: RejectReason | None = None
-    #: timestamps of the pose nodes the edge was attached to (empty unless ATTACHED)
-    pose_times: tuple[float, ...] = ()
-
-    def __eq__(self, other):
-        if isinstance(other, (MeasurementStatus, str)):
-            return self.status == other
-        if isinstance(other, MeasurementResult):
-            return (self.status, self.reason, self.pose_times) == (other.status, other.reason, other.pose_times)
-        return NotImplemented
-
-    def __hash__(self):
-        # equal objects must hash equal, and a result equals its bare status
-        return hash(self.status)
+#: What :meth:`FusionProblem.add_measurement` did with a reading (``status``, ``reason``,
+#: ``pose_times``; compares equal to its :class:`MeasurementStatus`). Built by the core, so that
+#: a reading costs the Python layer no object of its own.
+MeasurementResult = _core.MeasurementResult
 
 
 @dataclass(frozen=True)
@@ -286,20 +266,7 @@ _OUTCOMES = {
     **{m.value: MeasurementResult(MeasurementStatus.REJECTED, m) for m in RejectReason},
 }
 
-
-def _attached(pose_times: tuple) -> MeasurementResult:
-    """``MeasurementResult(MeasurementStatus.ATTACHED, None, pose_times)``, built without the
-    frozen dataclass's ``__init__`` (its per-field ``object.__setattr__`` calls cost three times
-    more than filling the instance's dictionary; the fields and their values are the same)."""
-    result = _new(MeasurementResult)
-    fields = result.__dict__
-    fields["status"] = _ATTACHED
-    fields["reason"] = None
-    fields["pose_times"] = pose_times
-    return result
-
-
-_new = object.__new__
+#: The status of an attached reading, as the core gives it to each result it builds.
 _ATTACHED = MeasurementStatus.ATTACHED
 
 

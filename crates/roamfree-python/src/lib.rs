@@ -12,18 +12,25 @@
 mod posegraph;
 mod thread_pool;
 
+/// The core allocates many small buffers per reading and per update (a factor's Jacobian, a
+/// reading's vectors, the window's bookkeeping); mimalloc serves them from per-thread free lists
+/// where the system allocator spends a quarter of `add_measurement` in its bins. Python's own
+/// objects are unaffected: only Rust's allocations go through it.
+#[global_allocator]
+static ALLOCATOR: mimalloc::MiMalloc = mimalloc::MiMalloc;
+
 mod custom_sensor;
+mod measurement_result;
 
 use std::sync::{Arc, Mutex};
 
 use numpy::{PyArray1, PyArray2, PyArrayMethods, PyReadonlyArray1, PyReadonlyArray2, PyUntypedArrayMethods};
 use pyo3::create_exception;
 use pyo3::exceptions::{PyKeyError, PyNotImplementedError, PyRuntimeError, PyValueError};
-use pyo3::intern;
 use pyo3::prelude::*;
-use pyo3::types::{PyDict, PyFloat, PyString, PyTuple};
+use pyo3::types::{PyDict, PyFloat};
 
-use roamfree_core::graph::{Outcome, RejectReason};
+use roamfree_core::graph::RejectReason;
 use roamfree_core::manifold::Domain;
 use roamfree_core::nalgebra::DMatrix;
 use roamfree_core::params::{ProcessModel, TimeDependency};
@@ -109,16 +116,6 @@ fn termination_name(t: Termination) -> &'static str {
         Termination::NoDescent => "no_descent",
         Termination::LinearizationConverged => "linearization_converged",
     }
-}
-
-/// A reading's outcome as the Python layer takes it: the attached pose times as a tuple,
-/// `"WAITING"`, or the stable name of the rejection's reason.
-fn outcome_object(py: Python<'_>, outcome: Outcome) -> PyResult<Bound<'_, PyAny>> {
-    Ok(match outcome {
-        Outcome::Attached { pose_times, .. } => PyTuple::new(py, pose_times)?.into_any(),
-        Outcome::Waiting => intern!(py, "WAITING").clone().into_any(),
-        Outcome::Rejected(reason) => PyString::new(py, reason.name()).into_any(),
-    })
 }
 
 fn matrix(a: &PyReadonlyArray2<'_, f64>) -> DMatrix<f64> {
@@ -430,7 +427,7 @@ impl Problem {
 
     /// Add a reading: `t` a float, `z` a contiguous float64 vector, `cov` a contiguous float64
     /// matrix (what the Python layer converts every accepted form to). Returns
-    /// [`outcome_object`]'s form.
+    /// a `roamfree.MeasurementResult`.
     fn add_measurement<'py>(
         &self,
         py: Python<'py>,
@@ -441,7 +438,7 @@ impl Problem {
     ) -> PyResult<Bound<'py, PyAny>> {
         let (z, cov) = (z.as_slice()?, matrix(&cov));
         let outcome = self.with(|p| p.add_measurement(sensor, t, z, &cov))?;
-        outcome_object(py, outcome)
+        measurement_result::result_object(py, outcome)
     }
 
     /// [`Self::add_measurement`] for arguments already in its form (a Python float `t`, or a
@@ -472,7 +469,7 @@ impl Problem {
         let cov = DMatrix::from_row_slice(rows, cols, c);
         let t = t.value();
         let outcome = self.with(|p| p.add_measurement(sensor, t, z, &cov))?;
-        outcome_object(py, outcome).map(Some)
+        measurement_result::result_object(py, outcome).map(Some)
     }
 
     /// Returns whether the set-point is kept (false: superseded before it could apply).
@@ -752,6 +749,7 @@ fn limits(py: Python<'_>) -> PyResult<Bound<'_, PyDict>> {
 #[pymodule]
 fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_class::<Problem>()?;
+    m.add_class::<measurement_result::MeasurementResult>()?;
     m.add_class::<posegraph::PyPoseGraph>()?;
     m.add_function(wrap_pyfunction!(sensor_types, m)?)?;
     m.add_function(wrap_pyfunction!(covariance_dim, m)?)?;
