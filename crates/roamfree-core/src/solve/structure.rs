@@ -199,13 +199,36 @@ impl Structure {
             let rows = &gradient_destination[plan.gradient_at..plan.gradient_at + plan.local_dim];
             let reads = &read[plan.gradient_at..plan.gradient_at + plan.local_dim];
             for q in 0..plan.local_dim {
+                // the entry below the one before in the same column and block is the next value
+                // of the column (blocks are stored row-contiguous), so a block's run of rows
+                // needs one position look-up, not one per entry
+                let mut above: Option<(usize, usize)> = None;
                 for p in q..plan.local_dim {
-                    let at = if reads[p] && reads[q] {
-                        positions.at(rows[p].max(rows[q]), rows[p].min(rows[q]), &mut last)
-                    } else {
+                    let at = if !(reads[p] && reads[q]) {
+                        above = None;
                         unread_entry // identically zero, and not in the pattern
+                    } else if rows[p] < rows[q] {
+                        above = None;
+                        positions.at(rows[q], rows[p], &mut last)
+                    } else {
+                        let row = rows[p];
+                        let at = match above {
+                            Some((r, at)) if row == r + 1 && positions.block_of[row] == positions.block_of[r] => at + 1,
+                            _ => positions.at(row, rows[q], &mut last),
+                        };
+                        above = Some((row, at));
+                        at
                     };
                     debug_assert!(at == unread_entry || row_idx[at] == rows[p].max(rows[q]));
+                    debug_assert!(
+                        at == unread_entry
+                            || at
+                                == positions.at(
+                                    rows[p].max(rows[q]),
+                                    rows[p].min(rows[q]),
+                                    &mut (usize::MAX, usize::MAX, 0)
+                                )
+                    );
                     hessian_destination.push(at);
                 }
             }
