@@ -268,6 +268,7 @@ _OUTCOMES = {
 
 #: The status of an attached reading, as the core gives it to each result it builds.
 _ATTACHED = MeasurementStatus.ATTACHED
+_core._register_measurement_results(_ATTACHED, _OUTCOMES)
 
 
 @dataclass(frozen=True, eq=False)

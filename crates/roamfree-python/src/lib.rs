@@ -750,6 +750,7 @@ fn limits(py: Python<'_>) -> PyResult<Bound<'_, PyDict>> {
 fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_class::<Problem>()?;
     m.add_class::<measurement_result::MeasurementResult>()?;
+    m.add_function(wrap_pyfunction!(measurement_result::_register_measurement_results, m)?)?;
     m.add_class::<posegraph::PyPoseGraph>()?;
     m.add_function(wrap_pyfunction!(sensor_types, m)?)?;
     m.add_function(wrap_pyfunction!(covariance_dim, m)?)?;

@@ -2,9 +2,10 @@
 //! a reading costs the Python layer no object construction of its own.
 //!
 //! The status and reason are the Python enums of `roamfree.api_types` (`MeasurementStatus`,
-//! `RejectReason`), read from that module once. The results that carry no pose times (waiting,
-//! each rejection) are one shared instance each, `api_types._OUTCOMES`, keyed by the core's
-//! stable names; an attached reading gets a new instance holding its pose times.
+//! `RejectReason`), which that module hands over at its import ([`_register_measurement_results`]).
+//! The results that carry no pose times (waiting, each rejection) are one shared instance each,
+//! `api_types._OUTCOMES`, keyed by the core's stable names; an attached reading gets a new
+//! instance holding its pose times.
 
 use pyo3::basic::CompareOp;
 use pyo3::prelude::*;
@@ -106,14 +107,36 @@ impl MeasurementResult {
     }
 }
 
+/// What [`register`] was given: the status of an attached reading, and the shared results by
+/// the core's names. Set once, when `roamfree.api_types` is imported (before any reading can
+/// come in), so that no first reading initializes them lazily (a lazy initialization that a
+/// `fork` from another thread interrupted would leave the child's cell locked for good).
 static ATTACHED: PyOnceLock<Py<PyAny>> = PyOnceLock::new();
 static SHARED: PyOnceLock<Py<PyDict>> = PyOnceLock::new();
+
+/// `_core._register_measurement_results(attached, shared)`: called once by `roamfree.api_types`
+/// with `MeasurementStatus.ATTACHED` and the results without pose times by name (`"WAITING"`,
+/// each rejection's stable name). A second call keeps the first objects.
+#[pyfunction]
+pub fn _register_measurement_results(py: Python<'_>, attached: Py<PyAny>, shared: Py<PyDict>) {
+    // a second registration (a reloaded api_types) keeps the first objects: equal values
+    let _ = ATTACHED.set(py, attached);
+    let _ = SHARED.set(py, shared);
+}
+
+fn registered<'a, T>(py: Python<'_>, cell: &'a PyOnceLock<T>) -> PyResult<&'a T> {
+    cell.get(py).ok_or_else(|| {
+        pyo3::exceptions::PyRuntimeError::new_err(
+            "roamfree._core: the measurement results are registered by importing roamfree.api_types",
+        )
+    })
+}
 
 /// The result object of an outcome.
 pub fn result_object(py: Python<'_>, outcome: Outcome) -> PyResult<Bound<'_, PyAny>> {
     match outcome {
         Outcome::Attached { pose_times, .. } => {
-            let status = ATTACHED.import(py, "roamfree.api_types", "_ATTACHED")?.clone().unbind();
+            let status = registered(py, &ATTACHED)?.clone_ref(py);
             let result =
                 MeasurementResult { status, reason: py.None(), pose_times: PyTuple::new(py, pose_times)?.unbind() };
             Ok(Bound::new(py, result)?.into_any())
@@ -124,8 +147,7 @@ pub fn result_object(py: Python<'_>, outcome: Outcome) -> PyResult<Bound<'_, PyA
 }
 
 fn shared<'py>(py: Python<'py>, key: &str) -> PyResult<Bound<'py, PyAny>> {
-    let table = SHARED.import(py, "roamfree.api_types", "_OUTCOMES")?;
-    table.get_item(key)?.ok_or_else(|| {
+    registered(py, &SHARED)?.bind(py).get_item(key)?.ok_or_else(|| {
         pyo3::exceptions::PyRuntimeError::new_err(format!("roamfree.api_types._OUTCOMES has no result '{key}'"))
     })
 }

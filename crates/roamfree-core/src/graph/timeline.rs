@@ -205,6 +205,39 @@ mod tests {
             }
         }
 
+        /// Inserted in any order, with repeated times (the later insert replaces the node) and
+        /// both zeros, the timeline holds what a map ordered by `total_cmp` holds, and
+        /// answers `at`, `after` and `bracket` as its ordered scans do.
+        #[test]
+        fn any_insertion_order_keeps_the_nodes_sorted(
+            times in prop::collection::vec(prop_oneof![(-4i32..8).prop_map(|k| f64::from(k) * 0.5), Just(-0.0)], 1..16),
+            queries in prop::collection::vec(prop_oneof![(-6i32..10).prop_map(|k| f64::from(k) * 0.25), Just(-0.0)], 1..8),
+        ) {
+            let key = |t: f64| t.to_bits() as i64 ^ (((t.to_bits() as i64) >> 63) as u64 >> 1) as i64;
+            let mut reference = std::collections::BTreeMap::new();
+            let mut timeline = Timeline::new(times[0], 0);
+            reference.insert(key(times[0]), (times[0], 0));
+            for (k, &t) in times.iter().enumerate().skip(1) {
+                timeline.insert(t, k);
+                reference.insert(key(t), (t, k));
+            }
+            let sorted: Vec<Node> = reference.values().copied().collect();
+            let held: Vec<Node> = timeline.iter().collect();
+            prop_assert_eq!(held.len(), sorted.len());
+            for (a, b) in held.iter().zip(&sorted) {
+                prop_assert_eq!((a.0.to_bits(), a.1), (b.0.to_bits(), b.1));
+            }
+            for t in queries {
+                let at = sorted.iter().find(|n| n.0.to_bits() == t.to_bits()).map(|n| n.1);
+                prop_assert_eq!(timeline.at(t), at);
+                let after: Vec<VarId> = sorted.iter().filter(|n| key(n.0) > key(t)).map(|n| n.1).collect();
+                prop_assert_eq!(timeline.after(t).map(|n| n.1).collect::<Vec<_>>(), after);
+                let (before, from): (Vec<Node>, Vec<Node>) = sorted.iter().partition(|n| key(n.0) < key(t));
+                let bracket = before.last().zip(from.first()).map(|(a, b)| (a.1, b.1));
+                prop_assert_eq!(timeline.bracket(t).map(|(a, b)| (a.1, b.1)), bracket);
+            }
+        }
+
         /// Splitting off the old nodes and taking back the newest leave the rest in order.
         #[test]
         fn split_and_remove_keep_the_rest(steps in prop::collection::vec(1u32..4, 2..12), cut in 0i32..40) {
