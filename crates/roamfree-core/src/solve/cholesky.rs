@@ -17,13 +17,19 @@
 //!   blocks, factorized and updated with dense matrix products;
 //! * **simplicial**: one column at a time, with scalar sparse updates.
 //!
-//! The pose blocks of `H` are dense, so its supernodes are never narrower than a pose and the
-//! dense kernels are not slower even on a block-banded chain, where faer's own flop-per-entry
-//! rule would pick the simplicial variant; on the calibration problems, whose calibration
-//! parameters and landmarks make dense columns, they are faster (bench/RESULTS.md "Solver
-//! round 3"). So the supernodal variant is used whenever the matrix has more than
-//! [`SUPERNODAL_MIN_DIM`] columns; below that the simplicial one, whose bookkeeping is lighter
-//! for the few-pose systems of small windows.
+//! Which is faster follows the work per stored entry of `L`, `(Σ_j c_j(c_j + 3)/2) / Σ_j c_j`
+//! for column counts `c_j` (about half the typical column count): the flops each entry costs.
+//! Where the columns are long (landmarks and calibration parameters coupled to every pose, the
+//! fill of a pose graph's loops), the dense kernels win: on the LURCH calibration 137-162 ms of
+//! factorization over a solve against 173-185 ms simplicial, on the online simulation's windows
+//! 0.87 against 1.15 ms, on city10000 188 against 344 ms a solve. On a block-banded chain
+//! (odometry and GPS: column counts ~14), the supernodes relaxed to dense blocks store 74 % more
+//! entries than `L` has (360k against 207k on the 60 s demo chain), and the simplicial variant
+//! solves 10-15 % faster (bench/RESULTS.md "Allocator, readings and the factorization's
+//! variant"). So the supernodal variant is taken when the work per entry exceeds
+//! [`SUPERNODAL_FLOPS_PER_ENTRY`], which those measurements put between the chain's and the
+//! online window's, and always on matrices of at most [`SUPERNODAL_MIN_DIM`] columns the
+//! simplicial one, whose bookkeeping is lighter for the few-pose systems of small windows.
 //!
 //! **One thread.** The numeric factorization and the solves run on the calling thread: on the
 //! two cores this library is measured on, faer's parallel supernodal factorization was up to
@@ -37,8 +43,8 @@
 //! as the roll about a straight line of GPS fixes), whether some pivot comes out as a tiny
 //! positive number or as zero or negative depends on the order of the operations: the two
 //! variants can disagree. The factorization is declared not positive definite only when both
-//! break down: the supernodal one is retried once with the simplicial variant on the same
-//! ordering (built on first need and kept). A variable no reading determines at all (a zero
+//! break down: a matrix of more than [`SUPERNODAL_MIN_DIM`] columns is retried once with the
+//! other variant on the same ordering (built on first need and kept). A variable no reading determines at all (a zero
 //! column of `J`, an exactly rank-deficient factor) gives a zero pivot in both and is reported,
 //! with the column where the simplicial variant broke down.
 
@@ -59,6 +65,13 @@ use faer::{Conj, MatMut, Par, Side};
 /// Smallest system factorized by the supernodal variant (see the module docs).
 pub const SUPERNODAL_MIN_DIM: usize = 64;
 
+/// Flops per stored entry of `L` above which the supernodal variant is used (see the module
+/// docs): the demo chain has fewer, the windows with landmarks and the pose graphs more.
+pub const SUPERNODAL_FLOPS_PER_ENTRY: f64 = 8.0;
+
+/// faer's threshold is a multiple of its own constant of 40 flops per entry.
+const FAER_FLOPS_PER_ENTRY: f64 = 40.0;
+
 /// The normal equations are not positive definite. `column`: the column of δ (in the layout's
 /// order) where the Cholesky factorization met a non-positive pivot, when one did; the variable
 /// it belongs to is the first, in the elimination order, that the readings leave undetermined.
@@ -71,12 +84,13 @@ impl NotPositiveDefinite {
     pub const SOMEWHERE: Self = Self { column: None };
 }
 
-/// The symbolic analysis of one pattern: the variant used first, and the simplicial one on the
-/// same ordering for the retry.
+/// The symbolic analysis of one pattern: the variant used first, and the other one on the same
+/// ordering for the retry.
 #[derive(Debug)]
 pub struct SymbolicFactorization {
     preferred: Arc<SymbolicCholesky<usize>>,
-    simplicial: OnceLock<Arc<SymbolicCholesky<usize>>>,
+    /// The other variant on the same ordering, analysed when the preferred one first breaks down.
+    alternative: OnceLock<Arc<SymbolicCholesky<usize>>>,
     workspace: Arc<Workspace>,
 }
 
@@ -134,28 +148,32 @@ impl SymbolicFactorization {
             inverse[column] = position;
         }
         let perm = PermRef::new_checked(ordering, &inverse, ordering.len());
-        let mut analysis =
-            Self::analyse(pattern, SymmetricOrdering::Custom(perm), pattern.ncols() > SUPERNODAL_MIN_DIM);
+        let threshold = if pattern.ncols() > SUPERNODAL_MIN_DIM {
+            SupernodalThreshold(SUPERNODAL_FLOPS_PER_ENTRY / FAER_FLOPS_PER_ENTRY)
+        } else {
+            SupernodalThreshold::FORCE_SIMPLICIAL
+        };
+        let mut analysis = Self::analyse(pattern, SymmetricOrdering::Custom(perm), threshold);
         analysis.workspace = Arc::clone(&workspace.0);
         analysis
     }
 
     /// The same on faer's scalar AMD ordering, with the first variant chosen by the caller.
     pub fn with_variant(pattern: SymbolicSparseColMatRef<'_, usize>, supernodal: bool) -> Self {
-        Self::analyse(pattern, SymmetricOrdering::Amd, supernodal)
+        let threshold =
+            if supernodal { SupernodalThreshold::FORCE_SUPERNODAL } else { SupernodalThreshold::FORCE_SIMPLICIAL };
+        Self::analyse(pattern, SymmetricOrdering::Amd, threshold)
     }
 
     fn analyse(
         pattern: SymbolicSparseColMatRef<'_, usize>,
         ordering: SymmetricOrdering<'_, usize>,
-        supernodal: bool,
+        threshold: SupernodalThreshold,
     ) -> Self {
-        let threshold =
-            if supernodal { SupernodalThreshold::FORCE_SUPERNODAL } else { SupernodalThreshold::FORCE_SIMPLICIAL };
         let params = CholeskySymbolicParams { supernodal_flop_ratio_threshold: threshold, ..Default::default() };
         let preferred = factorize_symbolic_cholesky(pattern, Side::Lower, ordering, params)
             .expect("symbolic Cholesky of a valid pattern");
-        Self { preferred: Arc::new(preferred), simplicial: OnceLock::new(), workspace: Arc::default() }
+        Self { preferred: Arc::new(preferred), alternative: OnceLock::new(), workspace: Arc::default() }
     }
 
     /// Whether the first variant is the supernodal one.
@@ -163,33 +181,41 @@ impl SymbolicFactorization {
         matches!(self.preferred.raw(), SymbolicCholeskyRaw::Supernodal(_))
     }
 
-    /// The simplicial analysis on the preferred one's ordering.
-    fn simplicial(&self, pattern: SymbolicSparseColMatRef<'_, usize>) -> &Arc<SymbolicCholesky<usize>> {
-        self.simplicial.get_or_init(|| {
+    /// The other variant's analysis on the preferred one's ordering.
+    fn alternative(&self, pattern: SymbolicSparseColMatRef<'_, usize>) -> &Arc<SymbolicCholesky<usize>> {
+        self.alternative.get_or_init(|| {
             let ordering = match self.preferred.perm() {
                 Some(perm) => SymmetricOrdering::Custom(perm),
                 None => SymmetricOrdering::Identity,
             };
-            let params = CholeskySymbolicParams {
-                supernodal_flop_ratio_threshold: SupernodalThreshold::FORCE_SIMPLICIAL,
-                ..Default::default()
+            let threshold = if self.is_supernodal() {
+                SupernodalThreshold::FORCE_SIMPLICIAL
+            } else {
+                SupernodalThreshold::FORCE_SUPERNODAL
             };
-            let simplicial = factorize_symbolic_cholesky(pattern, Side::Lower, ordering, params)
+            let params = CholeskySymbolicParams { supernodal_flop_ratio_threshold: threshold, ..Default::default() };
+            let alternative = factorize_symbolic_cholesky(pattern, Side::Lower, ordering, params)
                 .expect("symbolic Cholesky of a valid pattern");
-            Arc::new(simplicial)
+            Arc::new(alternative)
         })
     }
 
-    /// Factorize `h` (lower triangle, on the analysed pattern), retrying with the simplicial
-    /// variant if the supernodal one meets a non-positive pivot (see the module docs).
+    /// Factorize `h` (lower triangle, on the analysed pattern), retrying with the other variant
+    /// if the preferred one meets a non-positive pivot on a matrix large enough to have two (see
+    /// the module docs). The column reported is where the simplicial variant broke down.
     pub fn factorize(&self, h: SparseColMatRef<'_, usize, f64>) -> Result<CholeskyFactor, NotPositiveDefinite> {
-        match numeric(&self.preferred, h, &self.workspace) {
+        let error = match numeric(&self.preferred, h, &self.workspace) {
+            Ok(factor) => return Ok(factor),
+            Err(error) => error,
+        };
+        if h.ncols() <= SUPERNODAL_MIN_DIM {
+            return Err(not_positive_definite(&self.preferred, &error));
+        }
+        let alternative = self.alternative(h.symbolic());
+        match numeric(alternative, h, &self.workspace) {
             Ok(factor) => Ok(factor),
-            Err(error) if !self.is_supernodal() => Err(not_positive_definite(&self.preferred, &error)),
-            Err(_) => {
-                let simplicial = self.simplicial(h.symbolic());
-                numeric(simplicial, h, &self.workspace).map_err(|error| not_positive_definite(simplicial, &error))
-            }
+            Err(_) if !self.is_supernodal() => Err(not_positive_definite(&self.preferred, &error)),
+            Err(other) => Err(not_positive_definite(alternative, &other)),
         }
     }
 }
@@ -433,6 +459,54 @@ mod tests {
                 // the breakdown is at whichever of the two is eliminated second
                 assert!(matches!(error.column, Some(c) if c == a || c == b), "n = {n}: {error:?}");
             }
+        }
+    }
+
+    /// A block-banded chain (poses and odometry: few flops per entry of `L`) gets the simplicial
+    /// variant; the same chain with dense trailing columns coupled to every pose (calibration
+    /// parameters, landmarks) the supernodal one; both solve the system.
+    #[test]
+    fn the_variant_follows_the_work_per_entry() {
+        let (poses, pose_dim, tail) = (150, 6, 40);
+        let chain = poses * pose_dim;
+        let mut rng = SampleRng::new(9);
+        for (with_tail, supernodal) in [(false, false), (true, true)] {
+            let n = chain + if with_tail { tail } else { 0 };
+            let mut h = DMatrix::<f64>::zeros(n, n);
+            for k in 0..poses {
+                // each pose coupled to the next (a 12 × 12 dense block per odometry edge)
+                let end = ((k + 2) * pose_dim).min(chain);
+                for i in k * pose_dim..end {
+                    for j in k * pose_dim..end {
+                        h[(i, j)] += rng.range(-0.1, 0.1);
+                    }
+                }
+                if with_tail {
+                    for i in k * pose_dim..(k + 1) * pose_dim {
+                        for j in chain..n {
+                            let v = rng.range(-0.1, 0.1);
+                            h[(i, j)] += v;
+                            h[(j, i)] += v;
+                        }
+                    }
+                }
+            }
+            // symmetric and diagonally dominant: positive definite, with the pattern above
+            let h = (&h + h.transpose()) * 0.5 + DMatrix::identity(n, n) * 10.0;
+            let order: Vec<usize> = (0..n).collect();
+            let triplets: Vec<Triplet<usize, usize, f64>> = (0..n)
+                .flat_map(|c| (c..n).map(move |r| (r, c)))
+                .filter(|&(r, c)| h[(r, c)] != 0.0)
+                .map(|(r, c)| Triplet::new(r, c, h[(r, c)]))
+                .collect();
+            let sparse = SparseColMat::try_new_from_triplets(n, n, &triplets).unwrap();
+            let analysis = SymbolicFactorization::new(sparse.symbolic(), &order);
+            assert_eq!(analysis.is_supernodal(), supernodal, "with the dense tail: {with_tail}");
+            let b = DVector::from_fn(n, |i, _| (i as f64).sin());
+            let mut x = Mat::<f64>::from_fn(n, 1, |i, _| b[i]);
+            analysis.factorize(sparse.as_ref()).expect("positive definite").solve_in_place(x.as_mut());
+            let x = DVector::from_fn(n, |i, _| x[(i, 0)]);
+            assert!((&h * x - &b).norm() <= 1e-9 * b.norm(), "with the dense tail: {with_tail}");
         }
     }
 }
