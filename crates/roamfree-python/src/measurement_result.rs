@@ -107,7 +107,7 @@ impl MeasurementResult {
     }
 }
 
-/// What [`register`] was given: the status of an attached reading, and the shared results by
+/// What [`_register_measurement_results`] was given: the status of an attached reading, and the shared results by
 /// the core's names. Set once, when `roamfree.api_types` is imported (before any reading can
 /// come in), so that no first reading initializes them lazily (a lazy initialization that a
 /// `fork` from another thread interrupted would leave the child's cell locked for good).
@@ -119,7 +119,6 @@ static SHARED: PyOnceLock<Py<PyDict>> = PyOnceLock::new();
 /// each rejection's stable name). A second call keeps the first objects.
 #[pyfunction]
 pub fn _register_measurement_results(py: Python<'_>, attached: Py<PyAny>, shared: Py<PyDict>) {
-    // a second registration (a reloaded api_types) keeps the first objects: equal values
     let _ = ATTACHED.set(py, attached);
     let _ = SHARED.set(py, shared);
 }

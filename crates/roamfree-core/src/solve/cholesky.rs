@@ -44,9 +44,9 @@
 //! positive number or as zero or negative depends on the order of the operations: the two
 //! variants can disagree. The factorization is declared not positive definite only when both
 //! break down: a matrix of more than [`SUPERNODAL_MIN_DIM`] columns is retried once with the
-//! other variant on the same ordering (built on first need and kept). A variable no reading determines at all (a zero
-//! column of `J`, an exactly rank-deficient factor) gives a zero pivot in both and is reported,
-//! with the column where the simplicial variant broke down.
+//! other variant on the same ordering (built on first need and kept). A variable no reading
+//! determines at all (a zero column of `J`, an exactly rank-deficient factor) gives a zero
+//! pivot in both and is reported, with the column where the simplicial variant broke down.
 
 use std::sync::{Arc, Mutex, OnceLock};
 
@@ -160,9 +160,7 @@ impl SymbolicFactorization {
 
     /// The same on faer's scalar AMD ordering, with the first variant chosen by the caller.
     pub fn with_variant(pattern: SymbolicSparseColMatRef<'_, usize>, supernodal: bool) -> Self {
-        let threshold =
-            if supernodal { SupernodalThreshold::FORCE_SUPERNODAL } else { SupernodalThreshold::FORCE_SIMPLICIAL };
-        Self::analyse(pattern, SymmetricOrdering::Amd, threshold)
+        Self::analyse(pattern, SymmetricOrdering::Amd, forced(supernodal))
     }
 
     fn analyse(
@@ -170,10 +168,8 @@ impl SymbolicFactorization {
         ordering: SymmetricOrdering<'_, usize>,
         threshold: SupernodalThreshold,
     ) -> Self {
-        let params = CholeskySymbolicParams { supernodal_flop_ratio_threshold: threshold, ..Default::default() };
-        let preferred = factorize_symbolic_cholesky(pattern, Side::Lower, ordering, params)
-            .expect("symbolic Cholesky of a valid pattern");
-        Self { preferred: Arc::new(preferred), alternative: OnceLock::new(), workspace: Arc::default() }
+        let preferred = Arc::new(symbolic_cholesky(pattern, ordering, threshold));
+        Self { preferred, alternative: OnceLock::new(), workspace: Arc::default() }
     }
 
     /// Whether the first variant is the supernodal one.
@@ -188,15 +184,7 @@ impl SymbolicFactorization {
                 Some(perm) => SymmetricOrdering::Custom(perm),
                 None => SymmetricOrdering::Identity,
             };
-            let threshold = if self.is_supernodal() {
-                SupernodalThreshold::FORCE_SIMPLICIAL
-            } else {
-                SupernodalThreshold::FORCE_SUPERNODAL
-            };
-            let params = CholeskySymbolicParams { supernodal_flop_ratio_threshold: threshold, ..Default::default() };
-            let alternative = factorize_symbolic_cholesky(pattern, Side::Lower, ordering, params)
-                .expect("symbolic Cholesky of a valid pattern");
-            Arc::new(alternative)
+            Arc::new(symbolic_cholesky(pattern, ordering, forced(!self.is_supernodal())))
         })
     }
 
@@ -232,6 +220,26 @@ impl CholeskyFactor {
             MemStack::new(&mut memory),
         );
     }
+}
+
+/// The threshold that forces one variant.
+fn forced(supernodal: bool) -> SupernodalThreshold {
+    if supernodal {
+        SupernodalThreshold::FORCE_SUPERNODAL
+    } else {
+        SupernodalThreshold::FORCE_SIMPLICIAL
+    }
+}
+
+/// faer's symbolic Cholesky of the lower triangle `pattern` on `ordering`, the variant chosen by
+/// `threshold`.
+fn symbolic_cholesky(
+    pattern: SymbolicSparseColMatRef<'_, usize>,
+    ordering: SymmetricOrdering<'_, usize>,
+    threshold: SupernodalThreshold,
+) -> SymbolicCholesky<usize> {
+    let params = CholeskySymbolicParams { supernodal_flop_ratio_threshold: threshold, ..Default::default() };
+    factorize_symbolic_cholesky(pattern, Side::Lower, ordering, params).expect("symbolic Cholesky of a valid pattern")
 }
 
 fn numeric(
