@@ -29,6 +29,7 @@ LANDMARK_PRIOR_VAR = [1e4, 1e4, 1e-6]
 SOLVERS = {
     "GN": rf.SolverMethod.GAUSS_NEWTON,
     "LM": rf.SolverMethod.LEVENBERG_MARQUARDT,
+    "DL": rf.SolverMethod.DOGLEG,
     "INC": rf.SolverMethod.INCREMENTAL,
 }
 

@@ -68,8 +68,10 @@ CONSTRAINT_STD = 0.01
 
 
 def calibrate_timed(scenario, mode):
-    """One calibration run; per stage (edges, unknowns, iterations, wall s, CPU s), parameters."""
-    RF = setup.make_problem(scenario, setup.LurchParameters.initial_guess(), free=setup.GROUPS)
+    """One calibration run; per stage (edges, unknowns, iterations, wall s, CPU s), parameters.
+    ``mode``: "joint", "sequence" (Levenberg-Marquardt) or "joint, dogleg"."""
+    solver = rf.SolverMethod.DOGLEG if mode.endswith("dogleg") else rf.SolverMethod.LEVENBERG_MARQUARDT
+    RF = setup.make_problem(scenario, setup.LurchParameters.initial_guess(), free=setup.GROUPS, solver=solver)
     feed = setup.ReadingFeed.from_scenario(scenario)
     feed.feed_until(RF, scenario.t0 + WINDOW)
     plan = [("camera",), ("camera", "kinematics"), tuple(setup.GROUPS)] if mode == "sequence" else [tuple(setup.GROUPS)]
@@ -80,13 +82,13 @@ def calibrate_timed(scenario, mode):
         RF.estimate(iterations=100)
         wall, cpu = time.perf_counter() - wall, time.process_time() - cpu
         s = RF.stats
-        stages.append((s.edges, s.tangent_dim, s.iterations, wall, cpu))
+        stages.append((s.edges, s.tangent_dim, s.iterations, wall, cpu, s.rejected_steps))
     return stages, setup.parameters_of(RF), feed
 
 
 def calibration_table(scenario, repeats):
     rows, params = [], None
-    for mode in ("joint", "sequence"):
+    for mode in ("joint", "sequence", "joint, dogleg"):
         runs = [calibrate_timed(scenario, mode) for _ in range(repeats)]
         stages = [r[0] for r in runs]
         params = runs[0][1] if mode == "joint" else params
@@ -94,7 +96,8 @@ def calibration_table(scenario, repeats):
         wall = statistics.median(sum(st[3] for st in run) for run in stages)
         cpu = statistics.median(sum(st[4] for st in run) for run in stages)
         p = runs[0][1]
-        rows.append((mode, stages[0][-1][0], stages[0][-1][1], len(stages[0]), its, wall, cpu, p))
+        refused = sum(st[5] for st in stages[0])
+        rows.append((mode, stages[0][-1][0], stages[0][-1][1], len(stages[0]), its, refused, wall, cpu, p))
     return rows, params, runs[0][2]
 
 
@@ -344,24 +347,24 @@ def main():
 
 
 def calibration_section(scenario, repeats, peer):
-    print("\n### Calibration solve (first 60 s, LM from Table 2's guesses)\n")
+    print("\n### Calibration solve (first 60 s, from Table 2's guesses; LM unless named)\n")
     rows, params, feed = calibration_table(scenario, repeats)
     print(
-        "| run | edges | unknowns | solves | LM iterations | wall s (median) | CPU s (median) | ms/iteration (wall) | r error mm | L error mm |"
+        "| run | edges | unknowns | solves | iterations | refused steps | wall s (median) | CPU s (median) | ms/iteration (wall) | r error mm | L error mm |"
     )
-    print("|---|---|---|---|---|---|---|---|---|---|")
-    for mode, edges, unknowns, solves, its, wall, cpu, p in rows:
+    print("|---|---|---|---|---|---|---|---|---|---|---|")
+    for mode, edges, unknowns, solves, its, refused, wall, cpu, p in rows:
         print(
-            f"| roamfree {mode} | {edges} | {unknowns} | {solves} | {its} | {wall:.2f} | {cpu:.2f} | "
+            f"| roamfree {mode} | {edges} | {unknowns} | {solves} | {its} | {refused} | {wall:.2f} | {cpu:.2f} | "
             f"{wall / its * 1e3:.1f} | {(p.r - 0.159) * 1e3:+.3f} | {(p.L - 0.545) * 1e3:+.3f} |"
         )
     if peer:
         joint = rows[0]
         factors, its, wall, cpu = gtsam_batch(scenario, params, feed, joint[4])
         print(
-            f"| GTSAM LM (calibration fixed) | {factors} factors | | 1 | {its} | {wall:.2f} | {cpu:.2f} | {wall / its * 1e3:.1f} | | |"
+            f"| GTSAM LM (calibration fixed) | {factors} factors | | 1 | {its} | | {wall:.2f} | {cpu:.2f} | {wall / its * 1e3:.1f} | | |"
         )
-        print(f"\nroamfree joint / GTSAM, ms per iteration: {joint[5] / joint[4] / (wall / its):.2f}")
+        print(f"\nroamfree joint / GTSAM, ms per iteration: {joint[6] / joint[4] / (wall / its):.2f}")
     return params
 
 

@@ -18,6 +18,10 @@ runs of the solve alone (file reading excluded; GTSAM's time includes building t
 i.e. its ordering). GTSAM's wheel is single-threaded; roamfree uses rayon's threads
 (``RAYON_NUM_THREADS``).
 
+``--method DOGLEG`` compares the two dogleg trust-region solvers instead: roamfree's ``DOGLEG`` and
+GTSAM's ``DoglegOptimizer`` with default ``DoglegParams`` (the same decrease tolerances, Δ₀ = 1,
+Powell's path), and writes its own section ("Pose graphs, dogleg").
+
 ``--trace FILE`` prints the per-iteration trace of both solvers on one file instead (roamfree's
 replayed with budgets 1, 2, …: cost, step; GTSAM's: cost and λ); ``--profile`` adds the time
 split of one roamfree iteration. ``--results bench/RESULTS.md`` writes the "Pose graphs" section.
@@ -59,6 +63,11 @@ FILES = [
     "cubicle.g2o",
 ]
 LM = rf.SolverMethod.LEVENBERG_MARQUARDT
+#: --method: roamfree's solver, GTSAM's optimizer class and its parameters class, section title
+METHODS = {
+    "LM": (LM, "LevenbergMarquardtOptimizer", "LevenbergMarquardtParams", "## Pose graphs"),
+    "DOGLEG": (rf.SolverMethod.DOGLEG, "DoglegOptimizer", "DoglegParams", "## Pose graphs, dogleg"),
+}
 
 
 def default_data() -> pathlib.Path:
@@ -96,14 +105,15 @@ def gtsam_problem(path: pathlib.Path, three_d: bool):
     return graph, with_prior, initial
 
 
-def run_gtsam(with_prior, initial, max_iterations: int, trace: list | None = None):
+def run_gtsam(with_prior, initial, max_iterations: int, trace: list | None = None, method: str = "LM"):
     """NonlinearOptimizer::defaultOptimize, step by step; returns (values, iterations, rule, seconds)."""
     import gtsam
 
-    params = gtsam.LevenbergMarquardtParams()
+    _, optimizer_class, params_class, _ = METHODS[method]
+    params = getattr(gtsam, params_class)()
     params.setMaxIterations(max_iterations)
     start = time.perf_counter()
-    optimizer = gtsam.LevenbergMarquardtOptimizer(with_prior, initial, params)
+    optimizer = getattr(gtsam, optimizer_class)(with_prior, initial, params)
     current = optimizer.error()
     rule = "max_iterations"
     while optimizer.iterations() < max_iterations:
@@ -111,7 +121,7 @@ def run_gtsam(with_prior, initial, max_iterations: int, trace: list | None = Non
         optimizer.iterate()
         new = optimizer.error()
         if trace is not None:
-            trace.append((optimizer.iterations(), new, optimizer.lambda_()))
+            trace.append((optimizer.iterations(), new, optimizer.lambda_() if method == "LM" else optimizer.getDelta()))
         if not math.isfinite(new):
             rule = "non_finite"
             break
@@ -120,7 +130,7 @@ def run_gtsam(with_prior, initial, max_iterations: int, trace: list | None = Non
             break
         decrease = current - new
         if decrease <= params.getAbsoluteErrorTol() or decrease / current <= params.getRelativeErrorTol():
-            if new == current and optimizer.lambda_() >= params.getlambdaUpperBound():
+            if method == "LM" and new == current and optimizer.lambda_() >= params.getlambdaUpperBound():
                 rule = "lambda_bound"
             elif decrease <= params.getAbsoluteErrorTol():
                 rule = "absolute_decrease"
@@ -164,7 +174,7 @@ def bench_file(path: pathlib.Path, args) -> dict:
     for _ in range(args.repeats):
         problem = rf.g2o.load(path, indefinite_information=option)
         start = time.perf_counter()
-        stats = problem.optimize(solver=LM, max_iterations=args.max_iterations, **tol)
+        stats = problem.optimize(solver=METHODS[args.method][0], max_iterations=args.max_iterations, **tol)
         times.append(time.perf_counter() - start)
     row.update(
         n=problem.vertex_count,
@@ -185,7 +195,7 @@ def bench_file(path: pathlib.Path, args) -> dict:
     row["rf_cost"] = graph.error(gtsam_values(poses, ids, three_d))
     gtimes = []
     for _ in range(args.repeats):
-        values, iterations, rule, seconds = run_gtsam(with_prior, initial, args.max_iterations)
+        values, iterations, rule, seconds = run_gtsam(with_prior, initial, args.max_iterations, method=args.method)
         gtimes.append(seconds)
     row.update(
         gt_initial=graph.error(initial),
@@ -289,20 +299,22 @@ def section(rows: list[dict], args, command: str) -> str:
     import gtsam  # noqa: F401  (its version is the wheel's)
 
     threads = os.environ.get("RAYON_NUM_THREADS", f"{os.cpu_count()} (rayon default)")
+    title = METHODS[args.method][3]
     text = [
-        "## Pose graphs (`python bench/pose_graphs.py`, part of `make bench`)",
+        f"{title} (`python bench/pose_graphs.py{' --method DOGLEG' if args.method == 'DOGLEG' else ''}`"
+        + (", part of `make bench`)" if args.method == "LM" else ")"),
         "",
         f"{datetime.date.today().isoformat()}, {machine()}, release build, GTSAM 4.3.0 from its PyPI wheel "
         f"(single-threaded), roamfree threads: {threads}. Command: `{command}`.",
         "",
-        "Both solvers from the file's vertices, Levenberg-Marquardt, at most "
+        f"Both solvers from the file's vertices, {'Levenberg-Marquardt' if args.method == 'LM' else 'dogleg'}, at most "
         f"{args.max_iterations} iterations, median wall time of {args.repeats} runs of the solve alone. Costs: "
         "GTSAM's `graph.error` of the file (no prior) at each solver's final poses (= roamfree's own "
         "cost ½ Σ eᵀΩe). Cost ratio and time ratio are roamfree / GTSAM; goal = time ratio ≤ 0.5, costs "
         "within 0.1 % and no more iterations than GTSAM, judged where both stop by a convergence rule. "
         "Stop rules: roamfree `cost_converged` (relative decrease below its function tolerance), "
         "`step_converged`, `no_descent`, `max_iterations`; GTSAM `relative_decrease` / `absolute_decrease` "
-        "(below 1e-5), `lambda_bound`, `max_iterations`.",
+        f"(below 1e-5), {'`lambda_bound`, ' if args.method == 'LM' else ''}`max_iterations`.",
         "",
         table(rows),
     ]
@@ -319,10 +331,10 @@ def section(rows: list[dict], args, command: str) -> str:
     return "\n".join(text) + "\n"
 
 
-def write_section(results: pathlib.Path, body: str) -> None:
-    """Replace the "## Pose graphs" section of ``results`` (or append it)."""
+def write_section(results: pathlib.Path, body: str, title: str) -> None:
+    """Replace the section of ``results`` whose heading is ``title`` followed by " (" (or append it)."""
     text = results.read_text() if results.exists() else "# Benchmark results\n"
-    start = text.find("## Pose graphs")
+    start = text.find(title + " (")
     if start < 0:
         text = text.rstrip("\n") + "\n\n" + body
     else:
@@ -345,6 +357,7 @@ def main(argv: list[str] | None = None) -> int:
         choices=["NEAREST_PSD", "BLOCK_DIAGONAL"],
         help="roamfree's option for files with indefinite information (cubicle)",
     )
+    parser.add_argument("--method", default="LM", choices=list(METHODS), help="the solvers compared (default LM)")
     parser.add_argument("--trace", metavar="FILE", help="print the per-iteration trace of both solvers on one file")
     parser.add_argument("--profile", action="store_true", help="time the parts of one roamfree iteration")
     parser.add_argument("--no-gtsam", action="store_true", help="roamfree only")
@@ -366,7 +379,7 @@ def main(argv: list[str] | None = None) -> int:
     body = section(rows, args, command.strip()) if not args.no_gtsam else table(rows) + "\n"
     print(body)
     if args.results:
-        write_section(args.results, body)
+        write_section(args.results, body, METHODS[args.method][3])
     return 0
 
 

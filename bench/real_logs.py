@@ -12,7 +12,7 @@ Methods (``--methods``):
 
 * ``rf-batch``, ``gtsam-lm``: Levenberg-Marquardt on the whole log from dead reckoning, at
   most 100 iterations, stopped at a relative cost decrease of 1e-5 (GTSAM's default rule;
-  roamfree ``set_tolerances(1e-5)``).
+  roamfree ``set_tolerances(1e-5)``); ``rf-dogleg``: the same batch with roamfree's dogleg.
 * ``rf-fls``: roamfree's fixed-lag smoother, 10 s window, one ``estimate(iterations=5)`` per
   0.1 s of log, in two configurations: the incremental method with first-estimate Jacobians,
   relinearization threshold 0.001 and no deferred marginalization (the set-up
@@ -60,7 +60,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 import _woods as W  # noqa: E402
 import _woods_roamfree as R  # noqa: E402
 
-BATCH = ("rf-batch", "gtsam-lm")
+BATCH = ("rf-batch", "rf-dogleg", "gtsam-lm")
 ONLINE = ("rf-fls", "gtsam-bfls", "gtsam-ifls", "gtsam-full")
 GTSAM_LABELS = {
     "gtsam-bfls": "GTSAM BatchFixedLagSmoother (LM to convergence)",
@@ -239,11 +239,11 @@ def print_batch(rows_by_method: dict) -> None:
             f"| {median_of(rows, 'solve'):.2f} | {median_of(rows, 'build'):.2f} | {r['cost']:.3f} | {r['own_cost']:.3f} |"
         )
     names = list(rows_by_method)
-    if "roamfree LM" in names and "GTSAM LevenbergMarquardtOptimizer" in names:
-        ratio = median_of(rows_by_method["roamfree LM"], "solve") / median_of(
-            rows_by_method["GTSAM LevenbergMarquardtOptimizer"], "solve"
-        )
-        print(f"\nroamfree / GTSAM batch solve time: {ratio:.2f}")
+    peer = "GTSAM LevenbergMarquardtOptimizer"
+    for ours in ("roamfree LM", "roamfree dogleg"):
+        if ours in names and peer in names:
+            ratio = median_of(rows_by_method[ours], "solve") / median_of(rows_by_method[peer], "solve")
+            print(f"\n{ours} / GTSAM LM batch solve time: {ratio:.2f}")
 
 
 def print_model_check(rows) -> None:
@@ -397,6 +397,11 @@ def main(argv=None) -> None:
             st = r["stats"]
             r |= {"iterations": st.iterations, "own_cost": st.final_cost}
             batch.setdefault("roamfree LM", []).append(batch_row(log, "roamfree LM", r, huber) | {"raw": r})
+        if "rf-dogleg" in methods:
+            r = R.run_batch(log, solver="DL", huber=huber)
+            st = r["stats"]
+            r |= {"iterations": st.iterations, "own_cost": st.final_cost}
+            batch.setdefault("roamfree dogleg", []).append(batch_row(log, "roamfree dogleg", r, huber) | {"raw": r})
         if "gtsam-lm" in methods:
             r = run_gtsam_batch(log, huber)
             name = "GTSAM LevenbergMarquardtOptimizer"

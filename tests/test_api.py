@@ -117,8 +117,8 @@ def test_listing_style_construction_starts_with_the_first_pose():
 
 
 def test_solver_methods_and_sensor_types_are_the_paper_names():
-    # the paper's three solvers, and the incremental one for online updates
-    assert {m.name for m in rf.SolverMethod} == {"GAUSS_NEWTON", "LEVENBERG_MARQUARDT", "PCG", "INCREMENTAL"}
+    # the paper's three solvers, the incremental one for online updates, and Powell's dogleg
+    assert {m.name for m in rf.SolverMethod} == {"GAUSS_NEWTON", "LEVENBERG_MARQUARDT", "DOGLEG", "PCG", "INCREMENTAL"}
     assert {"DIFF_DRIVE_KINEMATIC", "GENERIC_ODOMETER", "ABSOLUTE_POSITION", "FIXED_FEATURE_POSITION"} <= {
         t.name for t in rf.SensorType
     }

@@ -72,17 +72,18 @@ def test_levenberg_marquardt_recovers_wheel_radius_and_baseline(seed, lm_seed0):
     assert stats.final_cost < stats.initial_cost
 
 
-def test_gauss_newton_from_the_same_start_reaches_the_same_minimum(lm_seed0):
+@pytest.mark.parametrize("method", [rf.SolverMethod.GAUSS_NEWTON, rf.SolverMethod.DOGLEG])
+def test_the_other_methods_from_the_same_start_reach_the_same_minimum(lm_seed0, method):
     scenario, lm = lm_seed0
-    gn = _calibrate(scenario, rf.SolverMethod.GAUSS_NEWTON)
-    assert gn.stats.method == "GAUSS_NEWTON"
-    assert gn.stats.termination in {"cost_converged", "step_converged"}, gn.stats
-    r, L = gn.get_parameter("Odo_r")[0], gn.get_parameter("Odo_L")[0]
+    other = _calibrate(scenario, method)
+    assert other.stats.method == method.value
+    assert other.stats.termination in {"cost_converged", "step_converged"}, other.stats
+    r, L = other.get_parameter("Odo_r")[0], other.get_parameter("Odo_L")[0]
     assert abs(r - TRUE_R) < R_TOLERANCE and abs(L - TRUE_L) < L_TOLERANCE
-    assert position_rmse(gn, scenario) < RMSE_BOUND
+    assert position_rmse(other, scenario) < RMSE_BOUND
     # one minimum: both methods stop on it (to their stopping tolerance)
     np.testing.assert_allclose([r, L], [lm.get_parameter("Odo_r")[0], lm.get_parameter("Odo_L")[0]], atol=1e-6)
-    assert gn.stats.final_cost == pytest.approx(lm.stats.final_cost, rel=1e-6)
+    assert other.stats.final_cost == pytest.approx(lm.stats.final_cost, rel=1e-6)
 
 
 def test_true_parameters_held_fixed_fit_no_worse_than_calibrated_ones(lm_seed0):

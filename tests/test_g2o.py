@@ -48,12 +48,14 @@ def first_vertex(path: pathlib.Path) -> tuple[int, np.ndarray]:
     raise AssertionError(f"no VERTEX line in {path}")
 
 
+@pytest.mark.parametrize("method", [rf.SolverMethod.LEVENBERG_MARQUARDT, rf.SolverMethod.DOGLEG])
 @pytest.mark.parametrize(
     ("name", "optimum", "half_unit"), [("tinyGrid3D.g2o", 9.31391, 5e-6), ("smallGrid3D.g2o", 517.925, 5e-4)]
 )
-def test_levenberg_marquardt_reaches_gtsams_optimum(data, name, optimum, half_unit):
+def test_the_trust_region_methods_reach_gtsams_optimum(data, name, optimum, half_unit, method):
     problem = rf.g2o.load(data / name)
-    stats = problem.optimize(solver=rf.SolverMethod.LEVENBERG_MARQUARDT, max_iterations=100)
+    stats = problem.optimize(solver=method, max_iterations=100)
+    assert stats.method == method.value
     assert isinstance(stats, rf.SolveStats)
     assert abs(stats.final_cost - optimum) <= half_unit, stats
     assert stats.termination in ("cost_converged", "step_converged"), stats

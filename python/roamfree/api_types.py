@@ -156,12 +156,16 @@ class ProcessModel(str, enum.Enum):
 
 
 class SolverMethod(str, enum.Enum):
-    """The non-linear least-squares solvers (the paper's three, and an incremental one)."""
+    """The non-linear least-squares solvers (the paper's three, an incremental one, and Powell's dogleg)."""
 
     #: fixed cost per iteration, for online tracking
     GAUSS_NEWTON = "GAUSS_NEWTON"
     #: adaptive damping, rejected steps undone: for calibration from poor guesses
     LEVENBERG_MARQUARDT = "LEVENBERG_MARQUARDT"
+    #: Powell's dogleg trust region: one sparse factorization per linearization, a refused step
+    #: answered by a smaller region (no new factorization); an alternative to
+    #: LEVENBERG_MARQUARDT for calibration from poor guesses
+    DOGLEG = "DOGLEG"
     #: Gauss-Newton whose linear systems are solved by conjugate gradients preconditioned by the
     #: block-Jacobi of J^T J (each variable's diagonal block, inverted), starting from a zero
     #: step, to a relative residual of 1e-8 (:meth:`FusionProblem.set_pcg_options`); no sparse

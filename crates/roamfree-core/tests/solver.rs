@@ -22,6 +22,9 @@ use roamfree_core::solve::{
 };
 use roamfree_core::testing::{random_point, SampleRng};
 
+/// The methods that answer a refused step with a damped or shorter one.
+const TRUST_REGION: [SolverMethod; 2] = [SolverMethod::LevenbergMarquardt, SolverMethod::Dogleg];
+
 fn options(method: SolverMethod, max_iterations: usize) -> SolverOptions {
     SolverOptions { method, max_iterations, ..SolverOptions::default() }
 }
@@ -137,15 +140,32 @@ fn gauss_newton_stops_on_the_step_once_a_linear_problem_is_solved() {
 }
 
 #[test]
-fn levenberg_marquardt_reaches_the_linear_least_squares_solution() {
+fn the_trust_region_methods_reach_the_linear_least_squares_solution() {
+    for (method, seed) in TRUST_REGION.into_iter().flat_map(|m| (0..5).map(move |seed| (m, seed))) {
+        let mut problem = LinearProblem::new(seed);
+        let want = problem.normal_equation_solution();
+        let stats = optimize(&mut problem.graph, &options(method, 50)).unwrap();
+        let got = problem.free_values();
+        assert!(
+            (&got - &want).amax() < 1e-8 * want.amax().max(1.0),
+            "{method:?} seed {seed}: {got} vs {want} ({stats:?})"
+        );
+        assert!(stats.final_cost <= stats.initial_cost);
+        assert!(stats.iterations < 50, "{stats:?}");
+    }
+}
+
+#[test]
+fn dogleg_factorizes_once_per_linearization_and_takes_the_gauss_newton_step_of_a_linear_problem() {
+    // on a linear problem the first step is Gauss-Newton's (the first region is its length) and
+    // it is exact: one iteration lands on the solution, and the next confirms it
     for seed in 0..5 {
         let mut problem = LinearProblem::new(seed);
         let want = problem.normal_equation_solution();
-        let stats = optimize(&mut problem.graph, &options(SolverMethod::LevenbergMarquardt, 50)).unwrap();
+        let stats = optimize(&mut problem.graph, &to_precision(SolverMethod::Dogleg, 1)).unwrap();
         let got = problem.free_values();
-        assert!((&got - &want).amax() < 1e-8 * want.amax().max(1.0), "seed {seed}: {got} vs {want} ({stats:?})");
-        assert!(stats.final_cost <= stats.initial_cost);
-        assert!(stats.iterations < 50, "{stats:?}");
+        assert!((&got - &want).amax() < 1e-9 * want.amax().max(1.0), "seed {seed}: {got} vs {want} ({stats:?})");
+        assert_eq!((stats.iterations, stats.rejected_steps), (1, 0), "{stats:?}");
     }
 }
 
@@ -329,8 +349,8 @@ fn large_residual_problem(start: f64) -> (FactorGraph, VarId) {
 }
 
 #[test]
-fn levenberg_marquardt_converges_where_gauss_newton_is_repelled_from_the_minimum() {
-    for start in [1.0, -0.7, 3.0] {
+fn the_trust_region_methods_converge_where_gauss_newton_is_repelled_from_the_minimum() {
+    for (method, start) in TRUST_REGION.into_iter().flat_map(|m| [1.0, -0.7, 3.0].map(move |start| (m, start))) {
         // the full Gauss-Newton steps overshoot: each is refused and replaced by a damped one
         let (mut graph, _) = large_residual_problem(start);
         let stats = optimize(&mut graph, &options(SolverMethod::GaussNewton, 60)).unwrap();
@@ -338,31 +358,46 @@ fn levenberg_marquardt_converges_where_gauss_newton_is_repelled_from_the_minimum
         assert!(stats.final_cost < stats.initial_cost, "{stats:?}");
 
         let (mut graph, x) = large_residual_problem(start);
-        let stats = optimize(&mut graph, &to_precision(SolverMethod::LevenbergMarquardt, 200)).unwrap();
-        let lm = graph.variable(x).value[0];
-        assert!(lm.abs() < 1e-7, "start {start}: LM ended at x = {lm} ({stats:?})");
+        let stats = optimize(&mut graph, &to_precision(method, 200)).unwrap();
+        let end = graph.variable(x).value[0];
+        // F(x) − F(0) = 3x² (F''(0) = 6): the relative decrease tolerance of 1e-12 at F = 1 leaves
+        // |x| up to about √(1e-12 / 3) ≈ 6e-7
+        assert!(end.abs() < 1e-6, "{method:?} from {start}: ended at x = {end} ({stats:?})");
         assert!((stats.final_cost - 1.0).abs() < 1e-12, "{stats:?}");
         assert!(stats.rejected_steps > 0, "{stats:?}");
     }
 }
 
 #[test]
-fn levenberg_marquardt_reaches_the_zero_cost_optimum_of_a_curve_fit_from_far_away() {
-    let (mut graph, x) = exponential_fit([4.0, 0.0]);
-    let stats = optimize(&mut graph, &options(SolverMethod::LevenbergMarquardt, 200)).unwrap();
-    let [a, b] = [graph.variable(x).value[0], graph.variable(x).value[1]];
-    assert!((a - TRUE_RATE).abs() < 1e-9 && (b - TRUE_OFFSET).abs() < 1e-9, "a = {a}, b = {b}, {stats:?}");
-    assert!(stats.final_cost < 1e-16, "{stats:?}");
+fn the_trust_region_methods_reach_the_zero_cost_optimum_of_a_curve_fit_from_far_away() {
+    for method in TRUST_REGION {
+        let (mut graph, x) = exponential_fit([4.0, 0.0]);
+        let stats = optimize(&mut graph, &options(method, 200)).unwrap();
+        let [a, b] = [graph.variable(x).value[0], graph.variable(x).value[1]];
+        assert!(
+            (a - TRUE_RATE).abs() < 1e-9 && (b - TRUE_OFFSET).abs() < 1e-9,
+            "{method:?}: a = {a}, b = {b}, {stats:?}"
+        );
+        assert!(stats.final_cost < 1e-16, "{method:?}: {stats:?}");
+    }
 }
 
 #[test]
-fn levenberg_marquardt_never_increases_the_cost_and_undoes_rejected_steps() {
+fn the_trust_region_methods_never_increase_the_cost_and_undo_rejected_steps() {
+    for method in TRUST_REGION {
+        never_increases_the_cost_and_undoes_rejected_steps(method);
+    }
+}
+
+fn never_increases_the_cost_and_undoes_rejected_steps(method: SolverMethod) {
     let mut previous = f64::INFINITY;
     let mut rejected = 0;
     for budget in 1..=40 {
         let (mut graph, _) = large_residual_problem(1.0);
-        let mut opts = to_precision(SolverMethod::LevenbergMarquardt, budget);
-        opts.initial_lambda = 1e-9; // start almost Gauss-Newton: its overshooting steps must be refused
+        let mut opts = to_precision(method, budget);
+        // start almost Gauss-Newton (the dogleg starts with its step): its overshooting steps must be
+        // refused
+        opts.initial_lambda = 1e-9;
         let stats = optimize(&mut graph, &opts).unwrap();
         // the variables hold the last accepted point: their cost is the reported one
         assert_eq!(graph.cost(), stats.final_cost, "budget {budget}: {stats:?}");
@@ -391,7 +426,7 @@ fn a_fully_rejected_iteration_leaves_the_variables_bit_for_bit() {
 fn both_methods_report_convergence_on_a_zero_residual_problem() {
     // each step removes nearly all the cost, so the relative decrease never gets small; the
     // last steps are below the step tolerance and must end the solve as converged
-    for method in [SolverMethod::GaussNewton, SolverMethod::LevenbergMarquardt] {
+    for method in [SolverMethod::GaussNewton, SolverMethod::LevenbergMarquardt, SolverMethod::Dogleg] {
         for start in [[0.5, 0.0], [0.68, 0.35], [1.0, 1.0], [0.2, -1.0]] {
             let (mut graph, _) = exponential_fit(start);
             let stats = optimize(&mut graph, &to_precision(method, 50)).unwrap();
@@ -414,7 +449,7 @@ fn both_methods_report_convergence_on_a_zero_residual_problem() {
 
 #[test]
 fn each_stop_criterion_is_reported() {
-    for method in [SolverMethod::GaussNewton, SolverMethod::LevenbergMarquardt] {
+    for method in [SolverMethod::GaussNewton, SolverMethod::LevenbergMarquardt, SolverMethod::Dogleg] {
         // budget of one on a nonlinear problem
         let (mut graph, _) = exponential_fit([0.5, 0.0]);
         let stats = optimize(&mut graph, &options(method, 1)).unwrap();
@@ -457,7 +492,7 @@ fn each_stop_criterion_is_reported() {
 fn non_finite_initial_cost_is_an_error_not_a_panic() {
     let (mut graph, x) = exponential_fit([800.0, 0.0]); // exp(2400) = inf
     let before = graph.variable(x).value.clone();
-    for method in [SolverMethod::GaussNewton, SolverMethod::LevenbergMarquardt] {
+    for method in [SolverMethod::GaussNewton, SolverMethod::LevenbergMarquardt, SolverMethod::Dogleg] {
         assert_eq!(optimize(&mut graph, &options(method, 5)).unwrap_err(), SolveError::NonFiniteCost);
         assert_eq!(graph.variable(x).value, before);
     }
@@ -487,7 +522,7 @@ fn gauss_newton_refuses_a_step_that_overflows_and_damps_it_instead() {
     // Gauss-Newton step jumps to a ≫ 1, where exp(a t) overflows
     let t: Vec<f64> = (0..11).map(|i| i as f64).collect();
     let y: Vec<f64> = t.iter().map(|t| (0.2 * t).exp()).collect();
-    for method in [SolverMethod::GaussNewton, SolverMethod::LevenbergMarquardt] {
+    for method in [SolverMethod::GaussNewton, SolverMethod::LevenbergMarquardt, SolverMethod::Dogleg] {
         let mut graph = FactorGraph::new();
         let x = graph.add_variable(Variable::new(Domain::Euclidean(1), vec![-5.0], false));
         graph.add_factor(Box::new(AutoDiffFactor::new(
@@ -573,11 +608,28 @@ fn an_undetermined_variable_fails_gauss_newton_cleanly_and_lm_still_solves_the_r
         assert_eq!(err, SolveError::NotPositiveDefinite { variable: Some(loose) }, "{undetermined}");
         assert_eq!(values(&problem.graph), before, "{undetermined}: a failed solve must not move the variables");
 
-        let stats = optimize(&mut problem.graph, &options(SolverMethod::LevenbergMarquardt, 100)).unwrap();
-        let got = problem.free_values();
-        assert!((&got - &want).amax() < 1e-6 * want.amax().max(1.0), "{undetermined}: {got} vs {want} ({stats:?})");
-        let x = &problem.graph.variable(loose).value;
-        assert!((x[0] - x[1] - 8.0).abs() < 1e-6, "{undetermined}: the unobserved direction moved: {x:?}");
+        for method in TRUST_REGION {
+            let mut problem = LinearProblem::new(31);
+            let loose = problem.graph.add_variable(Variable::new(Domain::Euclidean(2), vec![4.0, -4.0], false));
+            let (blocks, vars) = if undetermined == "a rank-deficient factor" {
+                (vec![DMatrix::from_row_slice(1, 2, &[1.0, 1.0])], vec![loose])
+            } else {
+                (vec![DMatrix::zeros(1, 2), DMatrix::from_row_slice(1, 2, &[1.0, 1.0])], vec![problem.free[2], loose])
+            };
+            let residual = LinearResidual { blocks, b: DVector::from_element(1, 1.0) };
+            problem.graph.add_factor(Box::new(AutoDiffFactor::new(residual, vars, Whitener::identity(1))));
+            let stats = optimize(&mut problem.graph, &options(method, 100)).unwrap();
+            let got = problem.free_values();
+            assert!(
+                (&got - &want).amax() < 1e-6 * want.amax().max(1.0),
+                "{method:?}, {undetermined}: {got} vs {want} ({stats:?})"
+            );
+            let x = &problem.graph.variable(loose).value;
+            assert!(
+                (x[0] - x[1] - 8.0).abs() < 1e-6,
+                "{method:?}, {undetermined}: the unobserved direction moved: {x:?}"
+            );
+        }
     }
 }
 
@@ -586,7 +638,7 @@ fn a_free_variable_no_factor_touches_is_left_alone() {
     let mut problem = LinearProblem::new(32);
     let want = problem.normal_equation_solution();
     let untouched = problem.graph.add_variable(Variable::new(Domain::SO3, vec![0.0, 1.0, 0.0, 0.0], false));
-    for method in [SolverMethod::GaussNewton, SolverMethod::LevenbergMarquardt] {
+    for method in [SolverMethod::GaussNewton, SolverMethod::LevenbergMarquardt, SolverMethod::Dogleg] {
         let stats = optimize(&mut problem.graph, &options(method, 50)).unwrap();
         assert_eq!((stats.free_variables, stats.tangent_dim), (5, 10), "{stats:?}");
         assert_eq!(problem.graph.variable(untouched).value, vec![0.0, 1.0, 0.0, 0.0]);
@@ -631,7 +683,7 @@ impl PoseLoop {
 
 #[test]
 fn exact_loop_measurements_recover_the_true_poses() {
-    for method in [SolverMethod::GaussNewton, SolverMethod::LevenbergMarquardt] {
+    for method in [SolverMethod::GaussNewton, SolverMethod::LevenbergMarquardt, SolverMethod::Dogleg] {
         for seed in 0..3 {
             let mut problem = PoseLoop::new(seed, 0.0);
             assert!(problem.worst_error() > 0.1);

@@ -59,10 +59,11 @@ fn parse_method(name: &str) -> PyResult<SolverMethod> {
     match name {
         "GAUSS_NEWTON" => Ok(SolverMethod::GaussNewton),
         "LEVENBERG_MARQUARDT" => Ok(SolverMethod::LevenbergMarquardt),
+        "DOGLEG" => Ok(SolverMethod::Dogleg),
         "PCG" => Ok(SolverMethod::Pcg),
         "INCREMENTAL" => Ok(SolverMethod::Incremental),
         other => Err(PyValueError::new_err(format!(
-            "solver: unknown method '{other}' (GAUSS_NEWTON, LEVENBERG_MARQUARDT, PCG or INCREMENTAL)"
+            "solver: unknown method '{other}' (GAUSS_NEWTON, LEVENBERG_MARQUARDT, DOGLEG, PCG or INCREMENTAL)"
         ))),
     }
 }
@@ -71,6 +72,7 @@ fn method_name(method: SolverMethod) -> &'static str {
     match method {
         SolverMethod::GaussNewton => "GAUSS_NEWTON",
         SolverMethod::LevenbergMarquardt => "LEVENBERG_MARQUARDT",
+        SolverMethod::Dogleg => "DOGLEG",
         SolverMethod::Pcg => "PCG",
         SolverMethod::Incremental => "INCREMENTAL",
     }

@@ -10,7 +10,7 @@
 //! ```
 //!
 //! (residuals whitened by the Cholesky factor of their covariance) by Gauss-Newton or
-//! Levenberg-Marquardt on the block-sparse normal equations `(JᵀJ + λD) δ = −Jᵀr`, factorized by
+//! Levenberg-Marquardt or Powell's dogleg ([`dogleg`]) on the block-sparse normal equations `(JᵀJ + λD) δ = −Jᵀr`, factorized by
 //! `faer`'s sparse Cholesky with the symbolic analysis reused while the structure is unchanged,
 //! or by Gauss-Newton with block-Jacobi preconditioned conjugate gradients ([`pcg`]), and
 //! applies `x ← x ⊞ δ`. For online updates, an incremental Gauss-Newton keeps each factor's
@@ -20,6 +20,7 @@
 
 pub mod cholesky;
 pub mod covariance;
+pub mod dogleg;
 pub mod factor;
 pub mod graph;
 pub mod levenberg_marquardt;

@@ -17,7 +17,8 @@
 //! Block-Jacobi leaves the conditioning of long pose chains alone: there a step takes on the
 //! order of n CG iterations (bench/RESULTS.md), so it pays where fill-in is the problem.
 //!
-//! **Levenberg-Marquardt** is in [`super::levenberg_marquardt`]; **incremental** Gauss-Newton,
+//! **Levenberg-Marquardt** is in [`super::levenberg_marquardt`], Powell's **dogleg** in
+//! [`super::dogleg`]; **incremental** Gauss-Newton,
 //! which keeps each factor's linearization until its variables move past a threshold, in
 //! [`super::relinearization`].
 //!
@@ -64,6 +65,8 @@ use super::stopping::{decrease_converged, free_norm, gradient_converged, step_co
 pub enum SolverMethod {
     GaussNewton,
     LevenbergMarquardt,
+    /// Powell's dogleg trust region: one factorization per linearization ([`super::dogleg`]).
+    Dogleg,
     /// Gauss-Newton steps solved by block-Jacobi preconditioned conjugate gradients.
     Pcg,
     /// Gauss-Newton that relinearizes only the factors whose variables moved past
@@ -336,6 +339,7 @@ impl Solver {
         let result = match options.method {
             SolverMethod::GaussNewton | SolverMethod::Pcg => gauss_newton(&mut run),
             SolverMethod::LevenbergMarquardt => super::levenberg_marquardt::levenberg_marquardt(&mut run),
+            SolverMethod::Dogleg => super::dogleg::dogleg(&mut run),
             SolverMethod::Incremental => incremental_gauss_newton(&mut run, &mut self.linearizations),
         };
         let state = std::mem::take(&mut run.state);
