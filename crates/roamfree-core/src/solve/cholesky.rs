@@ -1,7 +1,11 @@
 //! Sparse Cholesky factorization `P H Pᵀ = L Lᵀ` of the normal equations, on the symbolic
 //! analysis cached with the structure ([`super::structure`]).
 //!
-//! The analysis orders `H` by approximate minimum degree (P) and computes the elimination tree.
+//! The ordering P is approximate minimum degree, and the structure lays `H` out in it: the
+//! normal equations are assembled as `P H Pᵀ` ([`SymbolicFactorization::in_elimination_order`]),
+//! so that neither the analysis (elimination tree, supernodes) nor each numeric factorization
+//! permutes the matrix (the simplicial variant below still transposes it to the upper triangle
+//! it reads), and the solves map the right-hand sides between δ's order and P's.
 //! The ordering is computed on the **block graph** — one node per variable, an edge where a
 //! factor couples two — and each variable's coordinates are kept together in it
 //! ([`block_amd`]): the coordinates of a pose are indistinguishable to minimum degree anyway
@@ -60,7 +64,7 @@ use faer::sparse::linalg::cholesky::{
 };
 use faer::sparse::linalg::{LltError, SupernodalThreshold};
 use faer::sparse::{SparseColMatRef, SymbolicSparseColMat, SymbolicSparseColMatRef};
-use faer::{Conj, MatMut, Par, Side};
+use faer::{Conj, Mat, MatMut, Par, Side};
 
 /// Smallest system factorized by the supernodal variant (see the module docs).
 pub const SUPERNODAL_MIN_DIM: usize = 64;
@@ -92,6 +96,9 @@ pub struct SymbolicFactorization {
     /// The other variant on the same ordering, analysed when the preferred one first breaks down.
     alternative: OnceLock<Arc<SymbolicCholesky<usize>>>,
     workspace: Arc<Workspace>,
+    /// For a pattern already in elimination order ([`Self::in_elimination_order`]): the column
+    /// of the caller's unknowns that each of its columns is.
+    columns: Option<Arc<[usize]>>,
 }
 
 /// A numeric factor `L` of `P H Pᵀ`; its values go back to the analysis' workspace when it is
@@ -100,6 +107,7 @@ pub struct CholeskyFactor {
     symbolic: Arc<SymbolicCholesky<usize>>,
     values: Vec<f64>,
     workspace: Arc<Workspace>,
+    columns: Option<Arc<[usize]>>,
 }
 
 /// Buffers kept between factorizations: `L`'s values (several megabytes on a calibration
@@ -148,13 +156,34 @@ impl SymbolicFactorization {
             inverse[column] = position;
         }
         let perm = PermRef::new_checked(ordering, &inverse, ordering.len());
-        let threshold = if pattern.ncols() > SUPERNODAL_MIN_DIM {
-            SupernodalThreshold(SUPERNODAL_FLOPS_PER_ENTRY / FAER_FLOPS_PER_ENTRY)
-        } else {
-            SupernodalThreshold::FORCE_SIMPLICIAL
-        };
-        let mut analysis = Self::analyse(pattern, SymmetricOrdering::Custom(perm), threshold);
+        let mut analysis = Self::analyse(pattern, SymmetricOrdering::Custom(perm), variant_for(pattern.ncols()));
         analysis.workspace = Arc::clone(&workspace.0);
+        analysis
+    }
+
+    /// Analyse a matrix whose columns are already in elimination order, from the pattern of its
+    /// **upper** triangle (the transpose of the lower one it is then factorized from);
+    /// `columns[k]` is the unknown (the row of the right-hand sides
+    /// [`CholeskyFactor::solve_in_place`] is given, and the column [`NotPositiveDefinite`]
+    /// names) that its column k is. The factorization then reads the matrix as it is: faer
+    /// permutes a matrix to its ordering at every numeric factorization (a copy of every entry)
+    /// and its pattern at every analysis.
+    pub fn in_elimination_order(
+        upper: SymbolicSparseColMatRef<'_, usize>,
+        columns: Vec<usize>,
+        workspace: &CholeskyWorkspace,
+    ) -> Self {
+        debug_assert_eq!(columns.len(), upper.ncols());
+        // without a permutation faer reads the pattern as the upper triangle
+        let preferred = symbolic_cholesky(upper, Side::Upper, SymmetricOrdering::Identity, variant_for(upper.ncols()));
+        let mut analysis = Self {
+            preferred: Arc::new(preferred),
+            alternative: OnceLock::new(),
+            workspace: Arc::default(),
+            columns: None,
+        };
+        analysis.workspace = Arc::clone(&workspace.0);
+        analysis.columns = Some(columns.into());
         analysis
     }
 
@@ -168,8 +197,8 @@ impl SymbolicFactorization {
         ordering: SymmetricOrdering<'_, usize>,
         threshold: SupernodalThreshold,
     ) -> Self {
-        let preferred = Arc::new(symbolic_cholesky(pattern, ordering, threshold));
-        Self { preferred, alternative: OnceLock::new(), workspace: Arc::default() }
+        let preferred = Arc::new(symbolic_cholesky(pattern, Side::Lower, ordering, threshold));
+        Self { preferred, alternative: OnceLock::new(), workspace: Arc::default(), columns: None }
     }
 
     /// Whether the first variant is the supernodal one.
@@ -180,11 +209,14 @@ impl SymbolicFactorization {
     /// The other variant's analysis on the preferred one's ordering.
     fn alternative(&self, pattern: SymbolicSparseColMatRef<'_, usize>) -> &Arc<SymbolicCholesky<usize>> {
         self.alternative.get_or_init(|| {
-            let ordering = match self.preferred.perm() {
-                Some(perm) => SymmetricOrdering::Custom(perm),
-                None => SymmetricOrdering::Identity,
-            };
-            Arc::new(symbolic_cholesky(pattern, ordering, forced(!self.is_supernodal())))
+            let variant = forced(!self.is_supernodal());
+            Arc::new(match self.preferred.perm() {
+                Some(perm) => symbolic_cholesky(pattern, Side::Lower, SymmetricOrdering::Custom(perm), variant),
+                // without a permutation faer reads the pattern as the upper triangle
+                None => {
+                    symbolic_cholesky(upper_of(pattern).as_ref(), Side::Upper, SymmetricOrdering::Identity, variant)
+                }
+            })
         })
     }
 
@@ -192,25 +224,52 @@ impl SymbolicFactorization {
     /// if the preferred one meets a non-positive pivot on a matrix large enough to have two (see
     /// the module docs). The column reported is where the simplicial variant broke down.
     pub fn factorize(&self, h: SparseColMatRef<'_, usize, f64>) -> Result<CholeskyFactor, NotPositiveDefinite> {
+        let attach = |mut factor: CholeskyFactor| {
+            factor.columns = self.columns.clone();
+            factor
+        };
         let error = match numeric(&self.preferred, h, &self.workspace) {
-            Ok(factor) => return Ok(factor),
+            Ok(factor) => return Ok(attach(factor)),
             Err(error) => error,
         };
         if h.ncols() <= SUPERNODAL_MIN_DIM {
-            return Err(not_positive_definite(&self.preferred, &error));
+            return Err(self.named(not_positive_definite(&self.preferred, &error)));
         }
         let alternative = self.alternative(h.symbolic());
         match numeric(alternative, h, &self.workspace) {
-            Ok(factor) => Ok(factor),
-            Err(_) if !self.is_supernodal() => Err(not_positive_definite(&self.preferred, &error)),
-            Err(other) => Err(not_positive_definite(alternative, &other)),
+            Ok(factor) => Ok(attach(factor)),
+            Err(_) if !self.is_supernodal() => Err(self.named(not_positive_definite(&self.preferred, &error))),
+            Err(other) => Err(self.named(not_positive_definite(alternative, &other))),
+        }
+    }
+
+    /// The error with its column as the caller numbers its unknowns.
+    fn named(&self, error: NotPositiveDefinite) -> NotPositiveDefinite {
+        match &self.columns {
+            Some(columns) => NotPositiveDefinite { column: error.column.map(|c| columns[c]) },
+            None => error,
         }
     }
 }
 
 impl CholeskyFactor {
-    /// Overwrite `rhs` with `H⁻¹ rhs`.
-    pub fn solve_in_place(&self, rhs: MatMut<'_, f64>) {
+    /// Overwrite `rhs` with `H⁻¹ rhs` (its rows the caller's unknowns).
+    pub fn solve_in_place(&self, mut rhs: MatMut<'_, f64>) {
+        let Some(columns) = &self.columns else {
+            self.solve_factorized_order(rhs);
+            return;
+        };
+        let mut ordered = Mat::<f64>::from_fn(rhs.nrows(), rhs.ncols(), |k, j| rhs[(columns[k], j)]);
+        self.solve_factorized_order(ordered.as_mut());
+        for (k, &row) in columns.iter().enumerate() {
+            for j in 0..rhs.ncols() {
+                rhs[(row, j)] = ordered[(k, j)];
+            }
+        }
+    }
+
+    /// [`Self::solve_in_place`] for `rhs` in the order of the factorized matrix's columns.
+    fn solve_factorized_order(&self, rhs: MatMut<'_, f64>) {
         let par = Par::Seq;
         let mut memory = MemBuffer::new(self.symbolic.solve_in_place_scratch::<f64>(rhs.ncols(), par));
         LltRef::new(&self.symbolic, &self.values).solve_in_place_with_conj(
@@ -219,6 +278,15 @@ impl CholeskyFactor {
             par,
             MemStack::new(&mut memory),
         );
+    }
+}
+
+/// The variant's threshold for a matrix of `dim` columns (see the module docs).
+fn variant_for(dim: usize) -> SupernodalThreshold {
+    if dim > SUPERNODAL_MIN_DIM {
+        SupernodalThreshold(SUPERNODAL_FLOPS_PER_ENTRY / FAER_FLOPS_PER_ENTRY)
+    } else {
+        SupernodalThreshold::FORCE_SIMPLICIAL
     }
 }
 
@@ -235,11 +303,35 @@ fn forced(supernodal: bool) -> SupernodalThreshold {
 /// `threshold`.
 fn symbolic_cholesky(
     pattern: SymbolicSparseColMatRef<'_, usize>,
+    side: Side,
     ordering: SymmetricOrdering<'_, usize>,
     threshold: SupernodalThreshold,
 ) -> SymbolicCholesky<usize> {
     let params = CholeskySymbolicParams { supernodal_flop_ratio_threshold: threshold, ..Default::default() };
-    factorize_symbolic_cholesky(pattern, Side::Lower, ordering, params).expect("symbolic Cholesky of a valid pattern")
+    factorize_symbolic_cholesky(pattern, side, ordering, params).expect("symbolic Cholesky of a valid pattern")
+}
+
+/// The upper triangle of the symmetric matrix whose lower triangle is `lower` (its transpose),
+/// rows sorted in each column.
+fn upper_of(lower: SymbolicSparseColMatRef<'_, usize>) -> SymbolicSparseColMat<usize> {
+    let n = lower.ncols();
+    let mut col_ptr = vec![0usize; n + 1];
+    for &row in lower.row_idx() {
+        col_ptr[row + 1] += 1;
+    }
+    for j in 0..n {
+        col_ptr[j + 1] += col_ptr[j];
+    }
+    let mut next = col_ptr[..n].to_vec();
+    let mut row_idx = vec![0usize; lower.row_idx().len()];
+    // columns visited in increasing order: each column of the transpose fills sorted
+    for j in 0..n {
+        for row in lower.row_idx_of_col(j) {
+            row_idx[next[row]] = j;
+            next[row] += 1;
+        }
+    }
+    SymbolicSparseColMat::new_checked(n, n, col_ptr, None, row_idx)
 }
 
 fn numeric(
@@ -275,7 +367,8 @@ fn numeric(
             )
             .map(|_| ())
     };
-    let factor = CholeskyFactor { symbolic: Arc::clone(symbolic), values, workspace: Arc::clone(workspace) };
+    let factor =
+        CholeskyFactor { symbolic: Arc::clone(symbolic), values, workspace: Arc::clone(workspace), columns: None };
     result?;
     Ok(factor)
 }
@@ -285,6 +378,11 @@ fn numeric(
 /// order. `below[b]`: the blocks at or below block `b` (index ≥ b) that share a factor with it
 /// (any order, `b` itself allowed).
 pub fn block_amd(blocks: &[(usize, usize)], below: &[Vec<usize>]) -> Vec<usize> {
+    block_amd_order(blocks, below).iter().flat_map(|&b| blocks[b].0..blocks[b].0 + blocks[b].1).collect()
+}
+
+/// [`block_amd`]'s order of the blocks themselves: the indices of `blocks` in elimination order.
+pub fn block_amd_order(blocks: &[(usize, usize)], below: &[Vec<usize>]) -> Vec<usize> {
     let count = blocks.len();
     // AMD reads the whole symmetric pattern, diagonal excluded: column b holds the blocks above
     // it (those whose `below` names b, in increasing order as they are visited) and then its own
@@ -333,7 +431,7 @@ pub fn block_amd(blocks: &[(usize, usize)], below: &[Vec<usize>]) -> Vec<usize> 
     let mut memory = MemBuffer::new(amd::order_scratch::<usize>(count, graph.compute_nnz()));
     amd::order(&mut order, &mut inverse, graph.as_ref(), amd::Control::default(), MemStack::new(&mut memory))
         .expect("AMD of a valid pattern");
-    order.iter().flat_map(|&b| blocks[b].0..blocks[b].0 + blocks[b].1).collect()
+    order
 }
 
 /// The error naming the column of `h` at which `symbolic`'s factorization failed. The numeric
@@ -393,6 +491,49 @@ mod tests {
             factor.solve_in_place(x.as_mut());
             let got = DVector::from_fn(n, |i, _| x[(i, 0)]);
             assert!((&got - &want).amax() < 1e-10 * want.amax(), "n = {n}, supernodal = {supernodal}");
+        }
+    }
+
+    /// The lower triangle of `P h Pᵀ`, `columns[k]` the row of `h` of row k: a matrix laid out
+    /// in its elimination order, as the structure assembles it.
+    fn permuted_lower(h: &DMatrix<f64>, columns: &[usize]) -> SparseColMat<usize, f64> {
+        lower(&DMatrix::from_fn(h.nrows(), h.ncols(), |i, j| h[(columns[i], columns[j])]))
+    }
+
+    #[test]
+    fn a_matrix_in_elimination_order_solves_and_names_columns_in_the_callers_order() {
+        let mut rng = SampleRng::new(6);
+        for n in [20, 90] {
+            // a reversal with its halves swapped: no column keeps its place
+            let columns: Vec<usize> = (0..n).map(|k| (n - 1 - k + n / 2) % n).collect();
+            let h = spd(n, &mut rng);
+            let rhs = DMatrix::from_vec(n, 2, rng.normal_vector(2 * n, 1.0));
+            let want = h.clone().cholesky().unwrap().solve(&rhs);
+            let sparse = permuted_lower(&h, &columns);
+            let analysis = SymbolicFactorization::in_elimination_order(
+                upper_of(sparse.symbolic()).as_ref(),
+                columns.clone(),
+                &CholeskyWorkspace::default(),
+            );
+            let factor = analysis.factorize(sparse.as_ref()).unwrap();
+            // the right-hand sides and the solution are in h's order, not the factor's
+            let mut x = Mat::<f64>::from_fn(n, 2, |i, j| rhs[(i, j)]);
+            factor.solve_in_place(x.as_mut());
+            let got = DMatrix::from_fn(n, 2, |i, j| x[(i, j)]);
+            assert!((&got - &want).amax() < 1e-10 * want.amax(), "n = {n}");
+
+            let mut singular = h.clone();
+            let k = n / 3;
+            singular.row_mut(k).fill(0.0);
+            singular.column_mut(k).fill(0.0);
+            let sparse = permuted_lower(&singular, &columns);
+            let analysis = SymbolicFactorization::in_elimination_order(
+                upper_of(sparse.symbolic()).as_ref(),
+                columns.clone(),
+                &CholeskyWorkspace::default(),
+            );
+            let error = analysis.factorize(sparse.as_ref()).err().expect("a zero column is singular");
+            assert_eq!(error.column, Some(k), "n = {n}: the column of h, not of the factor");
         }
     }
 

@@ -27,7 +27,7 @@
 use std::collections::BTreeMap;
 use std::time::Instant;
 
-use faer::sparse::{SparseColMat, SparseColMatRef};
+use faer::sparse::{SparseColMat, SparseColMatRef, Triplet};
 use faer::Mat;
 use nalgebra::DVector;
 use rayon::prelude::*;
@@ -279,16 +279,18 @@ impl NormalEquations {
         }
     }
 
-    /// `H v` for the `H = JᵀJ` of `system` (its lower triangle stored).
+    /// `H v` for the `H = JᵀJ` of `system` (its lower triangle stored, in elimination order).
     pub fn hessian_product(&self, system: &LinearSystem, v: &DVector<f64>) -> DVector<f64> {
         let s = self.structure();
         let (col_ptr, row_idx) = (s.symbolic.col_ptr(), s.symbolic.row_idx());
+        let rows = &s.eliminated;
         let mut out = DVector::zeros(v.len());
-        for c in 0..v.len() {
-            let entries = col_ptr[c]..col_ptr[c + 1];
-            for (&r, &h) in row_idx[entries.clone()].iter().zip(&system.values[entries]) {
+        for (k, &c) in rows.iter().enumerate() {
+            let entries = col_ptr[k]..col_ptr[k + 1];
+            for (&i, &h) in row_idx[entries.clone()].iter().zip(&system.values[entries]) {
+                let r = rows[i];
                 out[r] += h * v[c];
-                if r != c {
+                if i != k {
                     out[c] += h * v[r];
                 }
             }
@@ -334,10 +336,21 @@ impl NormalEquations {
         values
     }
 
-    /// The lower triangle of `JᵀJ + diag(damping)` in CSC form.
+    /// The lower triangle of `JᵀJ + diag(damping)` in CSC form, rows and columns in the order
+    /// of δ (the solver stores it in elimination order; this is a copy, for iterative solvers).
     pub fn lower_triangle(&self, system: &LinearSystem, damping: &DVector<f64>) -> SparseColMat<usize, f64> {
         let s = self.structure();
-        SparseColMat::new(s.symbolic.clone(), self.damped_values(system, damping))
+        let values = self.damped_values(system, damping);
+        let (col_ptr, row_idx) = (s.symbolic.col_ptr(), s.symbolic.row_idx());
+        let rows = &s.eliminated;
+        let mut triplets = Vec::with_capacity(values.len());
+        for (k, &c) in rows.iter().enumerate() {
+            for at in col_ptr[k]..col_ptr[k + 1] {
+                let r = rows[row_idx[at]];
+                triplets.push(Triplet::new(r.max(c), r.min(c), values[at]));
+            }
+        }
+        SparseColMat::try_new_from_triplets(s.dim, s.dim, &triplets).expect("the pattern's entries, each once")
     }
 
     /// Sparse Cholesky factor of `JᵀJ + diag(damping)`, with the reused symbolic analysis.

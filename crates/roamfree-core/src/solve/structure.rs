@@ -7,9 +7,15 @@
 //!   dense index of each of its variables and the column of its block in the factor's *stacked*
 //!   Jacobian `J_f` (n_f × m_f over the factor's free tangent coordinates; a variable named twice
 //!   gets one block);
-//! * the CSC pattern of the lower triangle of `H = Σ_f J_fᵀ J_f` (a diagonal entry in every
-//!   column, so that damping always has a place), built at block level from the variable
-//!   adjacency and expanded to scalars — rows sorted within each column. A factor may declare
+//! * the elimination order `P` (approximate minimum degree on the block graph, [`super::cholesky`])
+//!   and the CSC pattern of the lower triangle of `P H Pᵀ`, `H = Σ_f J_fᵀ J_f`, laid out in
+//!   that order (a diagonal entry in every column, so that damping always has a place), built at
+//!   block level from the variable adjacency and expanded to scalars — rows sorted within each
+//!   column. Assembled in the order it is eliminated, `H` goes to the factorization as it is
+//!   (faer would otherwise copy every entry into its ordering at every factorization: a
+//!   quarter of the factorization time of an online update of the simulation, a fifth of the
+//!   LURCH calibration's); δ, the gradient and every right-hand side stay in the layout's
+//!   order, and [`Structure::eliminated`] maps between the two. A factor may declare
 //!   coordinates its residual never reads ([`Factor::unread_coordinates`](super::Factor)):
 //!   their columns of `J_f` are zero, so are their products, and a variable's block is split
 //!   where the factors reading its coordinates differ, so that the pattern leaves them out (a
@@ -21,8 +27,7 @@
 //!   which is zero and dropped), and for each local column the row of δ it belongs to
 //!   (`gradient_destination`), so numeric assembly is one pass of scatter-adds over flat
 //!   buffers, without sorting or searching;
-//! * the symbolic Cholesky of the pattern ([`super::cholesky`]: AMD ordering of the block graph,
-//!   elimination tree, supernodes);
+//! * the symbolic Cholesky of the pattern ([`super::cholesky`]: elimination tree, supernodes);
 //! * a split of the factors into contiguous chunks of similar work for parallel linearization.
 //!
 //! A change of structure is detected by [`structure_key`], a hash over the layout and each
@@ -34,7 +39,7 @@ use std::ops::Range;
 
 use faer::sparse::SymbolicSparseColMat;
 
-use super::cholesky::{block_amd, CholeskyWorkspace, SymbolicFactorization};
+use super::cholesky::{block_amd_order, CholeskyWorkspace, SymbolicFactorization};
 
 use super::graph::{FactorEntry, FactorGraph, FactorId, VarId};
 use super::normal_equations::Layout;
@@ -76,8 +81,12 @@ pub struct Structure {
     /// Largest n_f · m_f and n_f, for the per-thread scratch.
     pub max_jacobian_len: usize,
     pub max_residual_dim: usize,
+    /// The lower triangle of `P H Pᵀ`, `P` the elimination order.
     pub symbolic: SymbolicSparseColMat<usize>,
-    /// CSC index of each diagonal entry (the first of its column: only the lower triangle).
+    /// The row of δ of each row and column of `symbolic` (`P`'s permutation).
+    pub eliminated: Vec<usize>,
+    /// CSC index of the diagonal entry of each row of δ (the first of its column: only the
+    /// lower triangle is stored).
     pub diagonal_at: Vec<usize>,
     pub cholesky: SymbolicFactorization,
     /// Contiguous factor ranges, linearized one per rayon task.
@@ -188,15 +197,23 @@ impl Structure {
         }
 
         let blocks = blocks_by_readers(&layout.blocks(), dim, &plans, &gradient_destination, &read);
-        let block_of = block_of(&blocks, dim);
-        let below = block_adjacency(&blocks, &block_of, &plans, &gradient_destination, &read);
-        let (col_ptr, row_idx) = lower_pattern(&blocks, &below);
+        let below = block_adjacency(&blocks, &block_of(&blocks, dim), &plans, &gradient_destination, &read);
+        // the pattern is laid out in elimination order, so that the factorization reads H as it
+        // is assembled; `eliminated[k]` is the row of δ of its k-th row and column
+        let order = EliminationOrder::new(&blocks, &below);
+        let (col_ptr, row_idx) = lower_pattern(&order.blocks, &order.below);
         let unread_entry = row_idx.len();
-        let positions = BlockPositions::new(&blocks, &below, &col_ptr, block_of);
+        let positions = BlockPositions::new(&order.blocks, &order.below, &col_ptr, block_of(&order.blocks, dim));
         let mut hessian_destination = Vec::with_capacity(hessian_len);
         let mut last = (usize::MAX, usize::MAX, 0);
+        let mut rows = Vec::new();
         for plan in &plans {
-            let rows = &gradient_destination[plan.gradient_at..plan.gradient_at + plan.local_dim];
+            rows.clear();
+            rows.extend(
+                gradient_destination[plan.gradient_at..plan.gradient_at + plan.local_dim]
+                    .iter()
+                    .map(|&r| order.position[r]),
+            );
             let reads = &read[plan.gradient_at..plan.gradient_at + plan.local_dim];
             for q in 0..plan.local_dim {
                 // the entry below the one before in the same column and block is the next value
@@ -233,9 +250,11 @@ impl Structure {
                 }
             }
         }
-        let diagonal_at = col_ptr[..dim].to_vec();
+        let diagonal_at = order.position.iter().map(|&k| col_ptr[k]).collect();
         let symbolic = SymbolicSparseColMat::new_checked(dim, dim, col_ptr, None, row_idx);
-        let cholesky = SymbolicFactorization::new_in(symbolic.as_ref(), &block_amd(&blocks, &below), workspace);
+        let (upper_col_ptr, upper_row_idx) = upper_pattern(&order.blocks, &order.below);
+        let upper = SymbolicSparseColMat::new_checked(dim, dim, upper_col_ptr, None, upper_row_idx);
+        let cholesky = SymbolicFactorization::in_elimination_order(upper.as_ref(), order.eliminated.clone(), workspace);
         let chunks = chunk_factors(&plans);
         Self {
             key,
@@ -250,6 +269,7 @@ impl Structure {
             max_jacobian_len,
             max_residual_dim,
             symbolic,
+            eliminated: order.eliminated,
             diagonal_at,
             cholesky,
             chunks,
@@ -393,6 +413,50 @@ impl<'a> BlockPositions<'a> {
     }
 }
 
+/// The elimination order ([`block_amd_order`] on the block graph) and the blocks in it.
+struct EliminationOrder {
+    /// `(offset, size)` of each block, renumbered in elimination order (offsets in `P δ`).
+    blocks: Vec<(usize, usize)>,
+    /// [`block_adjacency`] in the new numbering.
+    below: Vec<Vec<usize>>,
+    /// Row of δ of each row of `P δ`, and the inverse: row of `P δ` of each row of δ.
+    eliminated: Vec<usize>,
+    position: Vec<usize>,
+}
+
+impl EliminationOrder {
+    fn new(blocks: &[(usize, usize)], below: &[Vec<usize>]) -> Self {
+        let order = block_amd_order(blocks, below);
+        let mut renumbered = vec![0; blocks.len()];
+        for (k, &b) in order.iter().enumerate() {
+            renumbered[b] = k;
+        }
+        let mut new_blocks = Vec::with_capacity(blocks.len());
+        let mut eliminated = Vec::with_capacity(blocks.iter().map(|b| b.1).sum());
+        for &b in &order {
+            let (offset, size) = blocks[b];
+            new_blocks.push((eliminated.len(), size));
+            eliminated.extend(offset..offset + size);
+        }
+        let mut position = vec![0; eliminated.len()];
+        for (k, &row) in eliminated.iter().enumerate() {
+            position[row] = k;
+        }
+        let mut new_below: Vec<Vec<usize>> = vec![Vec::new(); blocks.len()];
+        for (b, adjacent) in below.iter().enumerate() {
+            for &a in adjacent {
+                let (x, y) = (renumbered[a], renumbered[b]);
+                new_below[x.min(y)].push(x.max(y));
+            }
+        }
+        for adjacent in &mut new_below {
+            adjacent.sort_unstable();
+            adjacent.dedup();
+        }
+        Self { blocks: new_blocks, below: new_below, eliminated, position }
+    }
+}
+
 /// The block of each of the `dim` rows of δ.
 fn block_of(blocks: &[(usize, usize)], dim: usize) -> Vec<usize> {
     let mut block_of = vec![0usize; dim];
@@ -413,6 +477,32 @@ fn lower_pattern(blocks: &[(usize, usize)], below: &[Vec<usize>]) -> (Vec<usize>
                 let (ro, rs) = blocks[a];
                 let first = if a == b { c } else { ro };
                 row_idx.extend(first..ro + rs);
+            }
+            col_ptr.push(row_idx.len());
+        }
+    }
+    (col_ptr, row_idx)
+}
+
+/// CSC pattern of the upper triangle (the transpose of [`lower_pattern`]'s): column `c` of block
+/// B holds every row of each block A < B with B in `below[A]`, in order, then the rows of B up to
+/// `c`.
+fn upper_pattern(blocks: &[(usize, usize)], below: &[Vec<usize>]) -> (Vec<usize>, Vec<usize>) {
+    let mut above: Vec<Vec<usize>> = vec![Vec::new(); blocks.len()];
+    for (a, adjacent) in below.iter().enumerate() {
+        for &b in adjacent {
+            above[b].push(a); // a visited in increasing order: each list comes out sorted
+        }
+    }
+    let mut col_ptr = Vec::with_capacity(blocks.iter().map(|b| b.1).sum::<usize>() + 1);
+    let mut row_idx = Vec::new();
+    col_ptr.push(0);
+    for (b, &(offset, size)) in blocks.iter().enumerate() {
+        for c in offset..offset + size {
+            for &a in &above[b] {
+                let (ro, rs) = blocks[a];
+                let end = if a == b { c + 1 } else { ro + rs };
+                row_idx.extend(ro..end);
             }
             col_ptr.push(row_idx.len());
         }
@@ -444,4 +534,104 @@ fn chunk_factors(plans: &[FactorPlan]) -> Vec<Range<usize>> {
         chunks.push(start..plans.len());
     }
     chunks
+}
+
+#[cfg(test)]
+mod tests {
+    use std::collections::BTreeSet;
+
+    use proptest::prelude::*;
+
+    use super::*;
+
+    /// Block sizes and, per block, some blocks below it (indices ≥ it, itself always).
+    fn block_graph() -> impl Strategy<Value = (Vec<(usize, usize)>, Vec<Vec<usize>>)> {
+        prop::collection::vec(1usize..5, 1..12)
+            .prop_flat_map(|sizes| {
+                let n = sizes.len();
+                let below = (0..n)
+                    .map(|b| {
+                        prop::collection::btree_set(b..n, 0..4)
+                            .prop_map(move |set| set.into_iter().chain([b]).collect())
+                    })
+                    .collect::<Vec<_>>();
+                (Just(sizes), below)
+            })
+            .prop_map(|(sizes, below): (Vec<usize>, Vec<Vec<usize>>)| {
+                let mut offset = 0;
+                let blocks = sizes
+                    .iter()
+                    .map(|&k| {
+                        offset += k;
+                        (offset - k, k)
+                    })
+                    .collect();
+                let below = below
+                    .into_iter()
+                    .map(|mut adjacent| {
+                        adjacent.sort_unstable();
+                        adjacent.dedup();
+                        adjacent
+                    })
+                    .collect();
+                (blocks, below)
+            })
+    }
+
+    fn entries(col_ptr: &[usize], row_idx: &[usize], transpose: bool) -> BTreeSet<(usize, usize)> {
+        (0..col_ptr.len() - 1)
+            .flat_map(|c| {
+                row_idx[col_ptr[c]..col_ptr[c + 1]].iter().map(move |&r| if transpose { (c, r) } else { (r, c) })
+            })
+            .collect()
+    }
+
+    proptest! {
+        #[test]
+        fn the_upper_pattern_is_the_transpose_of_the_lower_one((blocks, below) in block_graph()) {
+            let (lower_ptr, lower_rows) = lower_pattern(&blocks, &below);
+            let (upper_ptr, upper_rows) = upper_pattern(&blocks, &below);
+            prop_assert_eq!(entries(&lower_ptr, &lower_rows, false), entries(&upper_ptr, &upper_rows, true));
+            prop_assert_eq!(lower_rows.len(), upper_rows.len());
+            // rows sorted within each column, as faer's checked constructor requires
+            for c in 0..upper_ptr.len() - 1 {
+                prop_assert!(upper_rows[upper_ptr[c]..upper_ptr[c + 1]].windows(2).all(|w| w[0] < w[1]));
+                prop_assert!(upper_rows[upper_ptr[c]..upper_ptr[c + 1]].iter().all(|&r| r <= c));
+            }
+        }
+
+        #[test]
+        fn the_elimination_order_renumbers_blocks_and_keeps_each_contiguous((blocks, below) in block_graph()) {
+            let dim: usize = blocks.iter().map(|b| b.1).sum();
+            let order = EliminationOrder::new(&blocks, &below);
+            let mut seen = order.eliminated.clone();
+            seen.sort_unstable();
+            prop_assert_eq!(seen, (0..dim).collect::<Vec<_>>());
+            for (k, &row) in order.eliminated.iter().enumerate() {
+                prop_assert_eq!(order.position[row], k);
+            }
+            // the same couplings, renumbered: (a, b) adjacent before iff adjacent after
+            let old_block_of = block_of(&blocks, dim);
+            let new_block_of = block_of(&order.blocks, dim);
+            let pairs = |below: &[Vec<usize>]| -> BTreeSet<(usize, usize)> {
+                below.iter().enumerate().flat_map(|(b, adj)| adj.iter().map(move |&a| (a.min(b), a.max(b)))).collect()
+            };
+            let mapped: BTreeSet<(usize, usize)> = pairs(&below)
+                .into_iter()
+                .map(|(a, b)| {
+                    let (x, y) = (new_block_of[order.position[blocks[a].0]], new_block_of[order.position[blocks[b].0]]);
+                    (x.min(y), x.max(y))
+                })
+                .collect();
+            prop_assert_eq!(mapped, pairs(&order.below));
+            // a block's rows stay contiguous and in their order
+            for &(offset, size) in &blocks {
+                let start = order.position[offset];
+                for c in 0..size {
+                    prop_assert_eq!(order.position[offset + c], start + c);
+                    prop_assert_eq!(old_block_of[offset + c], old_block_of[offset]);
+                }
+            }
+        }
+    }
 }
