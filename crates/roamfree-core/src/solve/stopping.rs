@@ -25,10 +25,12 @@ pub fn decrease_converged(previous: f64, cost: f64, options: &SolverOptions) -> 
     if decrease < 0.0 {
         return None;
     }
-    if decrease <= options.function_tolerance * previous.abs() {
+    // `≤` so that a step that changes nothing stops the solve; a tolerance of 0 turns its rule
+    // off even then (the caller asked for the whole budget)
+    if options.function_tolerance > 0.0 && decrease <= options.function_tolerance * previous.abs() {
         return Some(Termination::CostConverged);
     }
-    if decrease <= options.absolute_function_tolerance {
+    if options.absolute_function_tolerance > 0.0 && decrease <= options.absolute_function_tolerance {
         return Some(Termination::AbsoluteCostConverged);
     }
     None
@@ -55,4 +57,22 @@ pub fn free_norm(state: &[Variable], offsets: &[Option<usize>]) -> f64 {
         .map(|x| x * x)
         .sum::<f64>()
         .sqrt()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_step_that_changes_nothing_stops_unless_the_tolerances_are_zero() {
+        let defaults = SolverOptions::default();
+        assert_eq!(decrease_converged(10.0, 10.0, &defaults), Some(Termination::CostConverged));
+        assert_eq!(decrease_converged(10.0, 10.0 - 1e-5, &defaults), Some(Termination::CostConverged));
+        assert_eq!(decrease_converged(10.0, 9.0, &defaults), None);
+        assert_eq!(decrease_converged(10.0, 10.5, &defaults), None, "a rise is not a decrease");
+        let relative_off = SolverOptions { function_tolerance: 0.0, ..defaults.clone() };
+        assert_eq!(decrease_converged(10.0, 10.0 - 1e-7, &relative_off), Some(Termination::AbsoluteCostConverged));
+        let both_off = SolverOptions { function_tolerance: 0.0, absolute_function_tolerance: 0.0, ..defaults };
+        assert_eq!(decrease_converged(10.0, 10.0, &both_off), None, "0 turns the rules off");
+    }
 }
