@@ -82,7 +82,7 @@ def calibrate_timed(scenario, mode):
         RF.estimate(iterations=100)
         wall, cpu = time.perf_counter() - wall, time.process_time() - cpu
         s = RF.stats
-        stages.append((s.edges, s.tangent_dim, s.iterations, wall, cpu, s.rejected_steps))
+        stages.append((s.edges, s.tangent_dim, s.iterations, wall, cpu, s.rejected_steps, s.timings["factorize"]))
     return stages, setup.parameters_of(RF), feed
 
 
@@ -97,7 +97,8 @@ def calibration_table(scenario, repeats):
         cpu = statistics.median(sum(st[4] for st in run) for run in stages)
         p = runs[0][1]
         refused = sum(st[5] for st in stages[0])
-        rows.append((mode, stages[0][-1][0], stages[0][-1][1], len(stages[0]), its, refused, wall, cpu, p))
+        factorize = statistics.median(sum(st[6] for st in run) for run in stages)
+        rows.append((mode, stages[0][-1][0], stages[0][-1][1], len(stages[0]), its, refused, wall, cpu, factorize, p))
     return rows, params, runs[0][2]
 
 
@@ -350,19 +351,19 @@ def calibration_section(scenario, repeats, peer):
     print("\n### Calibration solve (first 60 s, from Table 2's guesses; LM unless named)\n")
     rows, params, feed = calibration_table(scenario, repeats)
     print(
-        "| run | edges | unknowns | solves | iterations | refused steps | wall s (median) | CPU s (median) | ms/iteration (wall) | r error mm | L error mm |"
+        "| run | edges | unknowns | solves | iterations | refused steps | wall s (median) | CPU s (median) | factorizations s (median) | ms/iteration (wall) | r error mm | L error mm |"
     )
-    print("|---|---|---|---|---|---|---|---|---|---|---|")
-    for mode, edges, unknowns, solves, its, refused, wall, cpu, p in rows:
+    print("|---|---|---|---|---|---|---|---|---|---|---|---|")
+    for mode, edges, unknowns, solves, its, refused, wall, cpu, factorize, p in rows:
         print(
-            f"| roamfree {mode} | {edges} | {unknowns} | {solves} | {its} | {refused} | {wall:.2f} | {cpu:.2f} | "
+            f"| roamfree {mode} | {edges} | {unknowns} | {solves} | {its} | {refused} | {wall:.2f} | {cpu:.2f} | {factorize:.3f} | "
             f"{wall / its * 1e3:.1f} | {(p.r - 0.159) * 1e3:+.3f} | {(p.L - 0.545) * 1e3:+.3f} |"
         )
     if peer:
         joint = rows[0]
         factors, its, wall, cpu = gtsam_batch(scenario, params, feed, joint[4])
         print(
-            f"| GTSAM LM (calibration fixed) | {factors} factors | | 1 | {its} | | {wall:.2f} | {cpu:.2f} | {wall / its * 1e3:.1f} | | |"
+            f"| GTSAM LM (calibration fixed) | {factors} factors | | 1 | {its} | | {wall:.2f} | {cpu:.2f} | | {wall / its * 1e3:.1f} | | |"
         )
         print(f"\nroamfree joint / GTSAM, ms per iteration: {joint[6] / joint[4] / (wall / its):.2f}")
     return params

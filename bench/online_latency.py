@@ -141,7 +141,7 @@ def run_roamfree(scenario, groups, method, full_budget=False, threshold=None):
     RF.add_sensor("Camera", type=rf.SensorType.FIXED_FEATURE_POSITION)
     RF.set_sensor_displacement("Camera", CAMERA, fixed=True)
     markers = set()
-    est_times, add_times, iters, edges, cg, statuses = [], [], [], [], [], {}
+    est_times, add_times, iters, edges, cg, statuses, parts = [], [], [], [], [], {}, []
     for t_est, group in groups:
         start = time.perf_counter()
         for t, _k, _o, sensor, z, cov, mid in group:
@@ -165,6 +165,7 @@ def run_roamfree(scenario, groups, method, full_budget=False, threshold=None):
             iters.append(RF.stats.iterations)
             edges.append(RF.stats.edges)
             cg.append(getattr(RF.stats, "cg_iterations", 0))
+            parts.append(RF.stats.timings)
         yield  # lockstep: every estimator does its 0.1 s before any does the next
     tw, xw = RF.get_window()
     rmse, last = window_rmse(scenario, tw, xw[:, :3])
@@ -184,6 +185,7 @@ def run_roamfree(scenario, groups, method, full_budget=False, threshold=None):
         "marker_rmse": float(np.sqrt(np.mean(np.square(marker_err)))),
         "statuses": statuses,
         "markers": len(markers),
+        "parts": parts,
     }
 
 
@@ -408,6 +410,17 @@ def main():
                     f"| {name} | {labels[kind]} | {statistics.median(r['est']) / pm:.2f} | {pct(r['est'], 99) / pp:.2f} "
                     f"| {statistics.median(cycle) / pm:.2f} | {pct(cycle, 99) / pp:.2f} |"
                 )
+    if results:
+        names = ("setup", "linearize", "assembly", "factorize", "cost")
+        print()
+        print("Where a roamfree estimate's time goes (`stats.timings`, ms, medians over the estimates):")
+        print()
+        print("| solver | " + " | ".join(names) + " | rest of the estimate |")
+        print("|---|" + "---|" * (len(names) + 1))
+        for name, r in results.items():
+            medians = [statistics.median(t.get(k, 0.0) for t in r["parts"]) * 1e3 for k in names]
+            rest = statistics.median(e - sum(t.values()) for e, t in zip(r["est"], r["parts"])) * 1e3
+            print(f"| {name} | " + " | ".join(f"{m:.2f}" for m in medians) + f" | {rest:.2f} |")
     for name, r in results.items():
         if set(r["statuses"]) - {"ATTACHED"}:
             print(f"note: roamfree {name} reading statuses {r['statuses']}")
