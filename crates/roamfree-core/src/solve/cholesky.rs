@@ -3,9 +3,10 @@
 //!
 //! The ordering P is approximate minimum degree, and the structure lays `H` out in it: the
 //! normal equations are assembled as `P H Pᵀ` ([`SymbolicFactorization::in_elimination_order`]),
-//! so that neither the analysis (elimination tree, supernodes) nor each numeric factorization
-//! permutes the matrix (the simplicial variant below still transposes it to the upper triangle
-//! it reads), and the solves map the right-hand sides between δ's order and P's.
+//! as the triangle the variant below reads (faer's supernodal factorization reads the lower
+//! triangle, its simplicial one the upper), so that neither the analysis (elimination tree,
+//! supernodes) nor a numeric factorization permutes or transposes the matrix; the solves map
+//! the right-hand sides between δ's order and P's.
 //! The ordering is computed on the **block graph** — one node per variable, an edge where a
 //! factor couples two — and each variable's coordinates are kept together in it
 //! ([`block_amd`]): the coordinates of a pose are indistinguishable to minimum degree anyway
@@ -99,6 +100,8 @@ pub struct SymbolicFactorization {
     /// For a pattern already in elimination order ([`Self::in_elimination_order`]): the column
     /// of the caller's unknowns that each of its columns is.
     columns: Option<Arc<[usize]>>,
+    /// The triangle [`Self::factorize`] is given.
+    reads: Side,
 }
 
 /// A numeric factor `L` of `P H Pᵀ`; its values go back to the analysis' workspace when it is
@@ -162,12 +165,13 @@ impl SymbolicFactorization {
     }
 
     /// Analyse a matrix whose columns are already in elimination order, from the pattern of its
-    /// **upper** triangle (the transpose of the lower one it is then factorized from);
-    /// `columns[k]` is the unknown (the row of the right-hand sides
+    /// **upper** triangle; `columns[k]` is the unknown (the row of the right-hand sides
     /// [`CholeskyFactor::solve_in_place`] is given, and the column [`NotPositiveDefinite`]
-    /// names) that its column k is. The factorization then reads the matrix as it is: faer
-    /// permutes a matrix to its ordering at every numeric factorization (a copy of every entry)
-    /// and its pattern at every analysis.
+    /// names) that its column k is. The factorization then reads the matrix as it is, given as
+    /// the triangle its variant reads ([`Self::reads`]: the supernodal variant the lower one,
+    /// the simplicial one the upper): faer would otherwise permute the matrix to its ordering
+    /// (a copy of every entry) at every numeric factorization, and its pattern at every
+    /// analysis.
     pub fn in_elimination_order(
         upper: SymbolicSparseColMatRef<'_, usize>,
         columns: Vec<usize>,
@@ -176,15 +180,17 @@ impl SymbolicFactorization {
         debug_assert_eq!(columns.len(), upper.ncols());
         // without a permutation faer reads the pattern as the upper triangle
         let preferred = symbolic_cholesky(upper, Side::Upper, SymmetricOrdering::Identity, variant_for(upper.ncols()));
-        let mut analysis = Self {
+        let reads = match preferred.raw() {
+            SymbolicCholeskyRaw::Supernodal(_) => Side::Lower,
+            SymbolicCholeskyRaw::Simplicial(_) => Side::Upper,
+        };
+        Self {
             preferred: Arc::new(preferred),
             alternative: OnceLock::new(),
-            workspace: Arc::default(),
-            columns: None,
-        };
-        analysis.workspace = Arc::clone(&workspace.0);
-        analysis.columns = Some(columns.into());
-        analysis
+            workspace: Arc::clone(&workspace.0),
+            columns: Some(columns.into()),
+            reads,
+        }
     }
 
     /// The same on faer's scalar AMD ordering, with the first variant chosen by the caller.
@@ -198,7 +204,13 @@ impl SymbolicFactorization {
         threshold: SupernodalThreshold,
     ) -> Self {
         let preferred = Arc::new(symbolic_cholesky(pattern, Side::Lower, ordering, threshold));
-        Self { preferred, alternative: OnceLock::new(), workspace: Arc::default(), columns: None }
+        Self { preferred, alternative: OnceLock::new(), workspace: Arc::default(), columns: None, reads: Side::Lower }
+    }
+
+    /// The triangle of the matrix [`Self::factorize`] is to be given: the lower one, except for
+    /// a pattern in elimination order whose preferred variant is the simplicial one.
+    pub fn reads(&self) -> Side {
+        self.reads
     }
 
     /// Whether the first variant is the supernodal one.
@@ -213,6 +225,9 @@ impl SymbolicFactorization {
             Arc::new(match self.preferred.perm() {
                 Some(perm) => symbolic_cholesky(pattern, Side::Lower, SymmetricOrdering::Custom(perm), variant),
                 // without a permutation faer reads the pattern as the upper triangle
+                None if self.reads == Side::Upper => {
+                    symbolic_cholesky(pattern, Side::Upper, SymmetricOrdering::Identity, variant)
+                }
                 None => {
                     symbolic_cholesky(upper_of(pattern).as_ref(), Side::Upper, SymmetricOrdering::Identity, variant)
                 }
@@ -220,7 +235,7 @@ impl SymbolicFactorization {
         })
     }
 
-    /// Factorize `h` (lower triangle, on the analysed pattern), retrying with the other variant
+    /// Factorize `h` (the triangle of [`Self::reads`], on the analysed pattern), retrying with the other variant
     /// if the preferred one meets a non-positive pivot on a matrix large enough to have two (see
     /// the module docs). The column reported is where the simplicial variant broke down.
     pub fn factorize(&self, h: SparseColMatRef<'_, usize, f64>) -> Result<CholeskyFactor, NotPositiveDefinite> {
@@ -228,7 +243,7 @@ impl SymbolicFactorization {
             factor.columns = self.columns.clone();
             factor
         };
-        let error = match numeric(&self.preferred, h, &self.workspace) {
+        let error = match numeric(&self.preferred, h, self.reads, &self.workspace) {
             Ok(factor) => return Ok(attach(factor)),
             Err(error) => error,
         };
@@ -236,7 +251,7 @@ impl SymbolicFactorization {
             return Err(self.named(not_positive_definite(&self.preferred, &error)));
         }
         let alternative = self.alternative(h.symbolic());
-        match numeric(alternative, h, &self.workspace) {
+        match numeric(alternative, h, self.reads, &self.workspace) {
             Ok(factor) => Ok(attach(factor)),
             Err(_) if !self.is_supernodal() => Err(self.named(not_positive_definite(&self.preferred, &error))),
             Err(other) => Err(self.named(not_positive_definite(alternative, &other))),
@@ -337,6 +352,7 @@ fn upper_of(lower: SymbolicSparseColMatRef<'_, usize>) -> SymbolicSparseColMat<u
 fn numeric(
     symbolic: &Arc<SymbolicCholesky<usize>>,
     h: SparseColMatRef<'_, usize, f64>,
+    side: Side,
     workspace: &Arc<Workspace>,
 ) -> Result<CholeskyFactor, LltError> {
     let par = Par::Seq;
@@ -359,7 +375,7 @@ fn numeric(
             .factorize_numeric_llt(
                 &mut values,
                 h,
-                Side::Lower,
+                side,
                 Default::default(),
                 par,
                 MemStack::new(memory),
@@ -494,10 +510,14 @@ mod tests {
         }
     }
 
-    /// The lower triangle of `P h Pᵀ`, `columns[k]` the row of `h` of row k: a matrix laid out
+    /// The triangle `side` of `P h Pᵀ`, `columns[k]` the row of `h` of row k: a matrix laid out
     /// in its elimination order, as the structure assembles it.
-    fn permuted_lower(h: &DMatrix<f64>, columns: &[usize]) -> SparseColMat<usize, f64> {
-        lower(&DMatrix::from_fn(h.nrows(), h.ncols(), |i, j| h[(columns[i], columns[j])]))
+    fn permuted(h: &DMatrix<f64>, columns: &[usize], side: Side) -> SparseColMat<usize, f64> {
+        let m = DMatrix::from_fn(h.nrows(), h.ncols(), |i, j| h[(columns[i], columns[j])]);
+        match side {
+            Side::Lower => lower(&m),
+            Side::Upper => lower(&m).as_ref().transpose().to_col_major().unwrap(),
+        }
     }
 
     #[test]
@@ -509,12 +529,15 @@ mod tests {
             let h = spd(n, &mut rng);
             let rhs = DMatrix::from_vec(n, 2, rng.normal_vector(2 * n, 1.0));
             let want = h.clone().cholesky().unwrap().solve(&rhs);
-            let sparse = permuted_lower(&h, &columns);
+            let upper = permuted(&h, &columns, Side::Upper);
             let analysis = SymbolicFactorization::in_elimination_order(
-                upper_of(sparse.symbolic()).as_ref(),
+                upper.symbolic(),
                 columns.clone(),
                 &CholeskyWorkspace::default(),
             );
+            // the small matrix gets the simplicial variant, which reads the upper triangle
+            assert_eq!(analysis.reads(), if n > SUPERNODAL_MIN_DIM { Side::Lower } else { Side::Upper });
+            let sparse = permuted(&h, &columns, analysis.reads());
             let factor = analysis.factorize(sparse.as_ref()).unwrap();
             // the right-hand sides and the solution are in h's order, not the factor's
             let mut x = Mat::<f64>::from_fn(n, 2, |i, j| rhs[(i, j)]);
@@ -526,12 +549,13 @@ mod tests {
             let k = n / 3;
             singular.row_mut(k).fill(0.0);
             singular.column_mut(k).fill(0.0);
-            let sparse = permuted_lower(&singular, &columns);
+            let upper = permuted(&singular, &columns, Side::Upper);
             let analysis = SymbolicFactorization::in_elimination_order(
-                upper_of(sparse.symbolic()).as_ref(),
+                upper.symbolic(),
                 columns.clone(),
                 &CholeskyWorkspace::default(),
             );
+            let sparse = permuted(&singular, &columns, analysis.reads());
             let error = analysis.factorize(sparse.as_ref()).err().expect("a zero column is singular");
             assert_eq!(error.column, Some(k), "n = {n}: the column of h, not of the factor");
         }

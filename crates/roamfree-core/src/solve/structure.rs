@@ -8,10 +8,11 @@
 //!   Jacobian `J_f` (n_f × m_f over the factor's free tangent coordinates; a variable named twice
 //!   gets one block);
 //! * the elimination order `P` (approximate minimum degree on the block graph, [`super::cholesky`])
-//!   and the CSC pattern of the lower triangle of `P H Pᵀ`, `H = Σ_f J_fᵀ J_f`, laid out in
-//!   that order (a diagonal entry in every column, so that damping always has a place), built at
+//!   and the CSC pattern of one triangle of `P H Pᵀ`, `H = Σ_f J_fᵀ J_f`, laid out in that
+//!   order (a diagonal entry in every column, so that damping always has a place), built at
 //!   block level from the variable adjacency and expanded to scalars — rows sorted within each
-//!   column. Assembled in the order it is eliminated, `H` goes to the factorization as it is
+//!   column; the triangle is the one the factorization's variant reads, the lower for the
+//!   supernodal, the upper for the simplicial. Assembled in the order it is eliminated, `H` goes to the factorization as it is
 //!   (faer would otherwise copy every entry into its ordering at every factorization: a
 //!   quarter of the factorization time of an online update of the simulation, a fifth of the
 //!   LURCH calibration's); δ, the gradient and every right-hand side stay in the layout's
@@ -38,6 +39,7 @@ use std::hash::{Hash, Hasher};
 use std::ops::Range;
 
 use faer::sparse::SymbolicSparseColMat;
+use faer::Side;
 
 use super::cholesky::{block_amd_order, CholeskyWorkspace, SymbolicFactorization};
 
@@ -81,7 +83,9 @@ pub struct Structure {
     /// Largest n_f · m_f and n_f, for the per-thread scratch.
     pub max_jacobian_len: usize,
     pub max_residual_dim: usize,
-    /// The lower triangle of `P H Pᵀ`, `P` the elimination order.
+    /// One triangle of `P H Pᵀ`, `P` the elimination order: the one the factorization's variant
+    /// reads ([`SymbolicFactorization::reads`]: lower for the supernodal, upper for the
+    /// simplicial).
     pub symbolic: SymbolicSparseColMat<usize>,
     /// The row of δ of each row and column of `symbolic` (`P`'s permutation).
     pub eliminated: Vec<usize>,
@@ -201,9 +205,23 @@ impl Structure {
         // the pattern is laid out in elimination order, so that the factorization reads H as it
         // is assembled; `eliminated[k]` is the row of δ of its k-th row and column
         let order = EliminationOrder::new(&blocks, &below);
-        let (col_ptr, row_idx) = lower_pattern(&order.blocks, &order.below);
+        let above = blocks_above(&order.below);
+        let (upper_col_ptr, upper_row_idx) = upper_pattern(&order.blocks, &above);
+        let upper = SymbolicSparseColMat::new_checked(dim, dim, upper_col_ptr, None, upper_row_idx);
+        let cholesky = SymbolicFactorization::in_elimination_order(upper.as_ref(), order.eliminated.clone(), workspace);
+        // H is stored as the triangle the factorization's variant reads
+        let stored = cholesky.reads();
+        let symbolic = match stored {
+            Side::Upper => upper,
+            Side::Lower => {
+                let (col_ptr, row_idx) = lower_pattern(&order.blocks, &order.below);
+                SymbolicSparseColMat::new_checked(dim, dim, col_ptr, None, row_idx)
+            }
+        };
+        let (col_ptr, row_idx) = (symbolic.col_ptr(), symbolic.row_idx());
         let unread_entry = row_idx.len();
-        let positions = BlockPositions::new(&order.blocks, &order.below, &col_ptr, block_of(&order.blocks, dim));
+        let adjacent = if stored == Side::Lower { &order.below } else { &above };
+        let positions = BlockPositions::new(&order.blocks, adjacent, col_ptr, block_of(&order.blocks, dim), stored);
         let mut hessian_destination = Vec::with_capacity(hessian_len);
         let mut last = (usize::MAX, usize::MAX, 0);
         let mut rows = Vec::new();
@@ -216,45 +234,39 @@ impl Structure {
             );
             let reads = &read[plan.gradient_at..plan.gradient_at + plan.local_dim];
             for q in 0..plan.local_dim {
-                // the entry below the one before in the same column and block is the next value
-                // of the column (blocks are stored row-contiguous), so a block's run of rows
-                // needs one position look-up, not one per entry
-                let mut above: Option<(usize, usize)> = None;
+                // where the stored entry of (p, q) is in column q's row of δ, the next row of the
+                // same block is the next value (blocks are stored row-contiguous), so a block's
+                // run of rows needs one position look-up, not one per entry
+                let mut previous: Option<(usize, usize)> = None;
                 for p in q..plan.local_dim {
+                    let (row, col) = positions.stored(rows[p], rows[q]);
                     let at = if !(reads[p] && reads[q]) {
-                        above = None;
+                        previous = None;
                         unread_entry // identically zero, and not in the pattern
-                    } else if rows[p] < rows[q] {
-                        above = None;
-                        positions.at(rows[q], rows[p], &mut last)
+                    } else if col != rows[q] {
+                        previous = None;
+                        positions.at(row, col, &mut last)
                     } else {
-                        let row = rows[p];
-                        let at = match above {
+                        let at = match previous {
                             Some((r, at)) if row == r + 1 && positions.block_of[row] == positions.block_of[r] => at + 1,
-                            _ => positions.at(row, rows[q], &mut last),
+                            _ => positions.at(row, col, &mut last),
                         };
-                        above = Some((row, at));
+                        previous = Some((row, at));
                         at
                     };
-                    debug_assert!(at == unread_entry || row_idx[at] == rows[p].max(rows[q]));
-                    debug_assert!(
-                        at == unread_entry
-                            || at
-                                == positions.at(
-                                    rows[p].max(rows[q]),
-                                    rows[p].min(rows[q]),
-                                    &mut (usize::MAX, usize::MAX, 0)
-                                )
-                    );
+                    debug_assert!(at == unread_entry || row_idx[at] == row);
+                    debug_assert!(at == unread_entry || at == positions.at(row, col, &mut (usize::MAX, usize::MAX, 0)));
                     hessian_destination.push(at);
                 }
             }
         }
-        let diagonal_at = order.position.iter().map(|&k| col_ptr[k]).collect();
-        let symbolic = SymbolicSparseColMat::new_checked(dim, dim, col_ptr, None, row_idx);
-        let (upper_col_ptr, upper_row_idx) = upper_pattern(&order.blocks, &order.below);
-        let upper = SymbolicSparseColMat::new_checked(dim, dim, upper_col_ptr, None, upper_row_idx);
-        let cholesky = SymbolicFactorization::in_elimination_order(upper.as_ref(), order.eliminated.clone(), workspace);
+        // the diagonal is the first stored entry of its column in the lower triangle, the last
+        // in the upper
+        let diagonal_at = order
+            .position
+            .iter()
+            .map(|&k| if stored == Side::Lower { col_ptr[k] } else { col_ptr[k + 1] - 1 })
+            .collect();
         let chunks = chunk_factors(&plans);
         Self {
             key,
@@ -364,23 +376,35 @@ fn block_adjacency(
     below
 }
 
-/// Where an entry of the lower triangle is stored, from the block pattern of
-/// [`lower_pattern`]: column `c` of block B holds the rows `c..` of B, then every row of each
-/// block of `below[B]` after B, in order. So the entry (r, c) of block A ≠ B sits at
-/// `col_ptr[c] + starts[B][k] − (c − B's first column) + (r − A's first row)`, with k the
-/// place of A in `below[B]` and `starts[B][k]` the rows of the blocks before it.
+/// Where an entry of the stored triangle is stored, from its block pattern.
+///
+/// Lower ([`lower_pattern`]): column `c` of block B holds the rows `c..` of B, then every row of
+/// each block of `adjacent[B]` (= `below[B]`) after B, in order, so the entry (r, c) of block
+/// A ≠ B sits at `col_ptr[c] + starts[B][k] − (c − B's first column) + (r − A's first row)`, k
+/// the place of A in `adjacent[B]` and `starts[B][k]` the rows of the blocks before it.
+///
+/// Upper ([`upper_pattern`]): column `c` of block B holds every row of each block of
+/// `adjacent[B]` (the blocks above it, B last), B's own only up to `c`, so the entry (r, c) of
+/// block A ≤ B sits at `col_ptr[c] + starts[B][k] + (r − A's first row)`.
 struct BlockPositions<'a> {
     blocks: &'a [(usize, usize)],
-    below: &'a [Vec<usize>],
+    adjacent: &'a [Vec<usize>],
     col_ptr: &'a [usize],
     block_of: Vec<usize>,
     starts: Vec<Vec<usize>>,
+    side: Side,
 }
 
 impl<'a> BlockPositions<'a> {
     /// `block_of`: the block of each row of δ ([`block_of`]).
-    fn new(blocks: &'a [(usize, usize)], below: &'a [Vec<usize>], col_ptr: &'a [usize], block_of: Vec<usize>) -> Self {
-        let starts = below
+    fn new(
+        blocks: &'a [(usize, usize)],
+        adjacent: &'a [Vec<usize>],
+        col_ptr: &'a [usize],
+        block_of: Vec<usize>,
+        side: Side,
+    ) -> Self {
+        let starts = adjacent
             .iter()
             .map(|adjacent| {
                 let mut at = 0;
@@ -394,23 +418,47 @@ impl<'a> BlockPositions<'a> {
                     .collect()
             })
             .collect();
-        Self { blocks, below, col_ptr, block_of, starts }
+        Self { blocks, adjacent, col_ptr, block_of, starts, side }
     }
 
-    /// Index in the CSC values of (row, col), row ≥ col, an entry of the pattern. `last`: the
-    /// block pair of the call before and the place of A in `below[B]` it found (a factor's
-    /// entries come block pair by block pair, so the search is rarely needed).
+    /// The (row, column) where the triangle stores the entry (`p`, `q`) of the symmetric matrix.
+    fn stored(&self, p: usize, q: usize) -> (usize, usize) {
+        match self.side {
+            Side::Lower => (p.max(q), p.min(q)),
+            Side::Upper => (p.min(q), p.max(q)),
+        }
+    }
+
+    /// Index in the CSC values of (row, col), an entry of the stored triangle's pattern.
+    /// `last`: the block pair of the call before and the place it found (a factor's entries
+    /// come block pair by block pair, so the search is rarely needed).
     fn at(&self, row: usize, col: usize, last: &mut (usize, usize, usize)) -> usize {
         let (a, b) = (self.block_of[row], self.block_of[col]);
-        if a == b {
+        if a == b && self.side == Side::Lower {
             return self.col_ptr[col] + row - col;
         }
         if (last.0, last.1) != (a, b) {
-            let k = self.below[b].binary_search(&a).expect("the pattern holds every factor's entries");
+            let k = self.adjacent[b].binary_search(&a).expect("the pattern holds every factor's entries");
             *last = (a, b, k);
         }
-        self.col_ptr[col] + self.starts[b][last.2] - (col - self.blocks[b].0) + (row - self.blocks[a].0)
+        let within = row - self.blocks[a].0;
+        match self.side {
+            Side::Lower => self.col_ptr[col] + self.starts[b][last.2] - (col - self.blocks[b].0) + within,
+            Side::Upper => self.col_ptr[col] + self.starts[b][last.2] + within,
+        }
     }
+}
+
+/// For each block, the blocks at or above it that share a factor with it (itself last),
+/// sorted: the transpose of `below`.
+fn blocks_above(below: &[Vec<usize>]) -> Vec<Vec<usize>> {
+    let mut above: Vec<Vec<usize>> = vec![Vec::new(); below.len()];
+    for (a, adjacent) in below.iter().enumerate() {
+        for &b in adjacent {
+            above[b].push(a); // a visited in increasing order: each list comes out sorted
+        }
+    }
+    above
 }
 
 /// The elimination order ([`block_amd_order`] on the block graph) and the blocks in it.
@@ -485,15 +533,8 @@ fn lower_pattern(blocks: &[(usize, usize)], below: &[Vec<usize>]) -> (Vec<usize>
 }
 
 /// CSC pattern of the upper triangle (the transpose of [`lower_pattern`]'s): column `c` of block
-/// B holds every row of each block A < B with B in `below[A]`, in order, then the rows of B up to
-/// `c`.
-fn upper_pattern(blocks: &[(usize, usize)], below: &[Vec<usize>]) -> (Vec<usize>, Vec<usize>) {
-    let mut above: Vec<Vec<usize>> = vec![Vec::new(); blocks.len()];
-    for (a, adjacent) in below.iter().enumerate() {
-        for &b in adjacent {
-            above[b].push(a); // a visited in increasing order: each list comes out sorted
-        }
-    }
+/// B holds every row of each block of `above[B]` ([`blocks_above`]: B last), B's own up to `c`.
+fn upper_pattern(blocks: &[(usize, usize)], above: &[Vec<usize>]) -> (Vec<usize>, Vec<usize>) {
     let mut col_ptr = Vec::with_capacity(blocks.iter().map(|b| b.1).sum::<usize>() + 1);
     let mut row_idx = Vec::new();
     col_ptr.push(0);
@@ -590,7 +631,7 @@ mod tests {
         #[test]
         fn the_upper_pattern_is_the_transpose_of_the_lower_one((blocks, below) in block_graph()) {
             let (lower_ptr, lower_rows) = lower_pattern(&blocks, &below);
-            let (upper_ptr, upper_rows) = upper_pattern(&blocks, &below);
+            let (upper_ptr, upper_rows) = upper_pattern(&blocks, &blocks_above(&below));
             prop_assert_eq!(entries(&lower_ptr, &lower_rows, false), entries(&upper_ptr, &upper_rows, true));
             prop_assert_eq!(lower_rows.len(), upper_rows.len());
             // rows sorted within each column, as faer's checked constructor requires
