@@ -205,16 +205,8 @@ pub(super) fn dogleg(run: &mut Run<'_>) -> Result<(), SolveError> {
                 radius = SHRINK * length;
             }
             if new_cost.is_finite() && rho > MIN_GAIN_RATIO && new_cost < cost {
-                run.state = moved;
-                let previous = std::mem::replace(&mut cost, new_cost);
-                run.stats.final_cost = cost;
                 accepted = true;
-                let rule = if step_converged(&delta, x_norm, options) {
-                    Some(Termination::StepConverged)
-                } else {
-                    decrease_converged(previous, cost, options)
-                };
-                if let Some(rule) = rule {
+                if let Some(rule) = run.accept(moved, &mut cost, new_cost, &delta, x_norm) {
                     if full {
                         run.stats.termination = rule;
                         return Ok(());

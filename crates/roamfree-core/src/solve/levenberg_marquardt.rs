@@ -113,16 +113,8 @@ pub(super) fn levenberg_marquardt(run: &mut Run<'_>) -> Result<(), SolveError> {
                 let damped = lambda > NEGLIGIBLE_LAMBDA;
                 lambda = (lambda * MAX_SHRINK.max(1.0 - (2.0 * rho - 1.0).powi(3))).max(MIN_LAMBDA);
                 nu = 2.0;
-                run.state = moved;
-                let previous = std::mem::replace(&mut cost, new_cost);
-                run.stats.final_cost = cost;
                 accepted = true;
-                let rule = if step_converged(&delta, x_norm, options) {
-                    Some(Termination::StepConverged)
-                } else {
-                    decrease_converged(previous, cost, options)
-                };
-                if let Some(rule) = rule {
+                if let Some(rule) = run.accept(moved, &mut cost, new_cost, &delta, x_norm) {
                     if !damped {
                         run.stats.termination = rule;
                         return Ok(());

@@ -261,6 +261,26 @@ impl Run<'_> {
         (moved, cost)
     }
 
+    /// Take an accepted step to `moved`, of cost `new_cost` (`cost` becomes it), and the stop
+    /// rule it satisfies, if any: the step rule on δ, else the decrease rules.
+    pub fn accept(
+        &mut self,
+        moved: Vec<Variable>,
+        cost: &mut f64,
+        new_cost: f64,
+        delta: &DVector<f64>,
+        x_norm: f64,
+    ) -> Option<Termination> {
+        self.state = moved;
+        let previous = std::mem::replace(cost, new_cost);
+        self.stats.final_cost = new_cost;
+        if step_converged(delta, x_norm, self.options) {
+            Some(Termination::StepConverged)
+        } else {
+            decrease_converged(previous, new_cost, self.options)
+        }
+    }
+
     pub fn x_norm(&self) -> f64 {
         free_norm(&self.state, &self.normal_equations.structure().variable_offsets)
     }
