@@ -42,6 +42,12 @@ impl Timeline {
         self.nodes.partition_point(|n| earlier(n.0, t))
     }
 
+    /// `Ok` with the index of the node at exactly `t`, or `Err` with where it would go (the
+    /// times are distinct, so the search is exact).
+    fn search(&self, t: f64) -> Result<usize, usize> {
+        self.nodes.binary_search_by(|n| n.0.total_cmp(&t))
+    }
+
     /// Add a node at `t` (replacing the node at exactly `t`, if any). The newest position is
     /// the one of every new pose, and costs no move.
     pub fn insert(&mut self, t: f64, id: VarId) {
@@ -49,19 +55,14 @@ impl Timeline {
             self.nodes.push_back((t, id));
             return;
         }
-        let i = self.lower_bound(t);
-        match self.nodes.get_mut(i) {
-            Some(node) if node.0.total_cmp(&t) == Ordering::Equal => node.1 = id,
-            _ => self.nodes.insert(i, (t, id)),
+        match self.search(t) {
+            Ok(i) => self.nodes[i].1 = id,
+            Err(i) => self.nodes.insert(i, (t, id)),
         }
     }
 
     pub fn remove(&mut self, t: f64) -> Option<VarId> {
-        let i = self.lower_bound(t);
-        match self.nodes.get(i) {
-            Some(node) if node.0.total_cmp(&t) == Ordering::Equal => self.nodes.remove(i).map(|n| n.1),
-            _ => None,
-        }
+        self.nodes.remove(self.search(t).ok()?).map(|n| n.1)
     }
 
     /// Take out the nodes before `t`, oldest first.
@@ -87,8 +88,7 @@ impl Timeline {
     }
 
     pub fn at(&self, t: f64) -> Option<VarId> {
-        let node = self.nodes.get(self.lower_bound(t))?;
-        (node.0.total_cmp(&t) == Ordering::Equal).then_some(node.1)
+        self.search(t).ok().map(|i| self.nodes[i].1)
     }
 
     /// Every node, oldest first.

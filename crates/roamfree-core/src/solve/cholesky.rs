@@ -145,23 +145,12 @@ impl SymbolicFactorization {
     /// `pattern` in the order they are eliminated, as [`block_amd`] gives it), for the variant
     /// its size calls for (see the module docs).
     pub fn new(pattern: SymbolicSparseColMatRef<'_, usize>, ordering: &[usize]) -> Self {
-        Self::new_in(pattern, ordering, &CholeskyWorkspace::default())
-    }
-
-    /// [`Self::new`], its factorizations using `workspace`'s buffers.
-    pub fn new_in(
-        pattern: SymbolicSparseColMatRef<'_, usize>,
-        ordering: &[usize],
-        workspace: &CholeskyWorkspace,
-    ) -> Self {
         let mut inverse = vec![0; ordering.len()];
         for (position, &column) in ordering.iter().enumerate() {
             inverse[column] = position;
         }
         let perm = PermRef::new_checked(ordering, &inverse, ordering.len());
-        let mut analysis = Self::analyse(pattern, SymmetricOrdering::Custom(perm), variant_for(pattern.ncols()));
-        analysis.workspace = Arc::clone(&workspace.0);
-        analysis
+        Self::analyse(pattern, SymmetricOrdering::Custom(perm), variant_for(pattern.ncols()))
     }
 
     /// Analyse a matrix whose columns are already in elimination order, from the pattern of its
@@ -174,7 +163,7 @@ impl SymbolicFactorization {
     /// analysis.
     pub fn in_elimination_order(
         upper: SymbolicSparseColMatRef<'_, usize>,
-        columns: Vec<usize>,
+        columns: Arc<[usize]>,
         workspace: &CholeskyWorkspace,
     ) -> Self {
         debug_assert_eq!(columns.len(), upper.ncols());
@@ -188,7 +177,7 @@ impl SymbolicFactorization {
             preferred: Arc::new(preferred),
             alternative: OnceLock::new(),
             workspace: Arc::clone(&workspace.0),
-            columns: Some(columns.into()),
+            columns: Some(columns),
             reads,
         }
     }
@@ -229,15 +218,17 @@ impl SymbolicFactorization {
                     symbolic_cholesky(pattern, Side::Upper, SymmetricOrdering::Identity, variant)
                 }
                 None => {
-                    symbolic_cholesky(upper_of(pattern).as_ref(), Side::Upper, SymmetricOrdering::Identity, variant)
+                    let upper = pattern.transpose().to_col_major().expect("the transpose of a valid pattern");
+                    symbolic_cholesky(upper.as_ref(), Side::Upper, SymmetricOrdering::Identity, variant)
                 }
             })
         })
     }
 
-    /// Factorize `h` (the triangle of [`Self::reads`], on the analysed pattern), retrying with the other variant
-    /// if the preferred one meets a non-positive pivot on a matrix large enough to have two (see
-    /// the module docs). The column reported is where the simplicial variant broke down.
+    /// Factorize `h` (the triangle of [`Self::reads`], on the analysed pattern), retrying with
+    /// the other variant if the preferred one meets a non-positive pivot on a matrix large
+    /// enough to have two (see the module docs). The column reported is where the simplicial
+    /// variant broke down.
     pub fn factorize(&self, h: SparseColMatRef<'_, usize, f64>) -> Result<CholeskyFactor, NotPositiveDefinite> {
         let attach = |mut factor: CholeskyFactor| {
             factor.columns = self.columns.clone();
@@ -314,8 +305,9 @@ fn forced(supernodal: bool) -> SupernodalThreshold {
     }
 }
 
-/// faer's symbolic Cholesky of the lower triangle `pattern` on `ordering`, the variant chosen by
-/// `threshold`.
+/// faer's symbolic Cholesky of the triangle `side` of a matrix, its pattern `pattern`, on
+/// `ordering`, the variant chosen by `threshold` (with [`SymmetricOrdering::Identity`] faer reads
+/// the pattern as the upper triangle, whatever `side` says).
 fn symbolic_cholesky(
     pattern: SymbolicSparseColMatRef<'_, usize>,
     side: Side,
@@ -324,29 +316,6 @@ fn symbolic_cholesky(
 ) -> SymbolicCholesky<usize> {
     let params = CholeskySymbolicParams { supernodal_flop_ratio_threshold: threshold, ..Default::default() };
     factorize_symbolic_cholesky(pattern, side, ordering, params).expect("symbolic Cholesky of a valid pattern")
-}
-
-/// The upper triangle of the symmetric matrix whose lower triangle is `lower` (its transpose),
-/// rows sorted in each column.
-fn upper_of(lower: SymbolicSparseColMatRef<'_, usize>) -> SymbolicSparseColMat<usize> {
-    let n = lower.ncols();
-    let mut col_ptr = vec![0usize; n + 1];
-    for &row in lower.row_idx() {
-        col_ptr[row + 1] += 1;
-    }
-    for j in 0..n {
-        col_ptr[j + 1] += col_ptr[j];
-    }
-    let mut next = col_ptr[..n].to_vec();
-    let mut row_idx = vec![0usize; lower.row_idx().len()];
-    // columns visited in increasing order: each column of the transpose fills sorted
-    for j in 0..n {
-        for row in lower.row_idx_of_col(j) {
-            row_idx[next[row]] = j;
-            next[row] += 1;
-        }
-    }
-    SymbolicSparseColMat::new_checked(n, n, col_ptr, None, row_idx)
 }
 
 fn numeric(
@@ -532,7 +501,7 @@ mod tests {
             let upper = permuted(&h, &columns, Side::Upper);
             let analysis = SymbolicFactorization::in_elimination_order(
                 upper.symbolic(),
-                columns.clone(),
+                columns.clone().into(),
                 &CholeskyWorkspace::default(),
             );
             // the small matrix gets the simplicial variant, which reads the upper triangle
@@ -552,7 +521,7 @@ mod tests {
             let upper = permuted(&singular, &columns, Side::Upper);
             let analysis = SymbolicFactorization::in_elimination_order(
                 upper.symbolic(),
-                columns.clone(),
+                columns.clone().into(),
                 &CholeskyWorkspace::default(),
             );
             let sparse = permuted(&singular, &columns, analysis.reads());

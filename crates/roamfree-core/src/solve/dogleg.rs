@@ -38,12 +38,11 @@
 
 use nalgebra::DVector;
 
+use super::levenberg_marquardt::MIN_GAIN_RATIO;
 use super::normal_equations::LinearSystem;
 use super::optimizer::{marquardt_scaling, Run, SolveError, Termination};
 use super::stopping::{decrease_converged, gradient_converged, step_converged};
 
-/// Smallest gain ratio of a step that is taken (Levenberg-Marquardt's).
-const MIN_GAIN_RATIO: f64 = 1e-3;
 /// Above this gain ratio the region grows, below [`SHRINK_BELOW`] it shrinks.
 const GROW_ABOVE: f64 = 0.75;
 const SHRINK_BELOW: f64 = 0.25;
@@ -99,9 +98,7 @@ impl Steps {
         let h_delta = &self.h_cauchy * a + &self.h_gauss_newton * b;
         -gradient.dot(delta) - 0.5 * delta.dot(&h_delta)
     }
-}
 
-impl Steps {
     /// The Cauchy point and the products `H δ` for the Gauss-Newton step `gauss_newton` of the
     /// gradient `gradient`, with Marquardt's `scaling` (D²) and `product(v) = H v`.
     fn new(

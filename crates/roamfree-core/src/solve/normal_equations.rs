@@ -279,7 +279,8 @@ impl NormalEquations {
         }
     }
 
-    /// `H v` for the `H = JᵀJ` of `system` (its lower triangle stored, in elimination order).
+    /// `H v` for the `H = JᵀJ` of `system` (one triangle stored, in elimination order: each
+    /// entry off the diagonal stands for itself and its mirror).
     pub fn hessian_product(&self, system: &LinearSystem, v: &DVector<f64>) -> DVector<f64> {
         let s = self.structure();
         let (col_ptr, row_idx) = (s.symbolic.col_ptr(), s.symbolic.row_idx());

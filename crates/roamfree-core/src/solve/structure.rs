@@ -12,10 +12,10 @@
 //!   order (a diagonal entry in every column, so that damping always has a place), built at
 //!   block level from the variable adjacency and expanded to scalars — rows sorted within each
 //!   column; the triangle is the one the factorization's variant reads, the lower for the
-//!   supernodal, the upper for the simplicial. Assembled in the order it is eliminated, `H` goes to the factorization as it is
-//!   (faer would otherwise copy every entry into its ordering at every factorization: a
-//!   quarter of the factorization time of an online update of the simulation, a fifth of the
-//!   LURCH calibration's); δ, the gradient and every right-hand side stay in the layout's
+//!   supernodal, the upper for the simplicial. Assembled in the order it is eliminated, `H`
+//!   goes to the factorization as it is (faer would otherwise copy every entry into its
+//!   ordering at every factorization: a quarter of the factorization time of an online update
+//!   of the simulation, a fifth of the LURCH calibration's); δ, the gradient and every right-hand side stay in the layout's
 //!   order, and [`Structure::eliminated`] maps between the two. A factor may declare
 //!   coordinates its residual never reads ([`Factor::unread_coordinates`](super::Factor)):
 //!   their columns of `J_f` are zero, so are their products, and a variable's block is split
@@ -37,6 +37,7 @@
 use std::collections::hash_map::DefaultHasher;
 use std::hash::{Hash, Hasher};
 use std::ops::Range;
+use std::sync::Arc;
 
 use faer::sparse::SymbolicSparseColMat;
 use faer::Side;
@@ -87,10 +88,11 @@ pub struct Structure {
     /// reads ([`SymbolicFactorization::reads`]: lower for the supernodal, upper for the
     /// simplicial).
     pub symbolic: SymbolicSparseColMat<usize>,
-    /// The row of δ of each row and column of `symbolic` (`P`'s permutation).
-    pub eliminated: Vec<usize>,
-    /// CSC index of the diagonal entry of each row of δ (the first of its column: only the
-    /// lower triangle is stored).
+    /// The row of δ of each row and column of `symbolic` (`P`'s permutation; the factorization
+    /// shares it, to map right-hand sides).
+    pub eliminated: Arc<[usize]>,
+    /// CSC index of the diagonal entry of each row of δ (the first stored entry of its column in
+    /// the lower triangle, the last in the upper).
     pub diagonal_at: Vec<usize>,
     pub cholesky: SymbolicFactorization,
     /// Contiguous factor ranges, linearized one per rayon task.
@@ -208,7 +210,8 @@ impl Structure {
         let above = blocks_above(&order.below);
         let (upper_col_ptr, upper_row_idx) = upper_pattern(&order.blocks, &above);
         let upper = SymbolicSparseColMat::new_checked(dim, dim, upper_col_ptr, None, upper_row_idx);
-        let cholesky = SymbolicFactorization::in_elimination_order(upper.as_ref(), order.eliminated.clone(), workspace);
+        let eliminated: Arc<[usize]> = order.eliminated.into();
+        let cholesky = SymbolicFactorization::in_elimination_order(upper.as_ref(), Arc::clone(&eliminated), workspace);
         // H is stored as the triangle the factorization's variant reads
         let stored = cholesky.reads();
         let symbolic = match stored {
@@ -281,7 +284,7 @@ impl Structure {
             max_jacobian_len,
             max_residual_dim,
             symbolic,
-            eliminated: order.eliminated,
+            eliminated,
             diagonal_at,
             cholesky,
             chunks,
