@@ -392,16 +392,11 @@ def main(argv=None) -> None:
 
     batch, online, checks = {}, {}, None
     for _ in range(args.repeats):
-        if "rf-batch" in methods:
-            r = R.run_batch(log, huber=huber)
-            st = r["stats"]
-            r |= {"iterations": st.iterations, "own_cost": st.final_cost}
-            batch.setdefault("roamfree LM", []).append(batch_row(log, "roamfree LM", r, huber) | {"raw": r})
-        if "rf-dogleg" in methods:
-            r = R.run_batch(log, solver="DL", huber=huber)
-            st = r["stats"]
-            r |= {"iterations": st.iterations, "own_cost": st.final_cost}
-            batch.setdefault("roamfree dogleg", []).append(batch_row(log, "roamfree dogleg", r, huber) | {"raw": r})
+        for method, solver, name in (("rf-batch", "LM", "roamfree LM"), ("rf-dogleg", "DL", "roamfree dogleg")):
+            if method in methods:
+                r = R.run_batch(log, solver=solver, huber=huber)
+                r |= {"iterations": r["stats"].iterations, "own_cost": r["stats"].final_cost}
+                batch.setdefault(name, []).append(batch_row(log, name, r, huber) | {"raw": r})
         if "gtsam-lm" in methods:
             r = run_gtsam_batch(log, huber)
             name = "GTSAM LevenbergMarquardtOptimizer"
