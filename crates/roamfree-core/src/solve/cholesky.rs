@@ -116,7 +116,7 @@ pub struct CholeskyFactor {
 /// Buffers kept between factorizations: `L`'s values (several megabytes on a calibration
 /// window) and faer's scratch. Fresh ones cost a page fault per 4 KiB on first touch, which on
 /// the LURCH calibration was a third of the factorization's time. Shared by the analyses of
-/// successive patterns ([`SymbolicFactorization::new_in`]): a sliding window changes its pattern
+/// successive patterns ([`SymbolicFactorization::in_elimination_order`]): a sliding window changes its pattern
 /// at every update, and its buffers then keep their capacity from one to the next.
 #[derive(Clone, Debug, Default)]
 pub struct CholeskyWorkspace(Arc<Workspace>);

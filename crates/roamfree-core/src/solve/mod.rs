@@ -18,6 +18,7 @@
 //! `½ ρ(‖r_k‖²)`, minimised by iteratively reweighted least squares. On request, marginal
 //! covariances are recovered from the same normal equations ([`covariance`]).
 
+mod block_pattern;
 pub mod cholesky;
 pub mod covariance;
 pub mod dogleg;
