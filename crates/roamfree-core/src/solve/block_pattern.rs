@@ -81,6 +81,49 @@ impl<'a> BlockPositions<'a> {
     }
 }
 
+impl BlockPositions<'_> {
+    /// Append the stored positions of the entries `(p, q)`, `p` in `first..first + len`, rows
+    /// of one block, to `out`. In one column (`q` before them in the lower triangle, after them
+    /// in the upper) they are consecutive; in one row they follow the columns' pointers, at a
+    /// fixed distance from each (the rows of the block above the diagonal in the lower triangle
+    /// shorten each next column by one).
+    pub(super) fn run_into(
+        &self,
+        first: usize,
+        len: usize,
+        q: usize,
+        last: &mut (usize, usize, usize),
+        out: &mut Vec<usize>,
+    ) {
+        let end = first + len - 1;
+        let ((row_first, col_first), (row_end, col_end)) = (self.stored(first, q), self.stored(end, q));
+        if col_first == q && col_end == q {
+            let at = self.at(row_first, q, last);
+            out.extend(at..at + len);
+        } else if row_first == q && row_end == q {
+            let at = self.at(q, col_first, last);
+            let columns = first..first + len;
+            match self.side {
+                Side::Lower => {
+                    let offset = at + first - self.col_ptr[first];
+                    out.extend(columns.map(|c| self.col_ptr[c] + offset - c));
+                }
+                Side::Upper => {
+                    let offset = at - self.col_ptr[first];
+                    out.extend(columns.map(|c| self.col_ptr[c] + offset));
+                }
+            }
+        } else {
+            // the run straddles q (a variable named twice is one set of columns, so this is
+            // only reached by a caller's mistake): entry by entry
+            out.extend((first..=end).map(|p| {
+                let (row, col) = self.stored(p, q);
+                self.at(row, col, last)
+            }));
+        }
+    }
+}
+
 /// For each block, the blocks at or above it that share a factor with it (itself last),
 /// sorted: the transpose of `below`.
 pub(super) fn blocks_above(below: &[Vec<usize>]) -> Vec<Vec<usize>> {

@@ -134,7 +134,7 @@ impl NormalEquations {
         let factors = enabled_factors(graph);
         let key = structure_key(layout, &factors);
         if self.structure.as_ref().map(|s| s.key) != Some(key) {
-            let structure = Structure::build(graph, layout, &factors, key, &self.workspace);
+            let structure = Structure::build(graph, layout, &factors, key, &self.workspace, self.structure.take());
             // the buffers keep their capacity (and their pages) from the structure before
             for (buffer, len) in [
                 (&mut self.hessian, structure.hessian_len()),
@@ -230,8 +230,9 @@ impl NormalEquations {
     }
 
     /// [`Self::linearize`], except that the factors with `Some` in `reuse` (in the structure's
-    /// order; an empty slice reuses nothing) are not linearized: their local system is copied
-    /// from it ([`super::relinearization`]).
+    /// order; an empty slice reuses nothing) are not linearized: their local system is
+    /// assembled from it ([`super::relinearization`]), and [`Self::local_system`] holds only
+    /// the others.
     pub fn linearize_reusing(
         &mut self,
         factors: &[&FactorEntry],
@@ -253,12 +254,31 @@ impl NormalEquations {
         let start = Instant::now();
         // one entry past the pattern takes the products of unread coordinates (identically zero)
         let mut values = vec![0.0; structure.nnz() + 1];
-        for (&d, &h) in structure.hessian_destination.iter().zip(&self.hessian) {
-            values[d] += h;
-        }
         let mut gradient = DVector::zeros(structure.dim);
-        for (&d, &g) in structure.gradient_destination.iter().zip(&self.gradient) {
-            gradient[d] += g;
+        if reuse.is_empty() {
+            for (&d, &h) in structure.hessian_destination.iter().zip(&self.hessian) {
+                values[d] += h;
+            }
+            for (&d, &g) in structure.gradient_destination.iter().zip(&self.gradient) {
+                gradient[d] += g;
+            }
+        } else {
+            // a reused factor is scattered from where it is kept, not copied into the buffers
+            // first: on an online window nearly every factor is reused
+            for (f, plan) in structure.factors.iter().enumerate() {
+                let h = plan.hessian_at..plan.hessian_at + plan.local_dim * (plan.local_dim + 1) / 2;
+                let g = plan.gradient_at..plan.gradient_at + plan.local_dim;
+                let (local_h, local_g) = match reuse.get(f) {
+                    Some(Some(local)) => (&local.hessian[..], &local.gradient[..]),
+                    _ => (&self.hessian[h.clone()], &self.gradient[g.clone()]),
+                };
+                for (&d, &v) in structure.hessian_destination[h].iter().zip(local_h) {
+                    values[d] += v;
+                }
+                for (&d, &v) in structure.gradient_destination[g].iter().zip(local_g) {
+                    gradient[d] += v;
+                }
+            }
         }
         values.truncate(structure.nnz());
         let cost = self.costs.iter().sum();
@@ -407,9 +427,7 @@ fn linearize_task(
         let entry = factors[f];
         let (n, m) = (plan.residual_dim, plan.local_dim);
         if let Some(Some(local)) = reuse.get(f) {
-            task.hessian[plan.hessian_at - h0..plan.hessian_at - h0 + local.hessian.len()]
-                .copy_from_slice(&local.hessian);
-            task.gradient[plan.gradient_at - g0..plan.gradient_at - g0 + m].copy_from_slice(&local.gradient);
+            // its Hessian and gradient are scattered from `local` at assembly
             *cost = local.cost;
             continue;
         }

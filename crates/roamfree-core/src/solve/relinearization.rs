@@ -46,10 +46,12 @@
 //! reused, [`super::graph`]), so a cached factor is valid as long as the *generation* of the
 //! linearization point of each of its variables is the one it was linearized at.
 
-use std::collections::HashMap;
 use std::time::Instant;
 
 use nalgebra::DVector;
+// a map hashed per factor of the window at every update: SipHash's resistance to chosen keys
+// buys nothing for ids the graph hands out, and costs as much as the look-up
+use rustc_hash::FxHashMap as HashMap;
 
 use super::graph::{FactorId, VarId, Variable};
 use super::normal_equations::{LinearSystem, LocalSystem};
@@ -126,13 +128,27 @@ impl LinearizationCache {
     }
 }
 
+/// Each factor's variables (their indices in the run's state), as the structure lists them: one
+/// copy of its flat list, so that the solver can be borrowed mutably while they are read.
+struct Slots {
+    variables: Vec<usize>,
+    of: Vec<std::ops::Range<usize>>,
+}
+
+impl Slots {
+    fn of(&self, factor: usize) -> &[usize] {
+        &self.variables[self.of[factor].clone()]
+    }
+}
+
 /// Incremental Gauss-Newton over the run's factors (see the module docs).
 pub(super) fn incremental_gauss_newton(run: &mut Run<'_>, cache: &mut LinearizationCache) -> Result<(), SolveError> {
     let threshold = run.options.relinearization_threshold;
     let (variable_ids, offsets, plan_ids, slots) = {
         let s = run.normal_equations.structure();
         let plan_ids: Vec<FactorId> = s.factors.iter().map(|p| p.id).collect();
-        let slots: Vec<Vec<usize>> = s.factors.iter().map(|p| s.slot_variables[p.slots.clone()].to_vec()).collect();
+        let slots =
+            Slots { variables: s.slot_variables.clone(), of: s.factors.iter().map(|p| p.slots.clone()).collect() };
         (s.variable_ids.clone(), s.variable_offsets.clone(), plan_ids, slots)
     };
     // what left the graph leaves the cache (both id lists are sorted)
@@ -152,11 +168,11 @@ pub(super) fn incremental_gauss_newton(run: &mut Run<'_>, cache: &mut Linearizat
         }
         let reuse: Vec<Option<&LocalSystem>> = plan_ids
             .iter()
-            .zip(&slots)
+            .enumerate()
             .zip(&run.factors)
-            .map(|((id, slots), entry)| {
+            .map(|((f, id), entry)| {
                 let cached = cache.factors.get(id)?;
-                let current = slots.iter().map(|&i| generations[i]);
+                let current = slots.of(f).iter().map(|&i| generations[i]);
                 let valid = cached.generations.iter().copied().eq(current) && cached.kernel == entry.robust;
                 valid.then_some(&cached.local)
             })
@@ -168,7 +184,7 @@ pub(super) fn incremental_gauss_newton(run: &mut Run<'_>, cache: &mut Linearizat
         run.stats.timings.assembly += system.assembly_seconds;
         drop(reuse);
         for &f in &stale {
-            let generations = slots[f].iter().map(|&i| generations[i]).collect();
+            let generations = slots.of(f).iter().map(|&i| generations[i]).collect();
             let local = run.normal_equations.local_system(f);
             cache.factors.insert(plan_ids[f], CachedFactor { local, generations, kernel: run.factors[f].robust });
         }
@@ -200,8 +216,8 @@ pub(super) fn incremental_gauss_newton(run: &mut Run<'_>, cache: &mut Linearizat
         let start = Instant::now();
         let locals: Vec<Option<&LocalSystem>> = plan_ids
             .iter()
-            .zip(&slots)
-            .map(|(id, slots)| slots.iter().any(|&i| pinned[i]).then(|| &cache.factors[id].local))
+            .enumerate()
+            .map(|(f, id)| slots.of(f).iter().any(|&i| pinned[i]).then(|| &cache.factors[id].local))
             .collect();
         let checked = CheckedCost { run: &*run, locals: &locals, points: &points };
         let cost = checked.at(&run.state);

@@ -98,6 +98,50 @@ pub struct Structure {
     pub cholesky: SymbolicFactorization,
     /// Contiguous factor ranges, linearized one per rayon task.
     pub chunks: Vec<Range<usize>>,
+    /// Buffers only [`Structure::build`] uses, kept for the next structure.
+    scratch: Scratch,
+}
+
+/// Buffers of the build that outlive it, so that the next structure reuses their memory: an
+/// online window rebuilds its structure at every update, and fresh buffers of this size are
+/// faulted in page by page each time.
+#[derive(Default)]
+struct Scratch {
+    by_variable: Vec<(VarId, usize)>,
+    dense_of_slot: Vec<usize>,
+    read: Vec<bool>,
+    runs: Vec<ColumnRun>,
+}
+
+/// What a new structure takes over from the one it replaces.
+#[derive(Default)]
+struct Buffers {
+    factors: Vec<FactorPlan>,
+    slot_variables: Vec<usize>,
+    slot_columns: Vec<Option<usize>>,
+    hessian_destination: Vec<usize>,
+    gradient_destination: Vec<usize>,
+    by_variable: Vec<(VarId, usize)>,
+    dense_of_slot: Vec<usize>,
+    read: Vec<bool>,
+    runs: Vec<ColumnRun>,
+}
+
+impl From<Structure> for Buffers {
+    fn from(s: Structure) -> Self {
+        let Scratch { by_variable, dense_of_slot, read, runs } = s.scratch;
+        Self {
+            factors: s.factors,
+            slot_variables: s.slot_variables,
+            slot_columns: s.slot_columns,
+            hessian_destination: s.hessian_destination,
+            gradient_destination: s.gradient_destination,
+            by_variable,
+            dense_of_slot,
+            read,
+            runs,
+        }
+    }
 }
 
 /// The enabled factors, in the order of the structure.
@@ -127,31 +171,50 @@ pub fn structure_key(layout: &Layout, factors: &[(FactorId, &FactorEntry)]) -> u
 }
 
 impl Structure {
-    /// The structure of `factors` on `layout`; its factorizations use `workspace`'s buffers.
+    /// The structure of `factors` on `layout`; its factorizations use `workspace`'s buffers, and it
+    /// reuses the memory of `recycle`, the structure it replaces.
     pub fn build(
         graph: &FactorGraph,
         layout: &Layout,
         factors: &[(FactorId, &FactorEntry)],
         key: u64,
         workspace: &CholeskyWorkspace,
+        recycle: Option<Structure>,
     ) -> Self {
         let dim = layout.dim;
-        let mut variable_ids: Vec<VarId> =
-            factors.iter().flat_map(|(_, entry)| entry.factor.variables().iter().copied()).collect();
-        variable_ids.sort_unstable();
-        variable_ids.dedup();
-        let dense = |v: VarId| variable_ids.binary_search(&v).expect("a factor's variable is in the list");
+        let recycled = recycle.map(Buffers::from).unwrap_or_default();
+        // every slot's variable beside its place: one sort gives the dense list and each slot's
+        // index in it, where a search per slot would cost a mispredicted branch per step
+        let mut by_variable = recycled.by_variable;
+        by_variable.clear();
+        by_variable.extend(factors.iter().flat_map(|(_, entry)| entry.factor.variables().iter().copied()).zip(0..));
+        by_variable.sort_unstable();
+        let mut variable_ids: Vec<VarId> = Vec::with_capacity(by_variable.len());
+        let mut dense_of_slot = recycled.dense_of_slot;
+        dense_of_slot.clear();
+        dense_of_slot.resize(by_variable.len(), 0);
+        for &(v, slot) in &by_variable {
+            if variable_ids.last() != Some(&v) {
+                variable_ids.push(v);
+            }
+            dense_of_slot[slot] = variable_ids.len() - 1;
+        }
         let variable_offsets: Vec<Option<usize>> =
             variable_ids.iter().map(|id| layout.offsets.get(id).copied()).collect();
         let tangent_dims: Vec<usize> = variable_ids.iter().map(|id| graph.variables[id].domain.tangent_dim()).collect();
 
         // per factor: slots, local columns, and the global row of each local column
-        let mut plans = Vec::with_capacity(factors.len());
-        let mut slot_variables = Vec::new();
-        let mut slot_columns = Vec::new();
-        let mut gradient_destination = Vec::new();
+        let mut plans = recycled.factors;
+        plans.clear();
+        let mut slot_variables = recycled.slot_variables;
+        slot_variables.clear();
+        let mut slot_columns = recycled.slot_columns;
+        slot_columns.clear();
+        let mut gradient_destination = recycled.gradient_destination;
+        gradient_destination.clear();
         // beside each local column: whether the factor's residual reads it
-        let mut read = Vec::new();
+        let mut read = recycled.read;
+        read.clear();
         let mut hessian_len = 0;
         let (mut max_jacobian_len, mut max_residual_dim) = (0, 0);
         let mut seen: Vec<(VarId, usize)> = Vec::new();
@@ -160,7 +223,7 @@ impl Structure {
             let mut local_dim = 0;
             seen.clear();
             for &v in entry.factor.variables() {
-                let d = dense(v);
+                let d = dense_of_slot[slot_variables.len()];
                 slot_variables.push(d);
                 let column = variable_offsets[d].map(|offset| {
                     if let Some(&(_, c)) = seen.iter().find(|(w, _)| *w == v) {
@@ -226,44 +289,18 @@ impl Structure {
         let unread_entry = row_idx.len();
         let adjacent = if stored == Side::Lower { &order.below } else { &above };
         let positions = BlockPositions::new(&order.blocks, adjacent, col_ptr, block_of(&order.blocks, dim), stored);
-        let mut hessian_destination = Vec::with_capacity(hessian_len);
+        let mut hessian_destination = recycled.hessian_destination;
+        hessian_destination.clear();
+        hessian_destination.reserve(hessian_len);
+        let mut runs = recycled.runs;
         let mut last = (usize::MAX, usize::MAX, 0);
-        let mut rows = Vec::new();
         for plan in &plans {
-            rows.clear();
-            rows.extend(
-                gradient_destination[plan.gradient_at..plan.gradient_at + plan.local_dim]
-                    .iter()
-                    .map(|&r| order.position[r]),
-            );
-            let reads = &read[plan.gradient_at..plan.gradient_at + plan.local_dim];
-            for q in 0..plan.local_dim {
-                // where the stored entry of (p, q) is in column q's row of δ, the next row of the
-                // same block is the next value (blocks are stored row-contiguous), so a block's
-                // run of rows needs one position look-up, not one per entry
-                let mut previous: Option<(usize, usize)> = None;
-                for p in q..plan.local_dim {
-                    let (row, col) = positions.stored(rows[p], rows[q]);
-                    let at = if !(reads[p] && reads[q]) {
-                        previous = None;
-                        unread_entry // identically zero, and not in the pattern
-                    } else if col != rows[q] {
-                        previous = None;
-                        positions.at(row, col, &mut last)
-                    } else {
-                        let at = match previous {
-                            Some((r, at)) if row == r + 1 && positions.block_of[row] == positions.block_of[r] => at + 1,
-                            _ => positions.at(row, col, &mut last),
-                        };
-                        previous = Some((row, at));
-                        at
-                    };
-                    debug_assert!(at == unread_entry || row_idx[at] == row);
-                    debug_assert!(at == unread_entry || at == positions.at(row, col, &mut (usize::MAX, usize::MAX, 0)));
-                    hessian_destination.push(at);
-                }
-            }
+            let local = plan.gradient_at..plan.gradient_at + plan.local_dim;
+            let rows = gradient_destination[local.clone()].iter().map(|&r| order.position[r]);
+            runs_of(rows, &read[local], &positions.block_of, &mut runs);
+            destinations_of(&runs, &positions, unread_entry, &mut last, &mut hessian_destination, row_idx);
         }
+        debug_assert_eq!(hessian_destination.len(), hessian_len);
         // the diagonal is the first stored entry of its column in the lower triangle, the last
         // in the upper
         let diagonal_at = order
@@ -289,6 +326,7 @@ impl Structure {
             diagonal_at,
             cholesky,
             chunks,
+            scratch: Scratch { by_variable, dense_of_slot, read, runs },
         }
     }
 
@@ -378,6 +416,77 @@ fn block_adjacency(
         adjacent.dedup();
     }
     below
+}
+
+/// A run of one factor's local columns whose rows of `P H Pᵀ` are consecutive and in one block,
+/// all read by the factor or all unread: their entries in a column (or a row) of the stored
+/// triangle are consecutive, so a run needs one position look-up rather than one per entry.
+#[derive(Clone, Copy, Debug)]
+struct ColumnRun {
+    /// First row of `P H Pᵀ`, and how many.
+    row: usize,
+    len: usize,
+    read: bool,
+}
+
+/// The runs of a factor's local columns, `rows` their rows of `P H Pᵀ` in local order.
+fn runs_of(rows: impl Iterator<Item = usize>, read: &[bool], block_of: &[usize], runs: &mut Vec<ColumnRun>) {
+    runs.clear();
+    for (row, &read) in rows.zip(read) {
+        if let Some(last) = runs.last_mut() {
+            if last.read == read && row == last.row + last.len && block_of[row] == block_of[last.row] {
+                last.len += 1;
+                continue;
+            }
+        }
+        runs.push(ColumnRun { row, len: 1, read });
+    }
+}
+
+/// The CSC index of every entry of a factor's local lower triangle, in the order
+/// `for q in 0..m { for p in q..m }`, its local columns given as `runs`; `unread` for a product
+/// with an unread coordinate.
+fn destinations_of(
+    runs: &[ColumnRun],
+    positions: &BlockPositions<'_>,
+    unread: usize,
+    last: &mut (usize, usize, usize),
+    out: &mut Vec<usize>,
+    row_idx: &[usize],
+) {
+    let first = out.len();
+    for (r, run) in runs.iter().enumerate() {
+        for i in 0..run.len {
+            let q = run.row + i;
+            // p from q on: the rest of q's run, then every later run
+            let own = ColumnRun { row: q, len: run.len - i, read: run.read };
+            for p in std::iter::once(&own).chain(&runs[r + 1..]) {
+                if run.read && p.read {
+                    positions.run_into(p.row, p.len, q, last, out);
+                } else {
+                    // identically zero, and not in the pattern
+                    out.extend(std::iter::repeat_n(unread, p.len));
+                }
+            }
+        }
+    }
+    if cfg!(debug_assertions) {
+        // entry by entry, as the triangle is defined
+        let rows: Vec<(usize, bool)> =
+            runs.iter().flat_map(|r| (r.row..r.row + r.len).map(|row| (row, r.read))).collect();
+        let mut at = first;
+        for (q, &(row_q, read_q)) in rows.iter().enumerate() {
+            for &(row_p, read_p) in &rows[q..] {
+                let (row, col) = positions.stored(row_p, row_q);
+                let expected =
+                    if read_p && read_q { positions.at(row, col, &mut (usize::MAX, usize::MAX, 0)) } else { unread };
+                debug_assert_eq!(out[at], expected, "the destination of ({row_p}, {row_q})");
+                debug_assert!(expected == unread || row_idx[expected] == row);
+                at += 1;
+            }
+        }
+        debug_assert_eq!(at, out.len());
+    }
 }
 
 /// Contiguous ranges of factors of about equal work (∝ n_f m_f²), a few per thread; one range
