@@ -81,51 +81,59 @@ impl<'a> BlockPositions<'a> {
     }
 }
 
+/// The stored position of the entry `(p, q)` and in which of the two its line lies: in `q`'s
+/// column (`in_column`), or in `q`'s row across the columns of `p`'s block.
+#[derive(Clone, Copy, Debug)]
+pub(super) struct RunPair {
+    pub(super) at: usize,
+    pub(super) in_column: bool,
+}
+
 impl BlockPositions<'_> {
-    /// Append the stored positions of the entries `(p, q)`, `p` in `first..first + len`, rows
-    /// of one block, to `out`. In one column (`q` before them in the lower triangle, after them
-    /// in the upper) they are consecutive; in one row they follow the columns' pointers, at a
-    /// fixed distance from each (the rows of the block above the diagonal in the lower triangle
-    /// shorten each next column by one).
+    pub(super) fn side(&self) -> Side {
+        self.side
+    }
+
+    /// Where column `c` starts.
+    pub(super) fn column_start(&self, c: usize) -> usize {
+        self.col_ptr[c]
+    }
+
+    /// The part of an entry's position that depends on its column `c` alone, the rest being
+    /// fixed by the pair of blocks and the row within its block: `col_ptr[c]`, less `c` in the
+    /// lower triangle, where each next column of a block starts one row further down.
+    pub(super) fn column_term(&self, c: usize) -> usize {
+        match self.side {
+            Side::Lower => self.col_ptr[c] - c,
+            Side::Upper => self.col_ptr[c],
+        }
+    }
+
+    /// [`RunPair`] of the entry `(p, q)`.
+    pub(super) fn pair(&self, p: usize, q: usize, last: &mut (usize, usize, usize)) -> RunPair {
+        let (row, col) = self.stored(p, q);
+        RunPair { at: self.at(row, col, last), in_column: col == q }
+    }
+
+    /// The stored positions of the entries `(p, q)`, `p` in `first..first + len` (rows of one
+    /// block), written to `out` (`len` long), entry by entry: for a run whose rows lie on both
+    /// sides of `q`, which the callers' runs never are (a variable named twice by a factor is
+    /// one set of its columns).
     pub(super) fn run_into(
         &self,
         first: usize,
         len: usize,
         q: usize,
         last: &mut (usize, usize, usize),
-        out: &mut Vec<usize>,
+        out: &mut [usize],
     ) {
-        let end = first + len - 1;
-        let ((row_first, col_first), (row_end, col_end)) = (self.stored(first, q), self.stored(end, q));
-        if col_first == q && col_end == q {
-            let at = self.at(row_first, q, last);
-            out.extend(at..at + len);
-        } else if row_first == q && row_end == q {
-            let at = self.at(q, col_first, last);
-            let columns = first..first + len;
-            match self.side {
-                Side::Lower => {
-                    let offset = at + first - self.col_ptr[first];
-                    out.extend(columns.map(|c| self.col_ptr[c] + offset - c));
-                }
-                Side::Upper => {
-                    let offset = at - self.col_ptr[first];
-                    out.extend(columns.map(|c| self.col_ptr[c] + offset));
-                }
-            }
-        } else {
-            // the run straddles q (a variable named twice is one set of columns, so this is
-            // only reached by a caller's mistake): entry by entry
-            out.extend((first..=end).map(|p| {
-                let (row, col) = self.stored(p, q);
-                self.at(row, col, last)
-            }));
+        for (slot, p) in out.iter_mut().zip(first..first + len) {
+            let (row, col) = self.stored(p, q);
+            *slot = self.at(row, col, last);
         }
     }
 }
 
-/// For each block, the blocks at or above it that share a factor with it (itself last),
-/// sorted: the transpose of `below`.
 pub(super) fn blocks_above(below: &[Vec<usize>]) -> Vec<Vec<usize>> {
     let mut above: Vec<Vec<usize>> = vec![Vec::new(); below.len()];
     for (a, adjacent) in below.iter().enumerate() {

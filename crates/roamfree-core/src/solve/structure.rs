@@ -41,8 +41,11 @@ use std::sync::Arc;
 
 use faer::sparse::SymbolicSparseColMat;
 use faer::Side;
+use rayon::prelude::*;
 
-use super::block_pattern::{block_of, blocks_above, lower_pattern, upper_pattern, BlockPositions, EliminationOrder};
+use super::block_pattern::{
+    block_of, blocks_above, lower_pattern, upper_pattern, BlockPositions, EliminationOrder, RunPair,
+};
 use super::cholesky::{CholeskyWorkspace, SymbolicFactorization};
 
 use super::graph::{FactorEntry, FactorGraph, FactorId, VarId};
@@ -51,6 +54,8 @@ use super::normal_equations::Layout;
 /// Below this many factors the linearization runs on the calling thread: rayon's hand-off costs
 /// more than it saves on a small window.
 pub const PARALLEL_MIN_FACTORS: usize = 256;
+/// Spans of factors whose Hessian destinations are laid out in parallel.
+const DESTINATION_SPANS: usize = 4;
 /// Chunks per rayon thread, so that uneven factor costs still balance.
 const CHUNKS_PER_THREAD: usize = 8;
 
@@ -110,11 +115,9 @@ struct Scratch {
     by_variable: Vec<(VarId, usize)>,
     dense_of_slot: Vec<usize>,
     read: Vec<bool>,
-    runs: Vec<ColumnRun>,
 }
 
 /// What a new structure takes over from the one it replaces.
-#[derive(Default)]
 struct Buffers {
     factors: Vec<FactorPlan>,
     slot_variables: Vec<usize>,
@@ -124,13 +127,31 @@ struct Buffers {
     by_variable: Vec<(VarId, usize)>,
     dense_of_slot: Vec<usize>,
     read: Vec<bool>,
-    runs: Vec<ColumnRun>,
+    /// The triangle the replaced structure stored.
+    stored: Side,
+}
+
+impl Default for Buffers {
+    fn default() -> Self {
+        Self {
+            factors: Vec::new(),
+            slot_variables: Vec::new(),
+            slot_columns: Vec::new(),
+            hessian_destination: Vec::new(),
+            gradient_destination: Vec::new(),
+            by_variable: Vec::new(),
+            dense_of_slot: Vec::new(),
+            read: Vec::new(),
+            stored: Side::Lower,
+        }
+    }
 }
 
 impl From<Structure> for Buffers {
     fn from(s: Structure) -> Self {
-        let Scratch { by_variable, dense_of_slot, read, runs } = s.scratch;
+        let Scratch { by_variable, dense_of_slot, read } = s.scratch;
         Self {
+            stored: s.cholesky.reads(),
             factors: s.factors,
             slot_variables: s.slot_variables,
             slot_columns: s.slot_columns,
@@ -139,7 +160,6 @@ impl From<Structure> for Buffers {
             by_variable,
             dense_of_slot,
             read,
-            runs,
         }
     }
 }
@@ -270,44 +290,31 @@ impl Structure {
         let below = block_adjacency(&blocks, &block_of(&blocks, dim), &plans, &gradient_destination, &read);
         // the pattern is laid out in elimination order, so that the factorization reads H as it
         // is assembled; `eliminated[k]` is the row of δ of its k-th row and column
-        let order = EliminationOrder::new(&blocks, &below);
+        let mut order = EliminationOrder::new(&blocks, &below);
         let above = blocks_above(&order.below);
         let (upper_col_ptr, upper_row_idx) = upper_pattern(&order.blocks, &above);
         let upper = SymbolicSparseColMat::new_checked(dim, dim, upper_col_ptr, None, upper_row_idx);
-        let eliminated: Arc<[usize]> = order.eliminated.into();
-        let cholesky = SymbolicFactorization::in_elimination_order(upper.as_ref(), Arc::clone(&eliminated), workspace);
+        let eliminated: Arc<[usize]> = std::mem::take(&mut order.eliminated).into();
+        // the analysis and the Hessian destinations of the triangle it will read run side by
+        // side; that triangle is guessed as the previous structure's (an online window keeps
+        // its character from one update to the next) and redone on a wrong guess
+        let guess = recycled.stored;
+        let layout_of = |side: Side, destinations: Vec<usize>| {
+            let triangle = Triangle { side, order: &order, above: &above, upper: &upper };
+            triangle.stored(&plans, &gradient_destination, &read, hessian_len, destinations)
+        };
+        let (cholesky, guessed) = rayon::join(
+            || SymbolicFactorization::in_elimination_order(upper.as_ref(), Arc::clone(&eliminated), workspace),
+            || layout_of(guess, recycled.hessian_destination),
+        );
         // H is stored as the triangle the factorization's variant reads
         let stored = cholesky.reads();
-        let symbolic = match stored {
-            Side::Upper => upper,
-            Side::Lower => {
-                let (col_ptr, row_idx) = lower_pattern(&order.blocks, &order.below);
-                SymbolicSparseColMat::new_checked(dim, dim, col_ptr, None, row_idx)
-            }
+        let StoredTriangle { pattern, hessian_destination, diagonal_at } =
+            if stored == guess { guessed } else { layout_of(stored, guessed.hessian_destination) };
+        let symbolic = match pattern {
+            Some(pattern) => pattern,
+            None => upper,
         };
-        let (col_ptr, row_idx) = (symbolic.col_ptr(), symbolic.row_idx());
-        let unread_entry = row_idx.len();
-        let adjacent = if stored == Side::Lower { &order.below } else { &above };
-        let positions = BlockPositions::new(&order.blocks, adjacent, col_ptr, block_of(&order.blocks, dim), stored);
-        let mut hessian_destination = recycled.hessian_destination;
-        hessian_destination.clear();
-        hessian_destination.reserve(hessian_len);
-        let mut runs = recycled.runs;
-        let mut last = (usize::MAX, usize::MAX, 0);
-        for plan in &plans {
-            let local = plan.gradient_at..plan.gradient_at + plan.local_dim;
-            let rows = gradient_destination[local.clone()].iter().map(|&r| order.position[r]);
-            runs_of(rows, &read[local], &positions.block_of, &mut runs);
-            destinations_of(&runs, &positions, unread_entry, &mut last, &mut hessian_destination, row_idx);
-        }
-        debug_assert_eq!(hessian_destination.len(), hessian_len);
-        // the diagonal is the first stored entry of its column in the lower triangle, the last
-        // in the upper
-        let diagonal_at = order
-            .position
-            .iter()
-            .map(|&k| if stored == Side::Lower { col_ptr[k] } else { col_ptr[k + 1] - 1 })
-            .collect();
         let chunks = chunk_factors(&plans);
         Self {
             key,
@@ -326,7 +333,7 @@ impl Structure {
             diagonal_at,
             cholesky,
             chunks,
-            scratch: Scratch { by_variable, dense_of_slot, read, runs },
+            scratch: Scratch { by_variable, dense_of_slot, read },
         }
     }
 
@@ -418,6 +425,90 @@ fn block_adjacency(
     below
 }
 
+/// The elimination order and the patterns a stored triangle is laid out from.
+struct Triangle<'a> {
+    side: Side,
+    order: &'a EliminationOrder,
+    above: &'a [Vec<usize>],
+    upper: &'a SymbolicSparseColMat<usize>,
+}
+
+/// One triangle of `P H Pᵀ` as stored: its pattern (`None`: the upper pattern it was given), the
+/// CSC index of every factor's local entries, and of each row of δ's diagonal entry.
+struct StoredTriangle {
+    pattern: Option<SymbolicSparseColMat<usize>>,
+    hessian_destination: Vec<usize>,
+    diagonal_at: Vec<usize>,
+}
+
+impl Triangle<'_> {
+    /// The triangle laid out for `plans` (`rows_of`, `read`: each local column's row of δ and
+    /// whether its factor reads it), reusing the buffer `destinations`.
+    fn stored(
+        &self,
+        plans: &[FactorPlan],
+        rows_of: &[usize],
+        read: &[bool],
+        hessian_len: usize,
+        mut destinations: Vec<usize>,
+    ) -> StoredTriangle {
+        let (order, dim) = (self.order, self.upper.ncols());
+        let pattern = match self.side {
+            Side::Upper => None,
+            Side::Lower => {
+                let (col_ptr, row_idx) = lower_pattern(&order.blocks, &order.below);
+                Some(SymbolicSparseColMat::new_checked(dim, dim, col_ptr, None, row_idx))
+            }
+        };
+        let triangle = pattern.as_ref().unwrap_or(self.upper);
+        let (col_ptr, row_idx) = (triangle.col_ptr(), triangle.row_idx());
+        let unread_entry = row_idx.len();
+        let adjacent = if self.side == Side::Lower { &order.below[..] } else { self.above };
+        let positions = BlockPositions::new(&order.blocks, adjacent, col_ptr, block_of(&order.blocks, dim), self.side);
+        destinations.clear();
+        destinations.resize(hessian_len, 0);
+        // the factors in a few spans of about equal length, each writing its own part
+        let mut spans = Vec::new();
+        let mut rest = &mut destinations[..];
+        let per_span = hessian_len.div_ceil(DESTINATION_SPANS).max(1);
+        let (mut start, mut taken) = (0, 0);
+        for (f, plan) in plans.iter().enumerate() {
+            let end = plan.hessian_at + plan.local_dim * (plan.local_dim + 1) / 2;
+            if end - taken >= per_span || f + 1 == plans.len() {
+                let (span, tail) = std::mem::take(&mut rest).split_at_mut(end - taken);
+                spans.push((start..f + 1, span));
+                rest = tail;
+                (start, taken) = (f + 1, end);
+            }
+        }
+        let fill = |(factors, span): (Range<usize>, &mut [usize])| {
+            let (mut runs, mut pairs, mut last, mut at) = (Vec::new(), Vec::new(), (usize::MAX, usize::MAX, 0), 0);
+            for plan in &plans[factors] {
+                let local = plan.gradient_at..plan.gradient_at + plan.local_dim;
+                let rows = rows_of[local.clone()].iter().map(|&r| order.position[r]);
+                runs_of(rows, &read[local], &positions.block_of, &mut runs);
+                let len = plan.local_dim * (plan.local_dim + 1) / 2;
+                let out = &mut span[at..at + len];
+                destinations_of(&runs, &positions, unread_entry, (&mut last, &mut pairs), out, row_idx);
+                at += len;
+            }
+        };
+        if plans.len() < PARALLEL_MIN_FACTORS {
+            spans.into_iter().for_each(fill);
+        } else {
+            spans.into_par_iter().for_each(fill);
+        }
+        // the diagonal is the first stored entry of its column in the lower triangle, the last
+        // in the upper
+        let diagonal_at = order
+            .position
+            .iter()
+            .map(|&k| if self.side == Side::Lower { col_ptr[k] } else { col_ptr[k + 1] - 1 })
+            .collect();
+        StoredTriangle { pattern, hessian_destination: destinations, diagonal_at }
+    }
+}
+
 /// A run of one factor's local columns whose rows of `P H Pᵀ` are consecutive and in one block,
 /// all read by the factor or all unread: their entries in a column (or a row) of the stored
 /// triangle are consecutive, so a run needs one position look-up rather than one per entry.
@@ -450,22 +541,55 @@ fn destinations_of(
     runs: &[ColumnRun],
     positions: &BlockPositions<'_>,
     unread: usize,
-    last: &mut (usize, usize, usize),
-    out: &mut Vec<usize>,
+    (last, pairs): (&mut (usize, usize, usize), &mut Vec<Option<RunPair>>),
+    out: &mut [usize],
     row_idx: &[usize],
 ) {
-    let first = out.len();
+    let mut k = 0;
     for (r, run) in runs.iter().enumerate() {
+        // for each later run, the entry at the first row of each and how it moves from there;
+        // a pair whose rows interleave (not met in practice) goes entry by entry
+        pairs.clear();
+        pairs.extend(runs[r + 1..].iter().map(|p| {
+            let apart = p.row > run.row + run.len - 1 || p.row + p.len - 1 < run.row;
+            (run.read && p.read && apart).then(|| positions.pair(p.row, run.row, last))
+        }));
+        let own = if run.read { positions.pair(run.row, run.row, last).at } else { unread };
         for i in 0..run.len {
             let q = run.row + i;
-            // p from q on: the rest of q's run, then every later run
-            let own = ColumnRun { row: q, len: run.len - i, read: run.read };
-            for p in std::iter::once(&own).chain(&runs[r + 1..]) {
-                if run.read && p.read {
-                    positions.run_into(p.row, p.len, q, last, out);
-                } else {
+            // p from q on: the rest of q's run (the diagonal block), then every later run
+            if !run.read {
+                put(out, &mut k, std::iter::repeat_n(unread, run.len - i));
+            } else {
+                match positions.side() {
+                    // column q, from its diagonal down
+                    Side::Lower => {
+                        let start = positions.column_start(q);
+                        put(out, &mut k, start..start + run.len - i)
+                    }
+                    // row q, from its diagonal right
+                    Side::Upper => {
+                        let offset = own - positions.column_start(run.row) + i;
+                        put(out, &mut k, (q..run.row + run.len).map(|c| positions.column_start(c) + offset))
+                    }
+                }
+            }
+            for (p, pair) in runs[r + 1..].iter().zip(pairs.iter()) {
+                match pair {
+                    Some(RunPair { at, in_column: true }) => {
+                        let start = at + positions.column_term(q) - positions.column_term(run.row);
+                        put(out, &mut k, start..start + p.len);
+                    }
+                    Some(RunPair { at, in_column: false }) => {
+                        let offset = at - positions.column_term(p.row) + i;
+                        put(out, &mut k, (p.row..p.row + p.len).map(|c| positions.column_term(c) + offset));
+                    }
+                    None if run.read && p.read => {
+                        positions.run_into(p.row, p.len, q, last, &mut out[k..k + p.len]);
+                        k += p.len;
+                    }
                     // identically zero, and not in the pattern
-                    out.extend(std::iter::repeat_n(unread, p.len));
+                    None => put(out, &mut k, std::iter::repeat_n(unread, p.len)),
                 }
             }
         }
@@ -474,7 +598,7 @@ fn destinations_of(
         // entry by entry, as the triangle is defined
         let rows: Vec<(usize, bool)> =
             runs.iter().flat_map(|r| (r.row..r.row + r.len).map(|row| (row, r.read))).collect();
-        let mut at = first;
+        let mut at = 0;
         for (q, &(row_q, read_q)) in rows.iter().enumerate() {
             for &(row_p, read_p) in &rows[q..] {
                 let (row, col) = positions.stored(row_p, row_q);
@@ -486,7 +610,17 @@ fn destinations_of(
             }
         }
         debug_assert_eq!(at, out.len());
+        debug_assert_eq!(k, out.len());
     }
+}
+
+/// Write `values` into `out` from `k` on, and move `k` past them.
+fn put(out: &mut [usize], k: &mut usize, values: impl ExactSizeIterator<Item = usize>) {
+    let len = values.len();
+    for (slot, v) in out[*k..*k + len].iter_mut().zip(values) {
+        *slot = v;
+    }
+    *k += len;
 }
 
 /// Contiguous ranges of factors of about equal work (∝ n_f m_f²), a few per thread; one range
