@@ -196,7 +196,16 @@ pub(super) fn incremental_gauss_newton(run: &mut Run<'_>, cache: &mut Linearizat
         // the model's full step, and x there
         let dim = system.gradient.len();
         let at_start = tangent_offsets(&run.state, &points, &offsets, dim);
-        let delta = run.solve(&system, &DVector::zeros(dim)).map_err(|e| run.not_positive_definite(e))?;
+        // `H Δ₀` on the other core while the factorization runs: the start's model cost needs
+        // it if this solve settles, and a damped retry shifts the gradient by it if it does not
+        let start = Instant::now();
+        let equations = &*run.normal_equations;
+        let (delta, h_start) = rayon::join(
+            || equations.solve(&system, &DVector::zeros(dim)),
+            || equations.hessian_product(&system, &at_start),
+        );
+        run.stats.timings.factorize += start.elapsed().as_secs_f64();
+        let delta = delta.map_err(|e| run.not_positive_definite(e))?;
         run.stats.iterations += 1;
         let mut moved = points.clone();
         run.normal_equations.apply(&mut moved, &delta);
@@ -205,7 +214,6 @@ pub(super) fn incremental_gauss_newton(run: &mut Run<'_>, cache: &mut Linearizat
         };
         if iteration == 0 && settled(&moved) {
             // the one-solve update: the costs are the model's
-            let h_start = run.normal_equations.hessian_product(&system, &at_start);
             run.stats.initial_cost = system.cost + system.gradient.dot(&at_start) + 0.5 * at_start.dot(&h_start);
             run.stats.final_cost = system.cost + 0.5 * system.gradient.dot(&delta);
             run.state = moved;
@@ -230,7 +238,7 @@ pub(super) fn incremental_gauss_newton(run: &mut Run<'_>, cache: &mut Linearizat
             (moved, new_cost)
         } else {
             run.stats.rejected_steps += 1;
-            match damped_step(run, system, &locals, &points, &at_start, cost) {
+            match damped_step(run, system, &locals, &points, (&at_start, &h_start), cost) {
                 Some(step) => step,
                 None => {
                     run.stats.final_cost = cost;
@@ -255,17 +263,18 @@ pub(super) fn incremental_gauss_newton(run: &mut Run<'_>, cache: &mut Linearizat
 }
 
 /// The answer to a full step that raised the cost, as Gauss-Newton's: steps of the model
-/// damped by a growing λ, from the current estimate (its `Δ₀ = x ⊟ θ̄` is `at_start`),
+/// damped by a growing λ, from the current estimate (its `Δ₀ = x ⊟ θ̄` is `at_start`, `H Δ₀`
+/// `h_start`),
 /// `(H + λD) δ = −(ḡ + H Δ₀)`, until one lowers the cost (`None` if none does).
 fn damped_step(
     run: &mut Run<'_>,
     mut system: LinearSystem,
     locals: &[Option<&LocalSystem>],
     points: &[Variable],
-    at_start: &DVector<f64>,
+    (at_start, h_start): (&DVector<f64>, &DVector<f64>),
     cost: f64,
 ) -> Option<(Vec<Variable>, f64)> {
-    system.gradient += run.normal_equations.hessian_product(&system, at_start);
+    system.gradient += h_start;
     let step = damped_retries(run, &system, cost, |run, delta| {
         let mut moved = points.to_vec();
         run.normal_equations.apply(&mut moved, &(at_start + delta));
