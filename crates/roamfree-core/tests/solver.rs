@@ -556,7 +556,23 @@ fn symbolic_factorization_is_reused_until_the_structure_changes() {
     let blocks = vec![DMatrix::identity(2, 2), -DMatrix::identity(2, 2)];
     let extra = LinearResidual { blocks, b: DVector::from_vec(vec![0.1, 0.2]) };
     let (first, last) = (problem.free[0], problem.free[4]);
-    problem.graph.add_factor(Box::new(AutoDiffFactor::new(extra, vec![first, last], Whitener::identity(2))));
+    let extra =
+        problem.graph.add_factor(Box::new(AutoDiffFactor::new(extra, vec![first, last], Whitener::identity(2))));
+    assert_eq!(solver.solve(&mut problem.graph, &gn).unwrap().symbolic_factorizations, 1);
+    assert_eq!(solver.solve(&mut problem.graph, &gn).unwrap().symbolic_factorizations, 0);
+
+    // switched off, the same variables and one factor fewer; on again, the structure before
+    problem.graph.factors.get_mut(&extra).unwrap().enabled = false;
+    assert_eq!(solver.solve(&mut problem.graph, &gn).unwrap().symbolic_factorizations, 1);
+    problem.graph.factors.get_mut(&extra).unwrap().enabled = true;
+    assert_eq!(solver.solve(&mut problem.graph, &gn).unwrap().symbolic_factorizations, 1);
+
+    // as many factors as before, one of them on other variables: analysed again
+    problem.graph.factors.get_mut(&extra).unwrap().enabled = false;
+    let blocks = vec![DMatrix::identity(2, 2), -DMatrix::identity(2, 2)];
+    let other = LinearResidual { blocks, b: DVector::from_vec(vec![0.1, 0.2]) };
+    let third = problem.free[3];
+    problem.graph.add_factor(Box::new(AutoDiffFactor::new(other, vec![first, third], Whitener::identity(2))));
     assert_eq!(solver.solve(&mut problem.graph, &gn).unwrap().symbolic_factorizations, 1);
     assert_eq!(solver.solve(&mut problem.graph, &gn).unwrap().symbolic_factorizations, 0);
 

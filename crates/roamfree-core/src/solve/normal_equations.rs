@@ -35,7 +35,7 @@ use rayon::prelude::*;
 pub use super::cholesky::NotPositiveDefinite;
 use super::cholesky::{CholeskyFactor, CholeskyWorkspace};
 use super::graph::{FactorEntry, FactorGraph, VarId, Variable};
-use super::structure::{enabled_factors, structure_key, Structure};
+use super::structure::{enabled_factors, Structure};
 
 /// Column offset of each free variable in the stacked tangent vector δ.
 #[derive(Clone, Debug)]
@@ -132,9 +132,8 @@ impl NormalEquations {
     /// the graph's structure changed since the last call.
     pub fn prepare<'g>(&mut self, graph: &'g FactorGraph, layout: &Layout) -> Vec<&'g FactorEntry> {
         let factors = enabled_factors(graph);
-        let key = structure_key(layout, &factors);
-        if self.structure.as_ref().map(|s| s.key) != Some(key) {
-            let structure = Structure::build(graph, layout, &factors, key, &self.workspace, self.structure.take());
+        if !self.structure.as_ref().is_some_and(|s| s.describes(layout, &factors)) {
+            let structure = Structure::build(graph, layout, &factors, &self.workspace, self.structure.take());
             // the buffers keep their capacity (and their pages) from the structure before
             for (buffer, len) in [
                 (&mut self.hessian, structure.hessian_len()),

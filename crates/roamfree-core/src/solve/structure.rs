@@ -31,11 +31,9 @@
 //! * the symbolic Cholesky of the pattern ([`super::cholesky`]: elimination tree, supernodes);
 //! * a split of the factors into contiguous chunks of similar work for parallel linearization.
 //!
-//! A change of structure is detected by [`structure_key`], a hash over the layout and each
-//! enabled factor's id, variables, their columns and sizes.
+//! A change of structure is detected by [`Structure::describes`], which compares the layout and
+//! each enabled factor's id, residual size and variables with the structure's.
 
-use std::collections::hash_map::DefaultHasher;
-use std::hash::{Hash, Hasher};
 use std::ops::Range;
 use std::sync::Arc;
 
@@ -76,7 +74,6 @@ pub struct FactorPlan {
 }
 
 pub struct Structure {
-    pub key: u64,
     pub dim: usize,
     /// The variables the enabled factors read, sorted by id.
     pub variable_ids: Vec<VarId>,
@@ -169,35 +166,41 @@ pub fn enabled_factors(graph: &FactorGraph) -> Vec<(FactorId, &FactorEntry)> {
     graph.factors.iter().filter(|(_, e)| e.enabled).map(|(&id, e)| (id, e)).collect()
 }
 
-/// Hash of everything [`Structure`] depends on: the layout (each free variable's id and
-/// offset, and the total size, which fix every block's size since the blocks are contiguous)
-/// and each enabled factor's id, residual size and variable ids. A factor's variables' columns
-/// and sizes follow from those without a look-up per factor (a variable keeps its domain for
-/// life: ids are never reused).
-pub fn structure_key(layout: &Layout, factors: &[(FactorId, &FactorEntry)]) -> u64 {
-    let mut h = DefaultHasher::new();
-    layout.dim.hash(&mut h);
-    layout.offsets.len().hash(&mut h);
-    for (id, offset) in &layout.offsets {
-        id.hash(&mut h);
-        offset.hash(&mut h);
-    }
-    for (id, entry) in factors {
-        id.hash(&mut h);
-        entry.factor.residual_dim().hash(&mut h);
-        entry.factor.variables().hash(&mut h);
-    }
-    h.finish()
-}
-
 impl Structure {
+    /// Whether this is the structure of `factors` on `layout`: the same factors in the same
+    /// order, each with its residual size and its variables, and the same free variables at
+    /// the same offsets (which fix every block's size: blocks are contiguous). A factor's
+    /// columns and sizes follow from those (a variable keeps its domain for life and ids are
+    /// never reused). Compared element by element, exactly: an online window differs at its
+    /// first factor, and a solve that reuses the structure pays one pass over it.
+    pub fn describes(&self, layout: &Layout, factors: &[(FactorId, &FactorEntry)]) -> bool {
+        if self.dim != layout.dim || self.factors.len() != factors.len() {
+            return false;
+        }
+        let same_factors = self.factors.iter().zip(factors).all(|(plan, (id, entry))| {
+            let variables = entry.factor.variables();
+            plan.id == *id
+                && plan.residual_dim == entry.factor.residual_dim()
+                && variables.len() == plan.slots.len()
+                && variables
+                    .iter()
+                    .zip(&self.slot_variables[plan.slots.clone()])
+                    .all(|(v, &d)| self.variable_ids[d] == *v)
+        });
+        // the free variables the factors read, in id order as the layout lists them
+        let mut free =
+            self.variable_ids.iter().zip(&self.variable_offsets).filter_map(|(id, offset)| offset.map(|o| (*id, o)));
+        same_factors
+            && layout.offsets.iter().all(|(&id, &offset)| free.next() == Some((id, offset)))
+            && free.next().is_none()
+    }
+
     /// The structure of `factors` on `layout`; its factorizations use `workspace`'s buffers, and it
     /// reuses the memory of `recycle`, the structure it replaces.
     pub fn build(
         graph: &FactorGraph,
         layout: &Layout,
         factors: &[(FactorId, &FactorEntry)],
-        key: u64,
         workspace: &CholeskyWorkspace,
         recycle: Option<Structure>,
     ) -> Self {
@@ -317,7 +320,6 @@ impl Structure {
         };
         let chunks = chunk_factors(&plans);
         Self {
-            key,
             dim,
             variable_ids,
             variable_offsets,
