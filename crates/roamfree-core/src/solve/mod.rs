@@ -24,6 +24,7 @@ pub mod covariance;
 pub mod dogleg;
 pub mod factor;
 pub mod graph;
+mod hessian_destinations;
 pub mod levenberg_marquardt;
 pub mod marginalize;
 pub mod normal_equations;

@@ -15,8 +15,8 @@
 //!   supernodal, the upper for the simplicial. Assembled in the order it is eliminated, `H`
 //!   goes to the factorization as it is (faer would otherwise copy every entry into its
 //!   ordering at every factorization: a quarter of the factorization time of an online update
-//!   of the simulation, a fifth of the LURCH calibration's); δ, the gradient and every right-hand side stay in the layout's
-//!   order, and [`Structure::eliminated`] maps between the two. A factor may declare
+//!   of the simulation, a fifth of the LURCH calibration's); δ, the gradient and every
+//!   right-hand side stay in the layout's order, and [`Structure::eliminated`] maps between the two. A factor may declare
 //!   coordinates its residual never reads ([`Factor::unread_coordinates`](super::Factor)):
 //!   their columns of `J_f` are zero, so are their products, and a variable's block is split
 //!   where the factors reading its coordinates differ, so that the pattern leaves them out (a
@@ -24,11 +24,12 @@
 //!   pose that sees them to the others, which halves the fill on a planar SLAM log);
 //! * for every entry of each factor's local lower triangle, in the order
 //!   `for q in 0..m_f { for p in q..m_f }`, the index of the CSC value it adds to
-//!   (`hessian_destination`; one past the pattern for a product with an unread coordinate,
-//!   which is zero and dropped), and for each local column the row of δ it belongs to
+//!   (`hessian_destination`, laid out by `hessian_destinations.rs`; one past the pattern for a
+//!   product with an unread coordinate, which is zero and dropped), and for each local column the row of δ it belongs to
 //!   (`gradient_destination`), so numeric assembly is one pass of scatter-adds over flat
 //!   buffers, without sorting or searching;
-//! * the symbolic Cholesky of the pattern ([`super::cholesky`]: elimination tree, supernodes);
+//! * the symbolic Cholesky of the pattern ([`super::cholesky`]: elimination tree, supernodes),
+//!   analysed on one core while the destinations are laid out on the other;
 //! * a split of the factors into contiguous chunks of similar work for parallel linearization.
 //!
 //! A change of structure is detected by [`Structure::describes`], which compares the layout and
@@ -39,12 +40,10 @@ use std::sync::Arc;
 
 use faer::sparse::SymbolicSparseColMat;
 use faer::Side;
-use rayon::prelude::*;
 
-use super::block_pattern::{
-    block_of, blocks_above, lower_pattern, upper_pattern, BlockPositions, EliminationOrder, RunPair,
-};
+use super::block_pattern::{block_of, blocks_above, upper_pattern, EliminationOrder};
 use super::cholesky::{CholeskyWorkspace, SymbolicFactorization};
+use super::hessian_destinations::{StoredTriangle, Triangle};
 
 use super::graph::{FactorEntry, FactorGraph, FactorId, VarId};
 use super::normal_equations::Layout;
@@ -52,8 +51,6 @@ use super::normal_equations::Layout;
 /// Below this many factors the linearization runs on the calling thread: rayon's hand-off costs
 /// more than it saves on a small window.
 pub const PARALLEL_MIN_FACTORS: usize = 256;
-/// Spans of factors whose Hessian destinations are laid out in parallel.
-const DESTINATION_SPANS: usize = 4;
 /// Chunks per rayon thread, so that uneven factor costs still balance.
 const CHUNKS_PER_THREAD: usize = 8;
 
@@ -425,204 +422,6 @@ fn block_adjacency(
         adjacent.dedup();
     }
     below
-}
-
-/// The elimination order and the patterns a stored triangle is laid out from.
-struct Triangle<'a> {
-    side: Side,
-    order: &'a EliminationOrder,
-    above: &'a [Vec<usize>],
-    upper: &'a SymbolicSparseColMat<usize>,
-}
-
-/// One triangle of `P H Pᵀ` as stored: its pattern (`None`: the upper pattern it was given), the
-/// CSC index of every factor's local entries, and of each row of δ's diagonal entry.
-struct StoredTriangle {
-    pattern: Option<SymbolicSparseColMat<usize>>,
-    hessian_destination: Vec<usize>,
-    diagonal_at: Vec<usize>,
-}
-
-impl Triangle<'_> {
-    /// The triangle laid out for `plans` (`rows_of`, `read`: each local column's row of δ and
-    /// whether its factor reads it), reusing the buffer `destinations`.
-    fn stored(
-        &self,
-        plans: &[FactorPlan],
-        rows_of: &[usize],
-        read: &[bool],
-        hessian_len: usize,
-        mut destinations: Vec<usize>,
-    ) -> StoredTriangle {
-        let (order, dim) = (self.order, self.upper.ncols());
-        let pattern = match self.side {
-            Side::Upper => None,
-            Side::Lower => {
-                let (col_ptr, row_idx) = lower_pattern(&order.blocks, &order.below);
-                Some(SymbolicSparseColMat::new_checked(dim, dim, col_ptr, None, row_idx))
-            }
-        };
-        let triangle = pattern.as_ref().unwrap_or(self.upper);
-        let (col_ptr, row_idx) = (triangle.col_ptr(), triangle.row_idx());
-        let unread_entry = row_idx.len();
-        let adjacent = if self.side == Side::Lower { &order.below[..] } else { self.above };
-        let positions = BlockPositions::new(&order.blocks, adjacent, col_ptr, block_of(&order.blocks, dim), self.side);
-        destinations.clear();
-        destinations.resize(hessian_len, 0);
-        // the factors in a few spans of about equal length, each writing its own part
-        let mut spans = Vec::new();
-        let mut rest = &mut destinations[..];
-        let per_span = hessian_len.div_ceil(DESTINATION_SPANS).max(1);
-        let (mut start, mut taken) = (0, 0);
-        for (f, plan) in plans.iter().enumerate() {
-            let end = plan.hessian_at + plan.local_dim * (plan.local_dim + 1) / 2;
-            if end - taken >= per_span || f + 1 == plans.len() {
-                let (span, tail) = std::mem::take(&mut rest).split_at_mut(end - taken);
-                spans.push((start..f + 1, span));
-                rest = tail;
-                (start, taken) = (f + 1, end);
-            }
-        }
-        let fill = |(factors, span): (Range<usize>, &mut [usize])| {
-            let (mut runs, mut pairs, mut last, mut at) = (Vec::new(), Vec::new(), (usize::MAX, usize::MAX, 0), 0);
-            for plan in &plans[factors] {
-                let local = plan.gradient_at..plan.gradient_at + plan.local_dim;
-                let rows = rows_of[local.clone()].iter().map(|&r| order.position[r]);
-                runs_of(rows, &read[local], &positions.block_of, &mut runs);
-                let len = plan.local_dim * (plan.local_dim + 1) / 2;
-                let out = &mut span[at..at + len];
-                destinations_of(&runs, &positions, unread_entry, (&mut last, &mut pairs), out, row_idx);
-                at += len;
-            }
-        };
-        if plans.len() < PARALLEL_MIN_FACTORS {
-            spans.into_iter().for_each(fill);
-        } else {
-            spans.into_par_iter().for_each(fill);
-        }
-        // the diagonal is the first stored entry of its column in the lower triangle, the last
-        // in the upper
-        let diagonal_at = order
-            .position
-            .iter()
-            .map(|&k| if self.side == Side::Lower { col_ptr[k] } else { col_ptr[k + 1] - 1 })
-            .collect();
-        StoredTriangle { pattern, hessian_destination: destinations, diagonal_at }
-    }
-}
-
-/// A run of one factor's local columns whose rows of `P H Pᵀ` are consecutive and in one block,
-/// all read by the factor or all unread: their entries in a column (or a row) of the stored
-/// triangle are consecutive, so a run needs one position look-up rather than one per entry.
-#[derive(Clone, Copy, Debug)]
-struct ColumnRun {
-    /// First row of `P H Pᵀ`, and how many.
-    row: usize,
-    len: usize,
-    read: bool,
-}
-
-/// The runs of a factor's local columns, `rows` their rows of `P H Pᵀ` in local order.
-fn runs_of(rows: impl Iterator<Item = usize>, read: &[bool], block_of: &[usize], runs: &mut Vec<ColumnRun>) {
-    runs.clear();
-    for (row, &read) in rows.zip(read) {
-        if let Some(last) = runs.last_mut() {
-            if last.read == read && row == last.row + last.len && block_of[row] == block_of[last.row] {
-                last.len += 1;
-                continue;
-            }
-        }
-        runs.push(ColumnRun { row, len: 1, read });
-    }
-}
-
-/// The CSC index of every entry of a factor's local lower triangle, in the order
-/// `for q in 0..m { for p in q..m }`, its local columns given as `runs`; `unread` for a product
-/// with an unread coordinate.
-fn destinations_of(
-    runs: &[ColumnRun],
-    positions: &BlockPositions<'_>,
-    unread: usize,
-    (last, pairs): (&mut (usize, usize, usize), &mut Vec<Option<RunPair>>),
-    out: &mut [usize],
-    row_idx: &[usize],
-) {
-    let mut k = 0;
-    for (r, run) in runs.iter().enumerate() {
-        // for each later run, the entry at the first row of each and how it moves from there;
-        // a pair whose rows interleave (not met in practice) goes entry by entry
-        pairs.clear();
-        pairs.extend(runs[r + 1..].iter().map(|p| {
-            let apart = p.row > run.row + run.len - 1 || p.row + p.len - 1 < run.row;
-            (run.read && p.read && apart).then(|| positions.pair(p.row, run.row, last))
-        }));
-        let own = if run.read { positions.pair(run.row, run.row, last).at } else { unread };
-        for i in 0..run.len {
-            let q = run.row + i;
-            // p from q on: the rest of q's run (the diagonal block), then every later run
-            if !run.read {
-                put(out, &mut k, std::iter::repeat_n(unread, run.len - i));
-            } else {
-                match positions.side() {
-                    // column q, from its diagonal down
-                    Side::Lower => {
-                        let start = positions.column_start(q);
-                        put(out, &mut k, start..start + run.len - i)
-                    }
-                    // row q, from its diagonal right
-                    Side::Upper => {
-                        let offset = own - positions.column_start(run.row) + i;
-                        put(out, &mut k, (q..run.row + run.len).map(|c| positions.column_start(c) + offset))
-                    }
-                }
-            }
-            for (p, pair) in runs[r + 1..].iter().zip(pairs.iter()) {
-                match pair {
-                    Some(RunPair { at, in_column: true }) => {
-                        let start = at + positions.column_term(q) - positions.column_term(run.row);
-                        put(out, &mut k, start..start + p.len);
-                    }
-                    Some(RunPair { at, in_column: false }) => {
-                        let offset = at - positions.column_term(p.row) + i;
-                        put(out, &mut k, (p.row..p.row + p.len).map(|c| positions.column_term(c) + offset));
-                    }
-                    None if run.read && p.read => {
-                        positions.run_into(p.row, p.len, q, last, &mut out[k..k + p.len]);
-                        k += p.len;
-                    }
-                    // identically zero, and not in the pattern
-                    None => put(out, &mut k, std::iter::repeat_n(unread, p.len)),
-                }
-            }
-        }
-    }
-    if cfg!(debug_assertions) {
-        // entry by entry, as the triangle is defined
-        let rows: Vec<(usize, bool)> =
-            runs.iter().flat_map(|r| (r.row..r.row + r.len).map(|row| (row, r.read))).collect();
-        let mut at = 0;
-        for (q, &(row_q, read_q)) in rows.iter().enumerate() {
-            for &(row_p, read_p) in &rows[q..] {
-                let (row, col) = positions.stored(row_p, row_q);
-                let expected =
-                    if read_p && read_q { positions.at(row, col, &mut (usize::MAX, usize::MAX, 0)) } else { unread };
-                debug_assert_eq!(out[at], expected, "the destination of ({row_p}, {row_q})");
-                debug_assert!(expected == unread || row_idx[expected] == row);
-                at += 1;
-            }
-        }
-        debug_assert_eq!(at, out.len());
-        debug_assert_eq!(k, out.len());
-    }
-}
-
-/// Write `values` into `out` from `k` on, and move `k` past them.
-fn put(out: &mut [usize], k: &mut usize, values: impl ExactSizeIterator<Item = usize>) {
-    let len = values.len();
-    for (slot, v) in out[*k..*k + len].iter_mut().zip(values) {
-        *slot = v;
-    }
-    *k += len;
 }
 
 /// Contiguous ranges of factors of about equal work (∝ n_f m_f²), a few per thread; one range
