@@ -221,3 +221,126 @@ fn put(out: &mut [usize], k: &mut usize, values: impl ExactSizeIterator<Item = u
     }
     *k += len;
 }
+
+#[cfg(test)]
+mod tests {
+    use proptest::prelude::*;
+
+    use super::*;
+    use crate::solve::block_pattern::{blocks_above, upper_pattern};
+
+    /// Factors, each as the blocks it touches and, per local column, whether it reads it.
+    type Factors = Vec<(Vec<usize>, Vec<bool>)>;
+
+    /// Block sizes, and factors: each the blocks it touches (distinct, in its own order) and, per
+    /// local column, whether it reads it. Up to 300 factors, past the parallel threshold.
+    fn factors_on_blocks() -> impl Strategy<Value = (Vec<usize>, Factors)> {
+        prop::collection::vec(1usize..5, 1..10).prop_flat_map(|sizes| {
+            let n = sizes.len();
+            let factor = prop::collection::btree_set(0..n, 1..=n.min(3))
+                .prop_flat_map(|set| Just(set.into_iter().collect::<Vec<_>>()).prop_shuffle())
+                .prop_flat_map({
+                    let sizes = sizes.clone();
+                    move |blocks| {
+                        let m: usize = blocks.iter().map(|&b| sizes[b]).sum();
+                        (Just(blocks), prop::collection::vec(prop::bool::weighted(0.85), m))
+                    }
+                });
+            (Just(sizes), prop::collection::vec(factor, 1..300))
+        })
+    }
+
+    proptest! {
+        #[test]
+        fn every_read_entry_lands_in_its_row_and_column_of_the_stored_triangle(
+            (sizes, factors) in factors_on_blocks()
+        ) {
+            let mut blocks = Vec::new();
+            let mut offset = 0;
+            for &k in &sizes {
+                blocks.push((offset, k));
+                offset += k;
+            }
+            let dim = offset;
+            // the coupling of two blocks by a factor that reads a coordinate of each
+            let mut below: Vec<Vec<usize>> = (0..blocks.len()).map(|b| vec![b]).collect();
+            let (mut plans, mut rows_of, mut read) = (Vec::new(), Vec::new(), Vec::new());
+            let mut hessian_len = 0;
+            for (f, (touched, reads)) in factors.iter().enumerate() {
+                let mut column = 0;
+                let mut reading = Vec::new();
+                for &b in touched {
+                    let (o, k) = blocks[b];
+                    rows_of.extend(o..o + k);
+                    if reads[column..column + k].iter().any(|&r| r) {
+                        reading.push(b);
+                    }
+                    column += k;
+                }
+                read.extend_from_slice(reads);
+                for &a in &reading {
+                    for &b in &reading {
+                        if a > b {
+                            below[b].push(a);
+                        }
+                    }
+                }
+                let m = column;
+                plans.push(FactorPlan {
+                    id: f,
+                    slots: 0..0,
+                    residual_dim: 1,
+                    local_dim: m,
+                    hessian_at: hessian_len,
+                    gradient_at: rows_of.len() - m,
+                });
+                hessian_len += m * (m + 1) / 2;
+            }
+            for adjacent in &mut below {
+                adjacent.sort_unstable();
+                adjacent.dedup();
+            }
+            let order = EliminationOrder::new(&blocks, &below);
+            let above = blocks_above(&order.below);
+            let (col_ptr, row_idx) = upper_pattern(&order.blocks, &above);
+            let upper = SymbolicSparseColMat::new_checked(dim, dim, col_ptr, None, row_idx);
+            for side in [Side::Lower, Side::Upper] {
+                let triangle = Triangle { side, order: &order, above: &above, upper: &upper };
+                let stored = triangle.stored(&plans, &rows_of, &read, hessian_len, Vec::new());
+                let pattern = stored.pattern.as_ref().unwrap_or(&upper);
+                let (col_ptr, row_idx) = (pattern.col_ptr(), pattern.row_idx());
+                let unread = row_idx.len();
+                prop_assert_eq!(stored.hessian_destination.len(), hessian_len);
+                // where (row, col) of the stored triangle is, by the pattern's definition
+                let lies_at = |at: usize, row: usize, col: usize| {
+                    (col_ptr[col]..col_ptr[col + 1]).contains(&at) && row_idx[at] == row
+                };
+                for plan in &plans {
+                    let local = plan.gradient_at..plan.gradient_at + plan.local_dim;
+                    let rows: Vec<usize> = rows_of[local.clone()].iter().map(|&r| order.position[r]).collect();
+                    let reads = &read[local];
+                    let mut at = plan.hessian_at;
+                    for q in 0..plan.local_dim {
+                        for p in q..plan.local_dim {
+                            let destination = stored.hessian_destination[at];
+                            if reads[p] && reads[q] {
+                                let (row, col) = match side {
+                                    Side::Lower => (rows[p].max(rows[q]), rows[p].min(rows[q])),
+                                    Side::Upper => (rows[p].min(rows[q]), rows[p].max(rows[q])),
+                                };
+                                prop_assert!(lies_at(destination, row, col), "({}, {}) of factor {} at {}", p, q, plan.id, destination);
+                            } else {
+                                prop_assert_eq!(destination, unread);
+                            }
+                            at += 1;
+                        }
+                    }
+                }
+                for (r, &d) in stored.diagonal_at.iter().enumerate() {
+                    let k = order.position[r];
+                    prop_assert!(lies_at(d, k, k));
+                }
+            }
+        }
+    }
+}
