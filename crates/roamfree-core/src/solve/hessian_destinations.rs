@@ -4,11 +4,19 @@
 //! A factor's local columns fall into *runs*: consecutive rows of `P H Pᵀ` in one block, all
 //! read by the factor or all unread. For a pair of runs (p-run, q-run) the stored entries lie
 //! either in the columns of the q-run, each column holding the p-run's rows consecutively, or
-//! in the rows of the q-run, across the p-run's consecutive columns. With the lower triangle's
-//! columns `col_ptr[c] + (row offset of the block within column c) − (c − first column of the
-//! block)` and the upper's `col_ptr[c] + (row offset)`, the position of `(p, q)` is a fixed
-//! offset from a term of its column alone ([`BlockPositions::column_term`]): one position
-//! look-up per pair of runs, then arithmetic. The factors are split into spans written in
+//! in the rows of the q-run, across the p-run's consecutive columns. The entry in row r and
+//! column c, c in a block whose first column is c₀, is at
+//!
+//! ```text
+//!   lower triangle:  col_ptr[c] + s − (c − c₀) + (r − r₀)
+//!   upper triangle:  col_ptr[c] + s + (r − r₀)
+//! ```
+//!
+//! with r₀ the first row of r's block and s where that block's rows start in column c₀ (a
+//! column of the lower triangle begins at its diagonal, one row further down than the column
+//! before it). Along a pair of runs, everything but the column's own term — `col_ptr[c] − c`
+//! or `col_ptr[c]` ([`BlockPositions::column_term`]) — and the row's offset is fixed: one
+//! position look-up per pair, then arithmetic. The factors are split into spans written in
 //! parallel; debug builds check every entry against the entry-by-entry definition
 //! ([`BlockPositions::at`]).
 
