@@ -254,29 +254,20 @@ impl NormalEquations {
         // one entry past the pattern takes the products of unread coordinates (identically zero)
         let mut values = vec![0.0; structure.nnz() + 1];
         let mut gradient = DVector::zeros(structure.dim);
-        if reuse.is_empty() {
-            for (&d, &h) in structure.hessian_destination.iter().zip(&self.hessian) {
-                values[d] += h;
-            }
-            for (&d, &g) in structure.gradient_destination.iter().zip(&self.gradient) {
-                gradient[d] += g;
-            }
-        } else {
+        for (f, plan) in structure.factors.iter().enumerate() {
+            let h = plan.hessian_at..plan.hessian_at + plan.local_dim * (plan.local_dim + 1) / 2;
+            let g = plan.gradient_at..plan.gradient_at + plan.local_dim;
             // a reused factor is scattered from where it is kept, not copied into the buffers
             // first: on an online window nearly every factor is reused
-            for (f, plan) in structure.factors.iter().enumerate() {
-                let h = plan.hessian_at..plan.hessian_at + plan.local_dim * (plan.local_dim + 1) / 2;
-                let g = plan.gradient_at..plan.gradient_at + plan.local_dim;
-                let (local_h, local_g) = match reuse.get(f) {
-                    Some(Some(local)) => (&local.hessian[..], &local.gradient[..]),
-                    _ => (&self.hessian[h.clone()], &self.gradient[g.clone()]),
-                };
-                for (&d, &v) in structure.hessian_destination[h].iter().zip(local_h) {
-                    values[d] += v;
-                }
-                for (&d, &v) in structure.gradient_destination[g].iter().zip(local_g) {
-                    gradient[d] += v;
-                }
+            let (local_h, local_g) = match reuse.get(f) {
+                Some(Some(local)) => (&local.hessian[..], &local.gradient[..]),
+                _ => (&self.hessian[h.clone()], &self.gradient[g.clone()]),
+            };
+            for (&d, &v) in structure.hessian_destination[h].iter().zip(local_h) {
+                values[d] += v;
+            }
+            for (&d, &v) in structure.gradient_destination[g].iter().zip(local_g) {
+                gradient[d] += v;
             }
         }
         values.truncate(structure.nnz());
