@@ -112,48 +112,28 @@ struct Scratch {
 }
 
 /// What a new structure takes over from the one it replaces.
+#[derive(Default)]
 struct Buffers {
     factors: Vec<FactorPlan>,
     slot_variables: Vec<usize>,
     slot_columns: Vec<Option<usize>>,
     hessian_destination: Vec<usize>,
     gradient_destination: Vec<usize>,
-    by_variable: Vec<(VarId, usize)>,
-    dense_of_slot: Vec<usize>,
-    read: Vec<bool>,
+    scratch: Scratch,
     /// The triangle the replaced structure stored.
-    stored: Side,
-}
-
-impl Default for Buffers {
-    fn default() -> Self {
-        Self {
-            factors: Vec::new(),
-            slot_variables: Vec::new(),
-            slot_columns: Vec::new(),
-            hessian_destination: Vec::new(),
-            gradient_destination: Vec::new(),
-            by_variable: Vec::new(),
-            dense_of_slot: Vec::new(),
-            read: Vec::new(),
-            stored: Side::Lower,
-        }
-    }
+    stored: Option<Side>,
 }
 
 impl From<Structure> for Buffers {
     fn from(s: Structure) -> Self {
-        let Scratch { by_variable, dense_of_slot, read } = s.scratch;
         Self {
-            stored: s.cholesky.reads(),
+            stored: Some(s.cholesky.reads()),
             factors: s.factors,
             slot_variables: s.slot_variables,
             slot_columns: s.slot_columns,
             hessian_destination: s.hessian_destination,
             gradient_destination: s.gradient_destination,
-            by_variable,
-            dense_of_slot,
-            read,
+            scratch: s.scratch,
         }
     }
 }
@@ -203,14 +183,13 @@ impl Structure {
     ) -> Self {
         let dim = layout.dim;
         let recycled = recycle.map(Buffers::from).unwrap_or_default();
+        let Scratch { mut by_variable, mut dense_of_slot, mut read } = recycled.scratch;
         // every slot's variable beside its place: one sort gives the dense list and each slot's
         // index in it, where a search per slot would cost a mispredicted branch per step
-        let mut by_variable = recycled.by_variable;
         by_variable.clear();
         by_variable.extend(factors.iter().flat_map(|(_, entry)| entry.factor.variables().iter().copied()).zip(0..));
         by_variable.sort_unstable();
         let mut variable_ids: Vec<VarId> = Vec::with_capacity(by_variable.len());
-        let mut dense_of_slot = recycled.dense_of_slot;
         dense_of_slot.clear();
         dense_of_slot.resize(by_variable.len(), 0);
         for &(v, slot) in &by_variable {
@@ -233,7 +212,6 @@ impl Structure {
         let mut gradient_destination = recycled.gradient_destination;
         gradient_destination.clear();
         // beside each local column: whether the factor's residual reads it
-        let mut read = recycled.read;
         read.clear();
         let mut hessian_len = 0;
         let (mut max_jacobian_len, mut max_residual_dim) = (0, 0);
@@ -298,7 +276,7 @@ impl Structure {
         // the analysis and the Hessian destinations of the triangle it will read run side by
         // side; that triangle is guessed as the previous structure's (an online window keeps
         // its character from one update to the next) and redone on a wrong guess
-        let guess = recycled.stored;
+        let guess = recycled.stored.unwrap_or(Side::Lower);
         let layout_of = |side: Side, destinations: Vec<usize>| {
             let triangle = Triangle { side, order: &order, above: &above, upper: &upper };
             triangle.stored(&plans, &gradient_destination, &read, hessian_len, destinations)
