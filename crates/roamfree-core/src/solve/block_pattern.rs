@@ -8,6 +8,14 @@ use faer::Side;
 
 use super::cholesky::block_amd_order;
 
+/// The stored position of the entry `(p, q)` and in which of the two its line lies: in `q`'s
+/// column (`in_column`), or in `q`'s row across the columns of `p`'s block.
+#[derive(Clone, Copy, Debug)]
+pub(super) struct RunPair {
+    pub(super) at: usize,
+    pub(super) in_column: bool,
+}
+
 /// Where an entry of the stored triangle is stored, from its block pattern.
 ///
 /// Lower ([`lower_pattern`]): column `c` of block B holds the rows `c..` of B, then every row of
@@ -79,17 +87,7 @@ impl<'a> BlockPositions<'a> {
             Side::Upper => self.col_ptr[col] + self.starts[b][last.2] + within,
         }
     }
-}
 
-/// The stored position of the entry `(p, q)` and in which of the two its line lies: in `q`'s
-/// column (`in_column`), or in `q`'s row across the columns of `p`'s block.
-#[derive(Clone, Copy, Debug)]
-pub(super) struct RunPair {
-    pub(super) at: usize,
-    pub(super) in_column: bool,
-}
-
-impl BlockPositions<'_> {
     pub(super) fn side(&self) -> Side {
         self.side
     }
@@ -113,24 +111,6 @@ impl BlockPositions<'_> {
     pub(super) fn pair(&self, p: usize, q: usize, last: &mut (usize, usize, usize)) -> RunPair {
         let (row, col) = self.stored(p, q);
         RunPair { at: self.at(row, col, last), in_column: col == q }
-    }
-
-    /// The stored positions of the entries `(p, q)`, `p` in `first..first + len` (rows of one
-    /// block), written to `out` (`len` long), entry by entry: for a run whose rows lie on both
-    /// sides of `q`, which the callers' runs never are (a variable named twice by a factor is
-    /// one set of its columns).
-    pub(super) fn run_into(
-        &self,
-        first: usize,
-        len: usize,
-        q: usize,
-        last: &mut (usize, usize, usize),
-        out: &mut [usize],
-    ) {
-        for (slot, p) in out.iter_mut().zip(first..first + len) {
-            let (row, col) = self.stored(p, q);
-            *slot = self.at(row, col, last);
-        }
     }
 }
 

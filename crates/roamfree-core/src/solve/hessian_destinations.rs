@@ -154,12 +154,14 @@ fn destinations_of(
 ) {
     let mut k = 0;
     for (r, run) in runs.iter().enumerate() {
-        // for each later run, the entry at the first row of each and how it moves from there;
-        // a pair whose rows interleave (not met in practice) goes entry by entry
+        // for each later run, the entry at the first row of each and how it moves from there
+        // (`None`: a product with an unread coordinate). Two runs never interleave: a run lies
+        // in one block, distinct variables have distinct blocks, and a variable's columns are
+        // consecutive in its factor (named twice, it has one set of them)
         pairs.clear();
         pairs.extend(runs[r + 1..].iter().map(|p| {
-            let apart = p.row > run.row + run.len - 1 || p.row + p.len - 1 < run.row;
-            (run.read && p.read && apart).then(|| positions.pair(p.row, run.row, last))
+            debug_assert!(p.row > run.row + run.len - 1 || p.row + p.len - 1 < run.row, "interleaved runs");
+            (run.read && p.read).then(|| positions.pair(p.row, run.row, last))
         }));
         let own = if run.read { positions.pair(run.row, run.row, last).at } else { unread };
         for i in 0..run.len {
@@ -190,10 +192,6 @@ fn destinations_of(
                     Some(RunPair { at, in_column: false }) => {
                         let offset = at - positions.column_term(p.row) + i;
                         put(out, &mut k, (p.row..p.row + p.len).map(|c| positions.column_term(c) + offset));
-                    }
-                    None if run.read && p.read => {
-                        positions.run_into(p.row, p.len, q, last, &mut out[k..k + p.len]);
-                        k += p.len;
                     }
                     // identically zero, and not in the pattern
                     None => put(out, &mut k, std::iter::repeat_n(unread, p.len)),
