@@ -3,7 +3,8 @@
 //! precision) — the defining property of the Schur-complement prior — whether the variables are
 //! removed at once or in several steps, and with a shared constant parameter in the blanket.
 //! Also: the prior is positive semi-definite, has the right rank, and its Jacobians pass the
-//! generic check on a manifold blanket.
+//! generic check on a manifold blanket; its hand-written Jacobian equals the automatic one and
+//! central differences over random blankets of every domain.
 
 mod common;
 
@@ -12,12 +13,15 @@ use std::collections::BTreeSet;
 use common::PoseBetween;
 
 use nalgebra::{DMatrix, DVector};
+use proptest::prelude::*;
 use roamfree_core::manifold::{Domain, Scalar};
 use roamfree_core::solve::{
-    marginalize, marginalize_keeping_first_estimates, optimize, AutoDiffFactor, FactorGraph, Residual, SolverMethod,
-    SolverOptions, VarId, Variable, Whitener,
+    marginalize, marginalize_keeping_first_estimates, optimize, AutoDiffFactor, FactorGraph, LinearPrior, Residual,
+    SolverMethod, SolverOptions, VarId, Variable, Whitener,
 };
-use roamfree_core::testing::{check_factor_jacobians, random_point, SampleRng};
+use roamfree_core::testing::{
+    check_factor_jacobians, check_hand_written_jacobian, random_increment, random_point, SampleRng,
+};
 
 /// e = Σ_i A_i x_i − b over Euclidean variables.
 #[derive(Clone)]
@@ -291,5 +295,52 @@ fn first_estimates_change_nothing_on_a_linear_problem() {
                 assert!((a - b).abs() < 1e-9, "seed {seed}: variable {v}: {got:?} vs batch {want:?}");
             }
         }
+    }
+}
+
+/// Agreement of the prior's hand-written Jacobian with the dual numbers: both exact, so only
+/// rounding separates them.
+const AGAINST_AUTODIFF: f64 = 1e-9;
+
+/// A prior `A (x ⊟ x̄) + b` over a random blanket of every domain (seeded), its values moved
+/// off the linearization point by up to `max_angle` radians on rotations (0: at it, where
+/// `log` and `J_r⁻¹` take their series), the variable `fixed` (if any) held fixed.
+fn random_prior(seed: u64, max_angle: f64, fixed: Option<usize>) -> (AutoDiffFactor<LinearPrior>, Vec<Variable>) {
+    let mut rng = SampleRng::new(seed);
+    let all = [Domain::SE3, Domain::SO3, Domain::SE2, Domain::Euclidean(1), Domain::Euclidean(3)];
+    let count = 1 + (rng.next_u64() % 4) as usize;
+    let domains: Vec<Domain> = (0..count).map(|_| all[(rng.next_u64() % all.len() as u64) as usize]).collect();
+    let linearization_point: Vec<Vec<f64>> = domains.iter().map(|&d| random_point(d, &mut rng)).collect();
+    let n: usize = domains.iter().map(|d| d.tangent_dim()).sum();
+    let rows = 1 + (rng.next_u64() % n as u64) as usize;
+    let a = DMatrix::from_fn(rows, n, |_, _| rng.range(-2.0, 2.0));
+    let b = DVector::from_fn(rows, |_, _| rng.range(-1.0, 1.0));
+    let variables: Vec<Variable> = domains
+        .iter()
+        .zip(&linearization_point)
+        .enumerate()
+        .map(|(i, (&d, x0))| {
+            let step = random_increment(d, &mut rng, max_angle);
+            let step: Vec<f64> = if max_angle == 0.0 { vec![0.0; step.len()] } else { step };
+            Variable::new(d, d.plus(x0, &step), fixed == Some(i))
+        })
+        .collect();
+    let prior = LinearPrior { domains, linearization_point, a, b };
+    (AutoDiffFactor::new(prior, (0..count).collect(), Whitener::identity(rows)), variables)
+}
+
+proptest! {
+    #![proptest_config(ProptestConfig { cases: 64, ..ProptestConfig::default() })]
+
+    #[test]
+    fn the_priors_hand_written_jacobian_matches_autodiff_and_finite_differences(
+        seed in any::<u64>(),
+        max_angle in prop_oneof![Just(0.0), 1e-6..1e-3, 0.1..3.0f64],
+        fixed in prop_oneof![Just(None), (0usize..4).prop_map(Some)],
+    ) {
+        let (factor, variables) = random_prior(seed, max_angle, fixed);
+        let refs: Vec<&Variable> = variables.iter().collect();
+        check_hand_written_jacobian(&factor, &refs, AGAINST_AUTODIFF).unwrap();
+        check_factor_jacobians(&factor, &refs, 1e-6).unwrap();
     }
 }

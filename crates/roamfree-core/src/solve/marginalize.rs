@@ -19,7 +19,9 @@
 //! ```
 //!
 //! whose cost `½‖r_prior‖²` equals, to second order around x̄_B, the cost of F_M minimised over M
-//! (up to a constant). Its linearization point x̄_B stays fixed: the prior is always evaluated
+//! (up to a constant). Its Jacobian is written by hand: with `d_i = x_i ⊟ x̄_i`,
+//! `∂r/∂δ_i = A_i ∂d_i/∂δ_i`, the identity except on rotations, where `d = ω = log(q̄⁻¹ q)` and
+//! `q ⊞ δ = q ⊗ exp(δ)` give `∂ω/∂δ = J_r⁻¹(ω)`. Its linearization point x̄_B stays fixed: the prior is always evaluated
 //! through `x_B ⊟ x̄_B`, so it keeps the information it had at marginalization time while the
 //! other factors are relinearized at every iteration. Fixed variables are never part of δ: a
 //! fixed blanket variable is a constant of the prior.
@@ -40,9 +42,9 @@
 
 use std::collections::{BTreeMap, BTreeSet};
 
-use nalgebra::{DMatrix, DVector};
+use nalgebra::{DMatrix, DVector, Vector3};
 
-use crate::manifold::{lift, Domain, Scalar};
+use crate::manifold::{lift, so3, Domain, Scalar};
 
 use super::factor::{AutoDiffFactor, Residual};
 use super::graph::{FactorGraph, FactorId, VarId};
@@ -77,6 +79,52 @@ impl Residual for LinearPrior {
             }
             v
         })
+    }
+
+    /// `∂r/∂δ_i = A_i ∂(x_i ⊞ δ ⊟ x̄_i)/∂δ` at δ = 0, `A_i` the columns of variable i: the
+    /// identity on Euclidean coordinates, on SE(2) (the angle's wrap has no derivative) and on
+    /// positions, `J_r⁻¹(ω)` on rotations, `ω = log(q̄⁻¹ q)` (see the module docs).
+    fn jacobian_into(&self, x: &[&[f64]], columns: &[Option<usize>], error: &mut [f64], jacobian: &mut [f64]) -> bool {
+        let n = self.a.nrows();
+        error.copy_from_slice(self.b.as_slice());
+        let mut first = 0;
+        for (i, ((domain, xi), x0)) in self.domains.iter().zip(x).zip(&self.linearization_point).enumerate() {
+            let delta = domain.minus(xi, x0);
+            let width = delta.len();
+            // r += A_i (x_i ⊟ x̄_i)
+            for (c, d) in delta.iter().enumerate() {
+                for (e, a) in error.iter_mut().zip(self.a.column(first + c).iter()) {
+                    *e += a * d;
+                }
+            }
+            if let Some(out) = columns[i] {
+                let rotation = match domain {
+                    Domain::SO3 => Some((0, Vector3::new(delta[0], delta[1], delta[2]))),
+                    Domain::SE3 => Some((3, Vector3::new(delta[3], delta[4], delta[5]))),
+                    Domain::Euclidean(_) | Domain::SE2 => None,
+                };
+                let identity_columns = rotation.map_or(width, |(start, _)| start);
+                for c in 0..identity_columns {
+                    let block = &mut jacobian[(out + c) * n..(out + c + 1) * n];
+                    for (o, a) in block.iter_mut().zip(self.a.column(first + c).iter()) {
+                        *o += a;
+                    }
+                }
+                if let Some((start, omega)) = rotation {
+                    // J_r⁻¹(ω) = J_l⁻¹(−ω)
+                    let jr_inv = so3::left_jacobian_inverse(&(-omega));
+                    let a_rotation = self.a.columns(first + start, 3) * jr_inv;
+                    for c in 0..3 {
+                        let block = &mut jacobian[(out + start + c) * n..(out + start + c + 1) * n];
+                        for (o, a) in block.iter_mut().zip(a_rotation.column(c).iter()) {
+                            *o += a;
+                        }
+                    }
+                }
+            }
+            first += width;
+        }
+        true
     }
 
     fn name(&self) -> &'static str {
