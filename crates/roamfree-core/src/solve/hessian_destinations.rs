@@ -44,7 +44,7 @@ pub(super) struct Triangle<'a> {
 /// CSC index of every factor's local entries, and of each row of δ's diagonal entry.
 pub(super) struct StoredTriangle {
     pub(super) pattern: Option<SymbolicSparseColMat<usize>>,
-    pub(super) hessian_destination: Vec<usize>,
+    pub(super) hessian_destination: Vec<u32>,
     pub(super) diagonal_at: Vec<usize>,
 }
 
@@ -57,7 +57,7 @@ impl Triangle<'_> {
         rows_of: &[usize],
         read: &[bool],
         hessian_len: usize,
-        mut destinations: Vec<usize>,
+        mut destinations: Vec<u32>,
     ) -> StoredTriangle {
         let (order, dim) = (self.order, self.upper.ncols());
         let pattern = match self.side {
@@ -70,6 +70,10 @@ impl Triangle<'_> {
         let triangle = pattern.as_ref().unwrap_or(self.upper);
         let (col_ptr, row_idx) = (triangle.col_ptr(), triangle.row_idx());
         let unread_entry = row_idx.len();
+        assert!(
+            u32::try_from(unread_entry).is_ok(),
+            "normal equations with {unread_entry} stored entries: more than the 2³² − 1 a destination indexes"
+        );
         let adjacent = if self.side == Side::Lower { &order.below[..] } else { self.above };
         let positions = BlockPositions::new(&order.blocks, adjacent, col_ptr, block_of(&order.blocks, dim), self.side);
         destinations.clear();
@@ -88,7 +92,7 @@ impl Triangle<'_> {
                 (start, taken) = (f + 1, end);
             }
         }
-        let fill = |(factors, span): (Range<usize>, &mut [usize])| {
+        let fill = |(factors, span): (Range<usize>, &mut [u32])| {
             let (mut runs, mut pairs, mut last, mut at) = (Vec::new(), Vec::new(), (usize::MAX, usize::MAX, 0), 0);
             for plan in &plans[factors] {
                 let local = plan.gradient_at..plan.gradient_at + plan.local_dim;
@@ -149,7 +153,7 @@ fn destinations_of(
     positions: &BlockPositions<'_>,
     unread: usize,
     (last, pairs): (&mut (usize, usize, usize), &mut Vec<Option<RunPair>>),
-    out: &mut [usize],
+    out: &mut [u32],
     row_idx: &[usize],
 ) {
     let mut k = 0;
@@ -209,7 +213,7 @@ fn destinations_of(
                 let (row, col) = positions.stored(row_p, row_q);
                 let expected =
                     if read_p && read_q { positions.at(row, col, &mut (usize::MAX, usize::MAX, 0)) } else { unread };
-                debug_assert_eq!(out[at], expected, "the destination of ({row_p}, {row_q})");
+                debug_assert_eq!(out[at] as usize, expected, "the destination of ({row_p}, {row_q})");
                 debug_assert!(expected == unread || row_idx[expected] == row);
                 at += 1;
             }
@@ -220,10 +224,11 @@ fn destinations_of(
 }
 
 /// Write `values` into `out` from `k` on, and move `k` past them.
-fn put(out: &mut [usize], k: &mut usize, values: impl ExactSizeIterator<Item = usize>) {
+fn put(out: &mut [u32], k: &mut usize, values: impl ExactSizeIterator<Item = usize>) {
     let len = values.len();
+    // every position is at most the pattern's length, which `Triangle::stored` checked fits
     for (slot, v) in out[*k..*k + len].iter_mut().zip(values) {
-        *slot = v;
+        *slot = v as u32;
     }
     *k += len;
 }
@@ -328,7 +333,7 @@ mod tests {
                     let mut at = plan.hessian_at;
                     for q in 0..plan.local_dim {
                         for p in q..plan.local_dim {
-                            let destination = stored.hessian_destination[at];
+                            let destination = stored.hessian_destination[at] as usize;
                             if reads[p] && reads[q] {
                                 let (row, col) = match side {
                                     Side::Lower => (rows[p].max(rows[q]), rows[p].min(rows[q])),

@@ -264,7 +264,7 @@ impl NormalEquations {
                 _ => (&self.hessian[h.clone()], &self.gradient[g.clone()]),
             };
             for (&d, &v) in structure.hessian_destination[h].iter().zip(local_h) {
-                values[d] += v;
+                values[d as usize] += v;
             }
             for (&d, &v) in structure.gradient_destination[g].iter().zip(local_g) {
                 gradient[d] += v;

@@ -79,7 +79,10 @@ pub struct Structure {
     pub factors: Vec<FactorPlan>,
     pub slot_variables: Vec<usize>,
     pub slot_columns: Vec<Option<usize>>,
-    pub hessian_destination: Vec<usize>,
+    /// 32-bit: the largest buffer an update writes and reads (an entry per entry of every
+    /// factor's local triangle), so half the memory to stream through after the caches went
+    /// cold between two updates; `Triangle::stored` refuses a pattern it cannot index.
+    pub hessian_destination: Vec<u32>,
     pub gradient_destination: Vec<usize>,
     /// Largest n_f · m_f and n_f, for the per-thread scratch.
     pub max_jacobian_len: usize,
@@ -117,7 +120,7 @@ struct Buffers {
     factors: Vec<FactorPlan>,
     slot_variables: Vec<usize>,
     slot_columns: Vec<Option<usize>>,
-    hessian_destination: Vec<usize>,
+    hessian_destination: Vec<u32>,
     gradient_destination: Vec<usize>,
     scratch: Scratch,
     /// The triangle the replaced structure stored.
@@ -277,7 +280,7 @@ impl Structure {
         // side; that triangle is guessed as the previous structure's (an online window keeps
         // its character from one update to the next) and redone on a wrong guess
         let guess = recycled.stored.unwrap_or(Side::Lower);
-        let layout_of = |side: Side, destinations: Vec<usize>| {
+        let layout_of = |side: Side, destinations: Vec<u32>| {
             let triangle = Triangle { side, order: &order, above: &above, upper: &upper };
             triangle.stored(&plans, &gradient_destination, &read, hessian_len, destinations)
         };
