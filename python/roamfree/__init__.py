@@ -5,8 +5,18 @@ trajectory and calibration parameters from a factor graph (after the ROAMFREE de
 Cucci & Matteucci, JOSER 2014). See :mod:`roamfree.api` for frames, units and conventions.
 """
 
-from . import g2o, sim
-from .api import (
+import os
+
+# The core's allocator (mimalloc, linked into ``_core``) returns freed pages to the system 10 ms
+# after they were freed. An online update frees and allocates the same few megabytes every 0.1 s,
+# so at 10 Hz every update faulted them back in, each page zeroed by the kernel: a tenth of the
+# update's time. Held for a second, they are reused across updates, and what a finished batch
+# solve freed still goes back. mimalloc reads this when ``_core`` loads, so it is set first; a
+# value already in the environment wins.
+os.environ.setdefault("MIMALLOC_PURGE_DELAY", "1000")
+
+from . import g2o, sim  # noqa: E402  (after the allocator's setting)
+from .api import (  # noqa: E402
     ROAMFREE,
     FusionProblem,
     MeasurementResult,
