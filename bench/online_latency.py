@@ -10,10 +10,12 @@ Readings are fed in time order; after every 0.1 s of simulated readings the esti
 `estimate(iterations=5)` (10 Hz of simulated time) and the wall time of that call is recorded.
 Only calls made once the window is full (t > lag) are in the statistics. All estimators (the
 roamfree solvers and the peers) run in the same process in lockstep, one 0.1 s cycle each in
-turn, so that the varying load of a shared machine falls on all of them alike. The time of the
-`add_measurement` calls of each 0.1 s is reported separately (marginalization of the poses
-that leave the window happens there or in `estimate`, depending on the implementation; the
-`cycle` columns cover both).
+turn, so that the varying load of a shared machine falls on all of them alike; `--pause S`
+sleeps S seconds after each one's cycle, as a tracker fed at 10 Hz idles between its updates
+(an update after idling starts with colder caches), and `--peers` picks the GTSAM smoothers.
+The time of the `add_measurement` calls of each 0.1 s is reported separately (marginalization
+of the poses that leave the window happens there or in `estimate`, depending on the
+implementation; the `cycle` columns cover both).
 
 Peer (GTSAM, same process, same readings): the analogous pose graph in a GTSAM fixed-lag
 smoother with a 10 s lag, updated at the same 10 Hz with the factors of the same 0.1 s:
@@ -310,6 +312,17 @@ def main():
         help="roamfree solvers, comma-separated (rf.SolverMethod names)",
     )
     parser.add_argument(
+        "--peers",
+        default="incremental,batch",
+        help="GTSAM smoothers beside roamfree, comma-separated: incremental (iSAM2), batch",
+    )
+    parser.add_argument(
+        "--pause",
+        type=float,
+        default=0.0,
+        help="seconds asleep after each estimator's 0.1 s cycle (a 10 Hz tracker idles between updates)",
+    )
+    parser.add_argument(
         "--threshold",
         type=float,
         default=None,
@@ -331,6 +344,7 @@ def main():
         f"run: {args.duration:.0f} s simulated, lag {LAG:.0f} s, estimate every {ESTIMATE_PERIOD} s; readings "
         + ", ".join(f"{k} {v}" for k, v in counts.items())
         + f"; statistics over the {len([g for g in groups if g[0] > LAG + 1e-9])} estimates with t > {LAG:.0f} s"
+        + (f"; {args.pause * 1e3:.0f} ms asleep after each estimator's cycle" if args.pause > 0 else "")
     )
 
     # every estimator runs in the same process, in lockstep (each one's 0.1 s cycle in turn), so
@@ -340,7 +354,9 @@ def main():
         try:
             import gtsam  # noqa: F401
 
-            for kind in ("incremental", "batch"):
+            for kind in (k.strip() for k in args.peers.split(",") if k.strip()):
+                if kind not in ("incremental", "batch"):
+                    parser.error(f"--peers: unknown GTSAM smoother {kind!r} (incremental, batch)")
                 runners[("peer", kind)] = run_gtsam(scenario, groups, kind)
         except ImportError:
             print("gtsam is not installed (pip install gtsam): no peer columns")
@@ -363,6 +379,8 @@ def main():
             except Exception as e:  # noqa: BLE001
                 print(f"{key[0]} {key[1]} failed: {type(e).__name__}: {e}")
                 del runners[key]
+            if args.pause > 0:
+                time.sleep(args.pause)
     peers = {k[1]: v for k, v in done.items() if k[0] == "peer"}
     results = {k[1]: v for k, v in done.items() if k[0] == "roamfree"}
     results = {k: results[k] for k in sorted(results, key=lambda n: (n.split()[0] != "GAUSS_NEWTON", n))}
