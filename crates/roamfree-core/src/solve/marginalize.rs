@@ -19,12 +19,12 @@
 //! ```
 //!
 //! whose cost `½‖r_prior‖²` equals, to second order around x̄_B, the cost of F_M minimised over M
-//! (up to a constant). Its Jacobian is written by hand: with `d_i = x_i ⊟ x̄_i`,
-//! `∂r/∂δ_i = A_i ∂d_i/∂δ_i`, the identity except on rotations, where `d = ω = log(q̄⁻¹ q)` and
-//! `q ⊞ δ = q ⊗ exp(δ)` give `∂ω/∂δ = J_r⁻¹(ω)`. Its linearization point x̄_B stays fixed: the prior is always evaluated
+//! (up to a constant). Its linearization point x̄_B stays fixed: the prior is always evaluated
 //! through `x_B ⊟ x̄_B`, so it keeps the information it had at marginalization time while the
-//! other factors are relinearized at every iteration. Fixed variables are never part of δ: a
-//! fixed blanket variable is a constant of the prior.
+//! other factors are relinearized at every iteration. Its Jacobian is written by hand: with
+//! `d_i = x_i ⊟ x̄_i`, `∂r/∂δ_i = A_i ∂d_i/∂δ_i`, and `∂d_i/∂δ_i` is the identity except on
+//! rotations, where `d = ω = log(q̄⁻¹ q)` and `q ⊞ δ = q ⊗ exp(δ)` give `J_r⁻¹(ω)`. Fixed
+//! variables are never part of δ: a fixed blanket variable is a constant of the prior.
 //!
 //! *First-estimate Jacobians* (Huang, Mourikis & Roumeliotis 2010, "Observability-based rules
 //! for designing consistent EKF SLAM estimators"; Dong-Si & Mourikis 2011 for fixed-lag
