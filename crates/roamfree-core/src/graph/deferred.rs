@@ -96,14 +96,19 @@ impl PoseGraph {
         let Some(threshold) = self.deferral.std_threshold.filter(|_| !candidates.is_empty()) else {
             return candidates;
         };
-        // features: the free constants a sensor's first reading can place (FIXED_FEATURE_*)
+        // features not yet found determined: the free constants a sensor's first reading can
+        // place (FIXED_FEATURE_*)
         let constants: BTreeSet<VarId> = self
             .sensors
             .iter()
             .flat_map(|s| s.spec().parameters.iter().filter(|p| p.from_first_reading).map(|p| p.name_for(s.name())))
             .filter_map(|n| self.parameters.constant(&n))
-            .filter(|id| !self.factors.variable(*id).fixed)
+            .filter(|id| !self.factors.variable(*id).fixed && !self.deferral.determined.contains(id))
             .collect();
+        // every feature determined (a mapped area): no pose waits, and no factor need be read
+        if constants.is_empty() {
+            return candidates;
+        }
         // the free constants each candidate pose's enabled factors touch
         let poses: BTreeSet<VarId> = candidates.iter().map(|c| c.1).collect();
         let mut reads: BTreeMap<VarId, BTreeSet<VarId>> = BTreeMap::new();
@@ -113,7 +118,7 @@ impl PoseGraph {
                 continue;
             }
             let vars = e.factor.variables();
-            for v in vars.iter().filter(|v| constants.contains(v) && !self.deferral.determined.contains(v)) {
+            for v in vars.iter().filter(|v| constants.contains(v)) {
                 touching.entry(*v).or_default().push(f);
                 for p in vars.iter().filter(|p| poses.contains(p)) {
                     reads.entry(*p).or_default().insert(*v);
