@@ -9,7 +9,7 @@ import os
 
 # The core's allocator (mimalloc, linked into ``_core``) returns freed pages to the system 10 ms
 # after they were freed. An online update frees and allocates the same few megabytes every 0.1 s,
-# so at 10 Hz every update faulted them back in, each page zeroed by the kernel: a tenth of the
+# so at 10 Hz every update faulted them back in, each page zeroed by the kernel: a sixth of the
 # update's time. Held for a second, they are reused across updates, and what a finished batch
 # solve freed still goes back. mimalloc reads this when ``_core`` loads, so it is set first; a
 # value already in the environment wins.
