@@ -320,8 +320,8 @@ fn random_prior(seed: u64, max_angle: f64, fixed: Option<usize>) -> (AutoDiffFac
         .zip(&linearization_point)
         .enumerate()
         .map(|(i, (&d, x0))| {
-            let step = random_increment(d, &mut rng, max_angle);
-            let step: Vec<f64> = if max_angle == 0.0 { vec![0.0; step.len()] } else { step };
+            let step =
+                if max_angle == 0.0 { vec![0.0; d.tangent_dim()] } else { random_increment(d, &mut rng, max_angle) };
             Variable::new(d, d.plus(x0, &step), fixed == Some(i))
         })
         .collect();

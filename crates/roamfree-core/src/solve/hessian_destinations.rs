@@ -339,7 +339,14 @@ mod tests {
                                     Side::Lower => (rows[p].max(rows[q]), rows[p].min(rows[q])),
                                     Side::Upper => (rows[p].min(rows[q]), rows[p].max(rows[q])),
                                 };
-                                prop_assert!(lies_at(destination, row, col), "({}, {}) of factor {} at {}", p, q, plan.id, destination);
+                                prop_assert!(
+                                    lies_at(destination, row, col),
+                                    "({}, {}) of factor {} at {}",
+                                    p,
+                                    q,
+                                    plan.id,
+                                    destination
+                                );
                             } else {
                                 prop_assert_eq!(destination, unread);
                             }

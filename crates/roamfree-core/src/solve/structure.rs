@@ -16,18 +16,19 @@
 //!   goes to the factorization as it is (faer would otherwise copy every entry into its
 //!   ordering at every factorization: a quarter of the factorization time of an online update
 //!   of the simulation, a fifth of the LURCH calibration's); δ, the gradient and every
-//!   right-hand side stay in the layout's order, and [`Structure::eliminated`] maps between the two. A factor may declare
-//!   coordinates its residual never reads ([`Factor::unread_coordinates`](super::Factor)):
-//!   their columns of `J_f` are zero, so are their products, and a variable's block is split
-//!   where the factors reading its coordinates differ, so that the pattern leaves them out (a
-//!   planar scanner's landmarks: their heights, held by a prior only, no longer couple every
-//!   pose that sees them to the others, which halves the fill on a planar SLAM log);
+//!   right-hand side stay in the layout's order, and [`Structure::eliminated`] maps between
+//!   the two. A factor may declare coordinates its residual never reads
+//!   ([`Factor::unread_coordinates`](super::Factor)): their columns of `J_f` are zero, so are
+//!   their products, and a variable's block is split where the factors reading its coordinates
+//!   differ, so that the pattern leaves them out (a planar scanner's landmarks: their heights,
+//!   held by a prior only, no longer couple every pose that sees them to the others, which
+//!   halves the fill on a planar SLAM log);
 //! * for every entry of each factor's local lower triangle, in the order
 //!   `for q in 0..m_f { for p in q..m_f }`, the index of the CSC value it adds to
 //!   (`hessian_destination`, laid out by `hessian_destinations.rs`; one past the pattern for a
-//!   product with an unread coordinate, which is zero and dropped), and for each local column the row of δ it belongs to
-//!   (`gradient_destination`), so numeric assembly is one pass of scatter-adds over flat
-//!   buffers, without sorting or searching;
+//!   product with an unread coordinate, which is zero and dropped), and for each local column
+//!   the row of δ it belongs to (`gradient_destination`), so numeric assembly is one pass of
+//!   scatter-adds over flat buffers, without sorting or searching;
 //! * the symbolic Cholesky of the pattern ([`super::cholesky`]: elimination tree, supernodes),
 //!   analysed on one core while the destinations are laid out on the other;
 //! * a split of the factors into contiguous chunks of similar work for parallel linearization.
