@@ -1,6 +1,7 @@
 //! Sparse Cholesky of a problem's normal equations under different orderings, supernode
-//! relaxations and thread counts: nnz(L), flops, symbolic and numeric time (median of 7). For
-//! choosing the factorization's settings (`solve/cholesky.rs`).
+//! relaxations and thread counts: nnz(L), flops, symbolic and numeric time (median of 7), and on
+//! the block ordering the library's own supernodal factorization (`solve/supernodal.rs`) beside
+//! faer's on the same analysis. For choosing the factorization's settings (`solve/cholesky.rs`).
 //!
 //! The flop count is that of the supernodal factorization: per supernode of w columns with b
 //! rows below it, w³/3 for its diagonal block, b w² for the triangular solve and b² w for the
@@ -17,12 +18,13 @@ use faer::sparse::linalg::cholesky::{
     factorize_symbolic_cholesky, CholeskySymbolicParams, SymbolicCholesky, SymbolicCholeskyRaw, SymmetricOrdering,
 };
 use faer::sparse::linalg::{SupernodalThreshold, SymbolicSupernodalParams};
-use faer::sparse::{SparseColMatRef, SymbolicSparseColMatRef};
+use faer::sparse::{SparseColMat, SparseColMatRef, SymbolicSparseColMatRef, Triplet};
 use faer::{Par, Side};
 use nalgebra::DVector;
 use roamfree_core::posegraph::{PoseGraph, PoseGraphOptions};
 use roamfree_core::solve::cholesky::block_amd;
 use roamfree_core::solve::normal_equations::{Layout, NormalEquations};
+use roamfree_core::solve::supernodal::{self, SupernodalPlan};
 
 fn flops(symbolic: &SymbolicCholesky<usize>) -> f64 {
     let SymbolicCholeskyRaw::Supernodal(sn) = symbolic.raw() else { return f64::NAN };
@@ -82,9 +84,74 @@ fn numeric_seconds(symbolic: &SymbolicCholesky<usize>, h: SparseColMatRef<'_, us
     times[times.len() / 2]
 }
 
+/// faer's sequential numeric factorization and the library's (`solve/supernodal.rs`), median ms
+/// of 7 each, of `h` laid out in the elimination order `order` (as the solver assembles it), and
+/// the largest difference between their factors.
+fn own_and_faer_ms(h: SparseColMatRef<'_, usize, f64>, order: &[usize], inverse: &[usize]) -> (f64, f64, f64) {
+    let n = h.ncols();
+    let (mut lower, mut upper) = (Vec::new(), Vec::new());
+    for j in 0..n {
+        for (i, &value) in h.row_idx_of_col(j).zip(h.val_of_col(j)) {
+            let (a, b) = (inverse[i].max(inverse[j]), inverse[i].min(inverse[j]));
+            lower.push(Triplet::new(a, b, value));
+            upper.push(Triplet::new(b, a, value));
+        }
+    }
+    debug_assert_eq!(order.len(), n);
+    let lower = SparseColMat::<usize, f64>::try_new_from_triplets(n, n, &lower).expect("a valid triangle");
+    let upper = SparseColMat::<usize, f64>::try_new_from_triplets(n, n, &upper).expect("a valid triangle");
+    let params = CholeskySymbolicParams {
+        supernodal_flop_ratio_threshold: SupernodalThreshold::FORCE_SUPERNODAL,
+        ..Default::default()
+    };
+    let symbolic = factorize_symbolic_cholesky(upper.symbolic(), Side::Upper, SymmetricOrdering::Identity, params)
+        .expect("an analysis");
+    let SymbolicCholeskyRaw::Supernodal(analysis) = symbolic.raw() else { unreachable!("forced supernodal") };
+    let faer_ms = numeric_seconds(&symbolic, lower.as_ref(), Par::Seq) * 1e3;
+    let mut faer_values = vec![0.0; symbolic.len_val()];
+    let mut memory = MemBuffer::new(symbolic.factorize_numeric_llt_scratch::<f64>(Par::Seq, Default::default()));
+    symbolic
+        .factorize_numeric_llt(
+            &mut faer_values,
+            lower.as_ref(),
+            Side::Lower,
+            Default::default(),
+            Par::Seq,
+            MemStack::new(&mut memory),
+            Default::default(),
+        )
+        .expect("positive definite");
+    let plan = SupernodalPlan::new(analysis);
+    let (mut values, mut products) = (vec![0.0; symbolic.len_val()], Vec::new());
+    let mut memory = MemBuffer::new(plan.scratch());
+    let mut times = Vec::new();
+    for _ in 0..7 {
+        let start = Instant::now();
+        supernodal::factorize(&mut values, lower.as_ref(), analysis, &plan, &mut products, MemStack::new(&mut memory))
+            .expect("positive definite");
+        times.push(start.elapsed().as_secs_f64() * 1e3);
+    }
+    times.sort_by(f64::total_cmp);
+    // the diagonal blocks' strict upper triangles are scratch in both: compare L's entries only
+    let mut difference = 0.0f64;
+    for s in 0..analysis.n_supernodes() {
+        let width = analysis.supernode_end()[s] - analysis.supernode_begin()[s];
+        let rows = width + analysis.supernode(s).pattern().len();
+        let start = analysis.col_ptr_for_val()[s];
+        for column in 0..width {
+            for row in column..rows {
+                let k = start + column * rows + row;
+                difference = difference.max((values[k] - faer_values[k]).abs());
+            }
+        }
+    }
+    (times[times.len() / 2], faer_ms, difference)
+}
+
 fn main() {
     println!("| file | n | ordering | relax | symbolic ms | nnz(L) | Mflop | numeric ms seq | numeric ms 2 threads |");
     println!("|---|---|---|---|---|---|---|---|---|");
+    let mut own_rows = Vec::new();
     for file in std::env::args().skip(1) {
         let (h, blocks) = if file.ends_with(".g2o") {
             let graph = PoseGraph::load(&file, &PoseGraphOptions::default()).expect("a g2o file");
@@ -99,6 +166,7 @@ fn main() {
         let name = std::path::Path::new(&file).file_name().unwrap().to_string_lossy().to_string();
         let layout_dim = h.ncols();
         let (fwd, inv) = block_ordering(h.symbolic(), &blocks);
+        own_rows.push((file.clone(), own_and_faer_ms(h.as_ref(), &fwd, &inv)));
         let more_relax: &[(usize, f64)] = &[(4, 1.0), (16, 0.8), (48, 0.2), (usize::MAX, 0.1)];
         let much_more: &[(usize, f64)] = &[(8, 1.0), (32, 0.8), (96, 0.5), (256, 0.3), (usize::MAX, 0.1)];
         for (ordering, relax) in
@@ -135,6 +203,13 @@ fn main() {
                 flops(&symbolic) / 1e6
             );
         }
+    }
+    println!();
+    println!("| file | block AMD: library's numeric ms | faer's numeric ms | library / faer | max |ΔL| |");
+    println!("|---|---|---|---|---|");
+    for (file, (own, faer, difference)) in own_rows {
+        let name = std::path::Path::new(&file).file_name().unwrap().to_string_lossy().to_string();
+        println!("| {name} | {own:.2} | {faer:.2} | {:.2} | {difference:.1e} |", own / faer);
     }
 }
 

@@ -19,7 +19,10 @@
 //!
 //! * **supernodal**: columns of `L` with the same structure below the diagonal (the 3 or 6
 //!   columns of a pose, and the chains of poses that fill in together) are grouped into dense
-//!   blocks, factorized and updated with dense matrix products;
+//!   blocks, factorized and updated with dense matrix products; on a matrix in elimination
+//!   order (the solver's) by the library's own left-looking factorization
+//!   ([`super::supernodal`]; it takes 0.55-0.9 of faer's time on the standard pose graphs),
+//!   otherwise by faer's;
 //! * **simplicial**: one column at a time, with scalar sparse updates.
 //!
 //! Which is faster follows the work per stored entry of `L`, `(Σ_j c_j(c_j + 3)/2) / Σ_j c_j`
@@ -67,6 +70,8 @@ use faer::sparse::linalg::{LltError, SupernodalThreshold};
 use faer::sparse::{SparseColMatRef, SymbolicSparseColMat, SymbolicSparseColMatRef};
 use faer::{Conj, Mat, MatMut, Par, Side};
 
+use super::supernodal::{self, SupernodalPlan};
+
 /// Smallest system factorized by the supernodal variant (see the module docs).
 pub const SUPERNODAL_MIN_DIM: usize = 64;
 
@@ -94,6 +99,10 @@ impl NotPositiveDefinite {
 #[derive(Debug)]
 pub struct SymbolicFactorization {
     preferred: Arc<SymbolicCholesky<usize>>,
+    /// The updates of the preferred analysis' supernodes, for the library's own supernodal
+    /// factorization ([`super::supernodal`]) of a pattern in elimination order; built at the
+    /// first factorization.
+    plan: OnceLock<Option<SupernodalPlan>>,
     /// The other variant on the same ordering, analysed when the preferred one first breaks down.
     alternative: OnceLock<Arc<SymbolicCholesky<usize>>>,
     workspace: Arc<Workspace>,
@@ -125,6 +134,8 @@ pub struct CholeskyWorkspace(Arc<Workspace>);
 struct Workspace {
     values: Mutex<Vec<Vec<f64>>>,
     scratch: Mutex<Option<(StackReq, MemBuffer)>>,
+    /// The supernodal updates' dense products ([`super::supernodal::factorize`]).
+    products: Mutex<Vec<f64>>,
 }
 
 impl std::fmt::Debug for Workspace {
@@ -175,6 +186,7 @@ impl SymbolicFactorization {
         };
         Self {
             preferred: Arc::new(preferred),
+            plan: OnceLock::new(),
             alternative: OnceLock::new(),
             workspace: Arc::clone(&workspace.0),
             columns: Some(columns),
@@ -193,7 +205,14 @@ impl SymbolicFactorization {
         threshold: SupernodalThreshold,
     ) -> Self {
         let preferred = Arc::new(symbolic_cholesky(pattern, Side::Lower, ordering, threshold));
-        Self { preferred, alternative: OnceLock::new(), workspace: Arc::default(), columns: None, reads: Side::Lower }
+        Self {
+            preferred,
+            plan: OnceLock::new(),
+            alternative: OnceLock::new(),
+            workspace: Arc::default(),
+            columns: None,
+            reads: Side::Lower,
+        }
     }
 
     /// The triangle of the matrix [`Self::factorize`] is to be given: the lower one, except for
@@ -234,7 +253,7 @@ impl SymbolicFactorization {
             factor.columns = self.columns.clone();
             factor
         };
-        let error = match numeric(&self.preferred, h, self.reads, &self.workspace) {
+        let error = match numeric(&self.preferred, self.plan(), h, self.reads, &self.workspace) {
             Ok(factor) => return Ok(attach(factor)),
             Err(error) => error,
         };
@@ -242,11 +261,26 @@ impl SymbolicFactorization {
             return Err(self.named(not_positive_definite(&self.preferred, &error)));
         }
         let alternative = self.alternative(h.symbolic());
-        match numeric(alternative, h, self.reads, &self.workspace) {
+        match numeric(alternative, None, h, self.reads, &self.workspace) {
             Ok(factor) => Ok(attach(factor)),
             Err(_) if !self.is_supernodal() => Err(self.named(not_positive_definite(&self.preferred, &error))),
             Err(other) => Err(self.named(not_positive_definite(alternative, &other))),
         }
+    }
+
+    /// The plan of the library's supernodal factorization, for a supernodal analysis of a
+    /// lower triangle in elimination order (faer's own factorization serves the others).
+    fn plan(&self) -> Option<&SupernodalPlan> {
+        self.plan
+            .get_or_init(|| match self.preferred.raw() {
+                SymbolicCholeskyRaw::Supernodal(symbolic)
+                    if self.preferred.perm().is_none() && self.reads == Side::Lower =>
+                {
+                    Some(SupernodalPlan::new(symbolic))
+                }
+                _ => None,
+            })
+            .as_ref()
     }
 
     /// The error with its column as the caller numbers its unknowns.
@@ -320,6 +354,7 @@ fn symbolic_cholesky(
 
 fn numeric(
     symbolic: &Arc<SymbolicCholesky<usize>>,
+    plan: Option<&SupernodalPlan>,
     h: SparseColMatRef<'_, usize, f64>,
     side: Side,
     workspace: &Arc<Workspace>,
@@ -331,7 +366,10 @@ fn numeric(
     values.resize(symbolic.len_val(), 0.0);
     let result = {
         let mut scratch = workspace.scratch.lock().unwrap_or_else(|poisoned| poisoned.into_inner());
-        let needed = symbolic.factorize_numeric_llt_scratch::<f64>(par, Default::default());
+        let needed = match plan {
+            Some(plan) => plan.scratch(),
+            None => symbolic.factorize_numeric_llt_scratch::<f64>(par, Default::default()),
+        };
         // a buffer kept from a larger pattern serves a smaller one
         let fits =
             |size: &StackReq| size.size_bytes() >= needed.size_bytes() && size.align_bytes() >= needed.align_bytes();
@@ -340,17 +378,24 @@ fn numeric(
             *scratch = Some((size, MemBuffer::new(size)));
         }
         let (_, memory) = scratch.as_mut().expect("allocated above");
-        symbolic
-            .factorize_numeric_llt(
-                &mut values,
-                h,
-                side,
-                Default::default(),
-                par,
-                MemStack::new(memory),
-                Default::default(),
-            )
-            .map(|_| ())
+        if let (Some(plan), SymbolicCholeskyRaw::Supernodal(analysis)) = (plan, symbolic.raw()) {
+            let mut products = workspace.products.lock().unwrap_or_else(|poisoned| poisoned.into_inner());
+            supernodal::factorize(&mut values, h, analysis, plan, &mut products, MemStack::new(memory))
+                .map_err(LltError::Numeric)
+        } else {
+            symbolic
+                .factorize_numeric_llt(
+                    &mut values,
+                    h,
+                    side,
+                    Default::default(),
+                    par,
+                    MemStack::new(memory),
+                    Default::default(),
+                )
+                .map(|_| ())
+                .map_err(LltError::from)
+        }
     };
     let factor =
         CholeskyFactor { symbolic: Arc::clone(symbolic), values, workspace: Arc::clone(workspace), columns: None };

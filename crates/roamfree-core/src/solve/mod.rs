@@ -34,6 +34,7 @@ pub mod relinearization;
 pub mod robust;
 pub mod stopping;
 pub mod structure;
+pub mod supernodal;
 pub mod whitener;
 
 pub use covariance::{marginal_covariances, CovarianceRecoveryError};
