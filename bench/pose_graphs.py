@@ -23,7 +23,10 @@ GTSAM's ``DoglegOptimizer`` with default ``DoglegParams`` (the same decrease tol
 Powell's path), and writes its own section ("Pose graphs, dogleg").
 
 ``--trace FILE`` prints the per-iteration trace of both solvers on one file instead (roamfree's
-replayed with budgets 1, 2, …: cost, step; GTSAM's: cost and λ); ``--profile`` adds the time
+replayed with budgets 1, 2, …: cost, step; GTSAM's: cost and λ), and the undamped Gauss-Newton
+path on GTSAM's own linearization retracted two ways: by GTSAM's ``retract`` (the group
+exponential, ``X·Exp(ξ)``) and by roamfree's ⊞ (translation added in the world frame, rotation
+``R·Exp(ω)``), which separates what the retraction does from what the damping does; ``--profile`` adds the time
 split of one roamfree iteration. ``--results bench/RESULTS.md`` writes the "Pose graphs" section.
 """
 
@@ -274,13 +277,59 @@ def print_trace(path: pathlib.Path, args) -> None:
         )
     if args.no_gtsam:
         return
-    _, with_prior, initial = gtsam_problem(path, three_d)
+    graph, with_prior, initial = gtsam_problem(path, three_d)
     rows: list = []
     _, _, rule, _ = run_gtsam(with_prior, initial, args.max_iterations, trace=rows)
     print(f"\nGTSAM LM on {path.name} (error includes the gauge prior; stop: {rule})")
     print("| iteration | error | λ after |\n|---|---|---|")
     for k, err, lam in rows:
         print(f"| {k} | {err:.10g} | {lam:.3g} |")
+    paths = gauss_newton_paths(graph, with_prior, initial, three_d, len(rows) + 1)
+    print(f"\nGauss-Newton on GTSAM's linearization of {path.name}, undamped (cost without the prior)")
+    print("| iteration | retracted by X·Exp(ξ) (GTSAM) | by roamfree's ⊞ |\n|---|---|---|")
+    for k, exponential, world in paths:
+        print(f"| {k} | {exponential:.10g} | {world:.10g} |")
+
+
+def gauss_newton_paths(graph, with_prior, initial, three_d: bool, iterations: int) -> list[tuple[int, float, float]]:
+    """Undamped Gauss-Newton on GTSAM's linearization of ``with_prior``, from ``initial``, each step
+    retracted by GTSAM's ``retract`` and by roamfree's ⊞: ``[(iteration, cost, cost)]``, costs of
+    ``graph`` (no prior). GTSAM's tangent is (ω, v) for Pose3 and (v, ω) for Pose2, v in the body
+    frame; roamfree's ⊞ adds ``R v`` to the translation and composes the rotation."""
+    import gtsam
+
+    def world_translation_retract(values, delta):
+        out = gtsam.Values()
+        for key in values.keys():
+            xi = delta.at(key)
+            if three_d:
+                pose = values.atPose3(key)
+                rotation = pose.rotation()
+                out.insert(
+                    key,
+                    gtsam.Pose3(
+                        rotation.compose(gtsam.Rot3.Expmap(xi[:3])),
+                        pose.translation() + rotation.matrix() @ xi[3:],
+                    ),
+                )
+            else:
+                pose = values.atPose2(key)
+                c, s_ = math.cos(pose.theta()), math.sin(pose.theta())
+                out.insert(
+                    key,
+                    gtsam.Pose2(
+                        pose.x() + c * xi[0] - s_ * xi[1], pose.y() + s_ * xi[0] + c * xi[1], pose.theta() + xi[2]
+                    ),
+                )
+        return out
+
+    rows = []
+    exponential, world = initial, initial
+    for k in range(1, iterations + 1):
+        exponential = exponential.retract(with_prior.linearize(exponential).optimize())
+        world = world_translation_retract(world, with_prior.linearize(world).optimize())
+        rows.append((k, graph.error(exponential), graph.error(world)))
+    return rows
 
 
 def machine() -> str:

@@ -21,7 +21,7 @@
 //!   columns of a pose, and the chains of poses that fill in together) are grouped into dense
 //!   blocks, factorized and updated with dense matrix products; on a matrix in elimination
 //!   order (the solver's) by the library's own left-looking factorization
-//!   ([`super::supernodal`]; it takes 0.55-0.9 of faer's time on the standard pose graphs),
+//!   ([`super::supernodal`]; it takes 0.55-0.95 of faer's time on the standard pose graphs),
 //!   otherwise by faer's;
 //! * **simplicial**: one column at a time, with scalar sparse updates.
 //!

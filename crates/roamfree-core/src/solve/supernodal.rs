@@ -27,7 +27,7 @@
 //! faer's supernodal factorization (on the same analysis, with the same layout) subtracts each
 //! update inside its product kernel, looking up every entry's row. On the standard pose graphs
 //! that look-up and the products' set-up on the leaves' small supernodes cost more than the
-//! scratch block saves: this one takes 0.55-0.9 of faer's time on intel, M3500, city10000,
+//! scratch block saves: this one takes 0.55-0.95 of faer's time on intel, M3500, city10000,
 //! sphere2500, parking-garage and torus3D (`examples/factorize_profile.rs`). Both sum each
 //! entry's products in the same order, and their factors of those six matrices are equal to the
 //! bit (the solver's estimates on the pose graphs, the LURCH calibration and the Woods batch are
