@@ -103,22 +103,22 @@ impl Residual for LinearPrior {
                     Domain::SE3 => Some((3, Vector3::new(delta[3], delta[4], delta[5]))),
                     Domain::Euclidean(_) | Domain::SE2 => None,
                 };
-                let identity_columns = rotation.map_or(width, |(start, _)| start);
-                for c in 0..identity_columns {
-                    let block = &mut jacobian[(out + c) * n..(out + c + 1) * n];
-                    for (o, a) in block.iter_mut().zip(self.a.column(first + c).iter()) {
+                // column c of the factor's Jacobian block += `values`
+                let mut add_column = |c: usize, values: nalgebra::DVectorView<'_, f64>| {
+                    for (o, a) in jacobian[(out + c) * n..(out + c + 1) * n].iter_mut().zip(values.iter()) {
                         *o += a;
                     }
+                };
+                let identity_columns = rotation.map_or(width, |(start, _)| start);
+                for c in 0..identity_columns {
+                    add_column(c, self.a.column(first + c));
                 }
                 if let Some((start, omega)) = rotation {
                     // J_r⁻¹(ω) = J_l⁻¹(−ω)
                     let jr_inv = so3::left_jacobian_inverse(&(-omega));
                     let a_rotation = self.a.columns(first + start, 3) * jr_inv;
                     for c in 0..3 {
-                        let block = &mut jacobian[(out + start + c) * n..(out + start + c + 1) * n];
-                        for (o, a) in block.iter_mut().zip(a_rotation.column(c).iter()) {
-                            *o += a;
-                        }
+                        add_column(start + c, a_rotation.column(c));
                     }
                 }
             }
