@@ -74,6 +74,8 @@ pub struct SupernodalPlan {
     /// The factorization's flops (`w³/3 + b w² + b² w` per supernode of `w` columns and `b` rows
     /// below).
     pub flops: f64,
+    /// [`SMALL_PRODUCT_FLOPS`] (the tests run both ways on every matrix).
+    small_product_flops: f64,
 }
 
 impl SupernodalPlan {
@@ -120,7 +122,7 @@ impl SupernodalPlan {
             updates[next[target as usize]] = update;
             next[target as usize] += 1;
         }
-        Self { update_start, updates, max_product, max_width, flops }
+        Self { update_start, updates, max_product, max_width, flops, small_product_flops: SMALL_PRODUCT_FLOPS }
     }
 
     /// The scratch [`factorize`] needs besides the values: the dense Cholesky's.
@@ -139,20 +141,6 @@ pub fn factorize(
     plan: &SupernodalPlan,
     product: &mut Vec<f64>,
     stack: &mut MemStack,
-) -> Result<(), LltError> {
-    factorize_with(values, h, symbolic, plan, product, stack, SMALL_PRODUCT_FLOPS)
-}
-
-/// [`factorize`] with the size below which an update's product is one call (the tests run
-/// both ways on every matrix).
-fn factorize_with(
-    values: &mut [f64],
-    h: SparseColMatRef<'_, usize, f64>,
-    symbolic: &SymbolicSupernodalCholesky<usize>,
-    plan: &SupernodalPlan,
-    product: &mut Vec<f64>,
-    stack: &mut MemStack,
-    small_product_flops: f64,
 ) -> Result<(), LltError> {
     assert_eq!(values.len(), symbolic.len_val());
     assert_eq!(h.ncols(), symbolic.nrows());
@@ -198,7 +186,7 @@ fn factorize_with(
             let product = &mut product[..rows.len() * inside];
             let c = MatMut::from_column_major_slice_mut(product, rows.len(), inside);
             let (m, n, k) = (inside as f64, rows.len() as f64, d_width as f64);
-            if n * m * k < small_product_flops {
+            if n * m * k < plan.small_product_flops {
                 matmul(c, Accum::Replace, lhs, top.transpose(), 1.0, Par::Seq);
             } else {
                 let (mut c_top, c_bottom) = c.split_at_row_mut(inside);
@@ -386,19 +374,11 @@ mod tests {
         symbolic: &SymbolicSupernodalCholesky<usize>,
         small_product_flops: f64,
     ) -> Result<DMatrix<f64>, LltError> {
-        let plan = SupernodalPlan::new(symbolic);
+        let plan = SupernodalPlan { small_product_flops, ..SupernodalPlan::new(symbolic) };
         let mut values = vec![f64::NAN; symbolic.len_val()];
         let mut memory = MemBuffer::new(plan.scratch());
         let mut product = Vec::new();
-        factorize_with(
-            &mut values,
-            lower.as_ref(),
-            symbolic,
-            &plan,
-            &mut product,
-            MemStack::new(&mut memory),
-            small_product_flops,
-        )?;
+        factorize(&mut values, lower.as_ref(), symbolic, &plan, &mut product, MemStack::new(&mut memory))?;
         Ok(dense_factor(&values, symbolic))
     }
 
