@@ -80,6 +80,8 @@ pub struct SupernodalPlan {
 
 impl SupernodalPlan {
     pub fn new(symbolic: &SymbolicSupernodalCholesky<usize>) -> Self {
+        // supernodes, rows and positions are stored as 32-bit indices
+        assert!(symbolic.nrows() < u32::MAX as usize, "a factorization of {} unknowns", symbolic.nrows());
         let count = symbolic.n_supernodes();
         let mut supernode_of = vec![0u32; symbolic.nrows()];
         for s in 0..count {
