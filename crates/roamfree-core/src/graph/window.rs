@@ -190,20 +190,22 @@ impl PoseGraph {
         }
         let mut report = Marginalization::default();
         for group in &groups {
-            let step = if self.window.first_estimate_jacobians {
+            let mut step = if self.window.first_estimate_jacobians {
                 marginalize_keeping_first_estimates(&mut self.factors, group)
             } else {
                 marginalize(&mut self.factors, group)
             };
+            report.removed_factors.append(&mut step.removed_factors);
             report = Marginalization {
                 removed_variables: report.removed_variables + step.removed_variables,
-                removed_factors: report.removed_factors + step.removed_factors,
+                removed_factors: std::mem::take(&mut report.removed_factors),
                 ..step
             };
         }
-        let live = &self.factors.factors;
-        self.origins.retain(|f, _| live.contains_key(f));
-        self.outliers.retain(|f| live.contains_key(f));
+        for factor in &report.removed_factors {
+            self.origins.remove(factor);
+            self.outliers.remove(factor);
+        }
         self.window.marginalizations += 1;
         Some(report)
     }

@@ -136,7 +136,8 @@ impl Residual for LinearPrior {
 #[derive(Clone, Debug, Default, PartialEq)]
 pub struct Marginalization {
     pub removed_variables: usize,
-    pub removed_factors: usize,
+    /// The factors removed (those that touched the marginalized variables), in id order.
+    pub removed_factors: Vec<FactorId>,
     /// The new prior factor (none if the removed factors touched no other free variable).
     pub prior: Option<FactorId>,
     pub blanket: Vec<VarId>,
@@ -159,10 +160,15 @@ pub fn marginalize_keeping_first_estimates(graph: &mut FactorGraph, variables: &
 }
 
 fn marginalize_impl(graph: &mut FactorGraph, variables: &BTreeSet<VarId>, keep_first: bool) -> Marginalization {
+    // the ids' range first: a window's factors mostly read none of the few leaving poses, and
+    // the comparison costs less than a look-up in the set
+    let (Some(&lowest), Some(&highest)) = (variables.first(), variables.last()) else {
+        return Marginalization::default();
+    };
     let touching: Vec<FactorId> = graph
         .factors
         .iter()
-        .filter(|(_, e)| e.factor.variables().iter().any(|v| variables.contains(v)))
+        .filter(|(_, e)| e.factor.variables().iter().any(|v| (lowest..=highest).contains(v) && variables.contains(v)))
         .map(|(&id, _)| id)
         .collect();
     // column layout: free marginalized variables first, then the free blanket
@@ -257,8 +263,8 @@ fn marginalize_impl(graph: &mut FactorGraph, variables: &BTreeSet<VarId>, keep_f
     for v in variables {
         graph.remove_variable(*v);
     }
-    result.removed_factors = touching.len();
     result.removed_variables = variables.len();
+    result.removed_factors = touching;
     result
 }
 
