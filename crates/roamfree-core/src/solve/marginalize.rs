@@ -136,7 +136,8 @@ impl Residual for LinearPrior {
 #[derive(Clone, Debug, Default, PartialEq)]
 pub struct Marginalization {
     pub removed_variables: usize,
-    /// The factors removed (those that touched the marginalized variables), in id order.
+    /// The factors removed (those that touched the marginalized variables), in id order (a
+    /// window's report of several groups lists each group's in turn).
     pub removed_factors: Vec<FactorId>,
     /// The new prior factor (none if the removed factors touched no other free variable).
     pub prior: Option<FactorId>,
