@@ -31,9 +31,9 @@
 //! sphere2500, parking-garage and torus3D (`examples/factorize_profile.rs`). Both sum each
 //! entry's products in the same order, and their factors of those six matrices are equal to the
 //! bit (the solver's estimates on the pose graphs, the LURCH calibration and the Woods batch are
-//! the same to every printed digit with either). It runs on one
-//! thread, as faer's did here (see [`super::cholesky`]): the second core gained nothing even on
-//! the few large products at the top of the elimination tree.
+//! the same to every printed digit with either). It runs on one thread, as faer's did here (see
+//! [`super::cholesky`]): the second core gained nothing even on the few large products at the
+//! top of the elimination tree.
 
 use faer::dyn_stack::{MemStack, StackReq};
 use faer::linalg::cholesky::llt::factor::{cholesky_in_place, cholesky_in_place_scratch, LltError};
@@ -71,9 +71,6 @@ pub struct SupernodalPlan {
     /// The largest update product's entries, and the widest supernode.
     max_product: usize,
     max_width: usize,
-    /// The factorization's flops (`w³/3 + b w² + b² w` per supernode of `w` columns and `b` rows
-    /// below).
-    pub flops: f64,
     /// [`SMALL_PRODUCT_FLOPS`] (the tests run both ways on every matrix).
     small_product_flops: f64,
 }
@@ -88,13 +85,11 @@ impl SupernodalPlan {
             supernode_of[symbolic.supernode_begin()[s]..symbolic.supernode_end()[s]].fill(s as u32);
         }
         let mut by_descendant = Vec::new();
-        let (mut max_product, mut max_width, mut flops) = (0, 0, 0.0);
+        let (mut max_product, mut max_width) = (0, 0);
         for d in 0..count {
             let pattern = symbolic.supernode(d).pattern();
             let width = symbolic.supernode_end()[d] - symbolic.supernode_begin()[d];
             max_width = max_width.max(width);
-            let (w, b) = (width as f64, pattern.len() as f64);
-            flops += w * w * w / 3.0 + b * w * w + b * b * w;
             let mut row = 0;
             while row < pattern.len() {
                 let target = supernode_of[pattern[row]];
@@ -124,7 +119,7 @@ impl SupernodalPlan {
             updates[next[target as usize]] = update;
             next[target as usize] += 1;
         }
-        Self { update_start, updates, max_product, max_width, flops, small_product_flops: SMALL_PRODUCT_FLOPS }
+        Self { update_start, updates, max_product, max_width, small_product_flops: SMALL_PRODUCT_FLOPS }
     }
 
     /// The scratch [`factorize`] needs besides the values: the dense Cholesky's.
