@@ -195,10 +195,12 @@ impl PoseGraph {
             } else {
                 marginalize(&mut self.factors, group)
             };
-            report.removed_factors.append(&mut step.removed_factors);
+            // the counts and removed factors of every group, the rest of the last one
+            let mut removed_factors = std::mem::take(&mut report.removed_factors);
+            removed_factors.append(&mut step.removed_factors);
             report = Marginalization {
                 removed_variables: report.removed_variables + step.removed_variables,
-                removed_factors: std::mem::take(&mut report.removed_factors),
+                removed_factors,
                 ..step
             };
         }
