@@ -26,8 +26,8 @@ Powell's path), and writes its own section ("Pose graphs, dogleg").
 replayed with budgets 1, 2, …: cost, step; GTSAM's: cost and λ), and the undamped Gauss-Newton
 path on GTSAM's own linearization retracted two ways: by GTSAM's ``retract`` (the group
 exponential, ``X·Exp(ξ)``) and by roamfree's ⊞ (translation added in the world frame, rotation
-``R·Exp(ω)``), which separates what the retraction does from what the damping does; ``--profile`` adds the time
-split of one roamfree iteration. ``--results bench/RESULTS.md`` writes the "Pose graphs" section.
+``R·Exp(ω)``), which separates what the retraction does from what the damping does;
+``--profile`` adds the time split of one roamfree iteration. ``--results bench/RESULTS.md`` writes the "Pose graphs" section.
 """
 
 from __future__ import annotations
