@@ -11,15 +11,25 @@
 //! ```
 //!
 //! (H_MM⁺ the pseudo-inverse, so that directions of M no factor determined do not blow up).
-//! H' is made positive semi-definite by its eigen-decomposition `H' = U Λ Uᵀ` with eigenvalues
-//! below a relative threshold dropped, and the new factor is
+//! The new factor is `r_prior(x_B) = A (x_B ⊟ x̄_B) + b` with `AᵀA = H'` and `Aᵀb = g'`, whose
+//! cost `½‖r_prior‖²` equals, to second order around x̄_B, the cost of F_M minimised over M (up
+//! to a constant). Both steps take a Cholesky factorization where the matrix is positive
+//! definite with no pivot below a relative floor (the usual case: the leaving poses are
+//! determined by their odometry, the blanket by the prior that reaches it):
 //!
 //! ```text
-//!   r_prior(x_B) = Λ^{½} Uᵀ (x_B ⊟ x̄_B) + Λ^{−½} Uᵀ g'
+//!   H_MM = L Lᵀ:  X = L⁻¹ H_MB,  y = L⁻¹ g_M,  H' = H_BB − XᵀX,  g' = g_B − Xᵀy
+//!   H'   = L'L'ᵀ: A = L'ᵀ,  b = L'⁻¹ g'
 //! ```
 //!
-//! whose cost `½‖r_prior‖²` equals, to second order around x̄_B, the cost of F_M minimised over M
-//! (up to a constant). Its linearization point x̄_B stays fixed: the prior is always evaluated
+//! and otherwise an eigen-decomposition `U Λ Uᵀ` with the eigenvalues below a relative floor
+//! dropped: `H_MM⁺ = U Λ⁻¹ Uᵀ` over the kept ones, and `A = Λ^{½} Uᵀ`, `b = Λ^{−½} Uᵀ g'`, a
+//! prior of the rank of H' (a blanket whose gauge only the removed variables fixed). The two
+//! give the same quadratic where both apply, and the factorization (n³/3 multiply-adds) costs
+//! a fraction of the decomposition (an iteration of several n³): an online window slides, and
+//! pays for this, at every update.
+//!
+//! The prior's linearization point x̄_B stays fixed: the prior is always evaluated
 //! through `x_B ⊟ x̄_B`, so it keeps the information it had at marginalization time while the
 //! other factors are relinearized at every iteration. Its Jacobian is written by hand: with
 //! `d_i = x_i ⊟ x̄_i`, `∂r/∂δ_i = A_i ∂d_i/∂δ_i`, and `∂d_i/∂δ_i` is the identity except on
@@ -52,6 +62,10 @@ use super::whitener::Whitener;
 
 /// Eigenvalues below this fraction of the largest are treated as zero (no information).
 const RELATIVE_EIGENVALUE_FLOOR: f64 = 1e-12;
+/// A Cholesky factorization is taken when no squared pivot is below this fraction of the
+/// largest diagonal entry. Above the eigenvalue floor, so that a matrix the decomposition would
+/// cut (whose smallest pivot is within a small factor of its smallest eigenvalue) goes to it.
+const RELATIVE_PIVOT_FLOOR: f64 = 1e-10;
 
 /// The linear prior left by a marginalization: `r = A (x ⊟ x̄) + b` over the blanket.
 #[derive(Clone, Debug)]
@@ -210,45 +224,22 @@ fn marginalize_impl(graph: &mut FactorGraph, variables: &BTreeSet<VarId>, keep_f
             .zip(&lin.jacobians)
             .filter_map(|(v, j)| Some((*offsets.get(v)?, j.as_ref()?)))
             .collect();
-        for (oa, ja) in &blocks {
-            let mut rows = g.rows_mut(*oa, ja.ncols());
-            rows += ja.transpose() * &lin.residual;
-            for (ob, jb) in &blocks {
-                let mut view = h.view_mut((*oa, *ob), (ja.ncols(), jb.ncols()));
-                view += ja.transpose() * *jb;
-            }
-        }
+        accumulate(&mut h, &mut g, &blocks, &lin.residual);
     }
     let blanket: Vec<VarId> = blanket.into_iter().collect();
     let mut result = Marginalization { blanket: blanket.clone(), ..Default::default() };
     if dim > dim_m {
-        let n = dim - dim_m;
-        let h_mm = h.view((0, 0), (dim_m, dim_m)).into_owned();
-        let h_bm = h.view((dim_m, 0), (n, dim_m)).into_owned();
-        let h_mm_pinv = pseudo_inverse(&h_mm);
-        let h_schur = h.view((dim_m, dim_m), (n, n)).into_owned() - &h_bm * &h_mm_pinv * h_bm.transpose();
-        let g_schur = g.rows(dim_m, n).into_owned() - &h_bm * &h_mm_pinv * g.rows(0, dim_m);
-        let h_schur = (&h_schur + h_schur.transpose()) * 0.5;
-        let eig = h_schur.symmetric_eigen();
-        let largest = eig.eigenvalues.iter().fold(0.0f64, |m, v| m.max(*v));
-        let keep: Vec<usize> =
-            (0..n).filter(|&i| eig.eigenvalues[i] > RELATIVE_EIGENVALUE_FLOOR * largest && largest > 0.0).collect();
-        if !keep.is_empty() {
-            let a = DMatrix::from_fn(keep.len(), n, |r, c| {
-                eig.eigenvalues[keep[r]].sqrt() * eig.eigenvectors[(c, keep[r])]
-            });
-            let b = DVector::from_fn(keep.len(), |r, _| {
-                let u = eig.eigenvectors.column(keep[r]);
-                u.dot(&g_schur) / eig.eigenvalues[keep[r]].sqrt()
-            });
+        let (h_schur, g_schur) = schur_complement(&h, &g, dim_m);
+        let scale = largest_diagonal(&h.view((dim_m, dim_m), (dim - dim_m, dim - dim_m)).into_owned());
+        if let Some((a, b)) = square_root(h_schur, &g_schur, scale) {
+            result.rank = a.nrows();
             let prior = LinearPrior {
                 domains: blanket.iter().map(|v| graph.variable(*v).domain).collect(),
                 linearization_point: blanket.iter().map(|v| graph.variable(*v).value.clone()).collect(),
                 a,
                 b,
             };
-            result.rank = keep.len();
-            let whitener = Whitener::identity(keep.len());
+            let whitener = Whitener::identity(result.rank);
             result.prior = Some(graph.add_factor(Box::new(AutoDiffFactor::new(prior, blanket.clone(), whitener))));
         }
     }
@@ -269,6 +260,94 @@ fn marginalize_impl(graph: &mut FactorGraph, variables: &BTreeSet<VarId>, keep_f
     result
 }
 
+/// `H += J_cᵀ J_c`, `g += J_cᵀ r` for one linearized factor, `J_c` its Jacobian blocks side by
+/// side (`blocks`: each block's first row and column in H): one product per factor, scattered
+/// by blocks (a variable named twice adds both of its blocks).
+fn accumulate(h: &mut DMatrix<f64>, g: &mut DVector<f64>, blocks: &[(usize, &DMatrix<f64>)], residual: &DVector<f64>) {
+    let width = blocks.iter().map(|(_, j)| j.ncols()).sum();
+    let mut stacked = DMatrix::zeros(residual.len(), width);
+    let mut at = 0;
+    for (_, j) in blocks {
+        stacked.columns_mut(at, j.ncols()).copy_from(j);
+        at += j.ncols();
+    }
+    let (local_h, local_g) = (stacked.tr_mul(&stacked), stacked.tr_mul(residual));
+    let mut a0 = 0;
+    for (oa, ja) in blocks {
+        let mut rows = g.rows_mut(*oa, ja.ncols());
+        rows += local_g.rows(a0, ja.ncols());
+        let mut b0 = 0;
+        for (ob, jb) in blocks {
+            let mut view = h.view_mut((*oa, *ob), (ja.ncols(), jb.ncols()));
+            view += local_h.view((a0, b0), (ja.ncols(), jb.ncols()));
+            b0 += jb.ncols();
+        }
+        a0 += ja.ncols();
+    }
+}
+
+/// The largest diagonal entry of `m`: the scale the floors are relative to.
+fn largest_diagonal(m: &DMatrix<f64>) -> f64 {
+    m.diagonal().iter().fold(0.0f64, |a, v| a.max(*v))
+}
+
+/// The Cholesky factor of a symmetric `m` if it is positive definite with every squared pivot
+/// above [`RELATIVE_PIVOT_FLOOR`] of `scale`.
+fn well_conditioned_cholesky(m: DMatrix<f64>, scale: f64) -> Option<DMatrix<f64>> {
+    let largest = scale.max(largest_diagonal(&m));
+    let l = m.cholesky()?.unpack();
+    let smallest = l.diagonal().iter().fold(f64::INFINITY, |a, v| a.min(v * v));
+    (largest > 0.0 && smallest > RELATIVE_PIVOT_FLOOR * largest).then_some(l)
+}
+
+/// `(H_BB − H_BM H_MM⁺ H_MB, g_B − H_BM H_MM⁺ g_M)` over the blanket B, the last rows and
+/// columns of `h` after the `dim_m` of M (see the module docs), symmetrized.
+fn schur_complement(h: &DMatrix<f64>, g: &DVector<f64>, dim_m: usize) -> (DMatrix<f64>, DVector<f64>) {
+    let n = h.nrows() - dim_m;
+    let h_bb = h.view((dim_m, dim_m), (n, n));
+    let g_b = g.rows(dim_m, n);
+    let h_mm = h.view((0, 0), (dim_m, dim_m)).into_owned();
+    let (h_schur, g_schur) = if dim_m == 0 {
+        (h_bb.into_owned(), g_b.into_owned())
+    } else if let Some(l) = well_conditioned_cholesky(h_mm.clone(), 0.0) {
+        let mut x = h.view((0, dim_m), (dim_m, n)).into_owned();
+        let mut y = g.rows(0, dim_m).into_owned();
+        l.solve_lower_triangular_mut(&mut x);
+        l.solve_lower_triangular_mut(&mut y);
+        (h_bb - x.tr_mul(&x), g_b - x.tr_mul(&y))
+    } else {
+        let h_bm = h.view((dim_m, 0), (n, dim_m));
+        let h_mm_pinv = pseudo_inverse(&h_mm);
+        (h_bb - h_bm * &h_mm_pinv * h_bm.transpose(), g_b - h_bm * &h_mm_pinv * g.rows(0, dim_m))
+    };
+    ((&h_schur + h_schur.transpose()) * 0.5, g_schur)
+}
+
+/// `(A, b)` with `AᵀA = h`, `Aᵀb = g`: `A = Lᵀ` of a well-conditioned Cholesky factor `L`,
+/// else `Λ^{½} Uᵀ` over the eigenvalues above the floor (see the module docs); `None` if
+/// `h` carries no information. The floors are relative to `scale` where it is larger than
+/// `h`'s own: the information the blanket had before the elimination, so that what a
+/// subtraction left of it in rounding errors is not taken for information.
+fn square_root(h: DMatrix<f64>, g: &DVector<f64>, scale: f64) -> Option<(DMatrix<f64>, DVector<f64>)> {
+    if let Some(l) = well_conditioned_cholesky(h.clone(), scale) {
+        let mut b = g.clone();
+        l.solve_lower_triangular_mut(&mut b);
+        return Some((l.transpose(), b));
+    }
+    let n = h.nrows();
+    let eig = h.symmetric_eigen();
+    let largest = eig.eigenvalues.iter().fold(scale, |m, v| m.max(*v));
+    let keep: Vec<usize> =
+        (0..n).filter(|&i| eig.eigenvalues[i] > RELATIVE_EIGENVALUE_FLOOR * largest && largest > 0.0).collect();
+    if keep.is_empty() {
+        return None;
+    }
+    let a = DMatrix::from_fn(keep.len(), n, |r, c| eig.eigenvalues[keep[r]].sqrt() * eig.eigenvectors[(c, keep[r])]);
+    let b =
+        DVector::from_fn(keep.len(), |r, _| eig.eigenvectors.column(keep[r]).dot(g) / eig.eigenvalues[keep[r]].sqrt());
+    Some((a, b))
+}
+
 /// Pseudo-inverse of a symmetric positive semi-definite matrix by eigen-decomposition.
 fn pseudo_inverse(m: &DMatrix<f64>) -> DMatrix<f64> {
     if m.nrows() == 0 {
@@ -278,4 +357,71 @@ fn pseudo_inverse(m: &DMatrix<f64>) -> DMatrix<f64> {
     let largest = eig.eigenvalues.iter().fold(0.0f64, |a, v| a.max(*v));
     let inv = eig.eigenvalues.map(|l| if l > RELATIVE_EIGENVALUE_FLOOR * largest && l > 0.0 { 1.0 / l } else { 0.0 });
     &eig.eigenvectors * DMatrix::from_diagonal(&inv) * eig.eigenvectors.transpose()
+}
+
+#[cfg(test)]
+mod tests {
+    use nalgebra::{DMatrix, DVector};
+
+    use super::{largest_diagonal, schur_complement, square_root};
+    use crate::testing::SampleRng;
+
+    /// `JᵀJ` and `Jᵀr` of a random `rows × dim` Jacobian: positive definite for rows ≥ dim, of
+    /// rank `rows` below.
+    fn normal_equations(rng: &mut SampleRng, rows: usize, dim: usize) -> (DMatrix<f64>, DVector<f64>) {
+        let j = DMatrix::from_vec(rows, dim, rng.normal_vector(rows * dim, 1.0));
+        let r = DVector::from_vec(rng.normal_vector(rows, 1.0));
+        (j.tr_mul(&j), j.tr_mul(&r))
+    }
+
+    /// The Schur complement of a reference computed apart from the code: SVD's pseudo-inverse.
+    fn reference_schur(h: &DMatrix<f64>, g: &DVector<f64>, dim_m: usize) -> (DMatrix<f64>, DVector<f64>) {
+        let n = h.nrows() - dim_m;
+        if dim_m == 0 {
+            return (h.clone(), g.clone());
+        }
+        let h_bm = h.view((dim_m, 0), (n, dim_m));
+        let pinv = h.view((0, 0), (dim_m, dim_m)).into_owned().pseudo_inverse(1e-9).unwrap();
+        let h_schur = h.view((dim_m, dim_m), (n, n)) - h_bm * &pinv * h_bm.transpose();
+        (h_schur, g.rows(dim_m, n) - h_bm * &pinv * g.rows(0, dim_m))
+    }
+
+    fn assert_close(got: &DMatrix<f64>, want: &DMatrix<f64>, what: &str) {
+        let error = (got - want).norm();
+        // rounding of products of O(rows) terms of O(1): far below 1e-9 of the entries' scale
+        assert!(error <= 1e-9 * want.norm().max(1.0), "{what}: error {error:e}\n{got}\n{want}");
+    }
+
+    #[test]
+    fn the_schur_complement_and_the_prior_square_root_match_a_reference_at_full_and_low_rank() {
+        let mut rng = SampleRng::new(11);
+        // (rows, dim_m, blanket): positive definite; H_MM singular (rows < dim_m); H' singular
+        for (rows, dim_m, n) in [(40, 12, 9), (30, 6, 18), (7, 12, 9), (14, 6, 12), (10, 0, 10)] {
+            let (h, g) = normal_equations(&mut rng, rows, dim_m + n);
+            let (h_schur, g_schur) = schur_complement(&h, &g, dim_m);
+            let (want_h, want_g) = reference_schur(&h, &g, dim_m);
+            let case = format!("rows {rows}, M {dim_m}, B {n}");
+            assert_close(&h_schur, &want_h, &format!("{case}: H'"));
+            assert_close(
+                &DMatrix::from_column_slice(n, 1, g_schur.as_slice()),
+                &DMatrix::from_column_slice(n, 1, want_g.as_slice()),
+                &format!("{case}: g'"),
+            );
+            let scale = largest_diagonal(&h.view((dim_m, dim_m), (n, n)).into_owned());
+            // the rank of H': H is of rank min(rows, dim), and eliminating M takes min(rows, dim_m)
+            let rank = rows.min(dim_m + n) - rows.min(dim_m);
+            let Some((a, b)) = square_root(h_schur, &g_schur, scale) else {
+                assert_eq!(rank, 0, "{case}: no prior");
+                continue;
+            };
+            assert_eq!(a.nrows(), rank, "{case}: rows of A");
+            assert_close(&a.tr_mul(&a), &want_h, &format!("{case}: AᵀA"));
+            let atb = a.tr_mul(&b);
+            assert_close(
+                &DMatrix::from_column_slice(n, 1, atb.as_slice()),
+                &DMatrix::from_column_slice(n, 1, want_g.as_slice()),
+                &format!("{case}: Aᵀb"),
+            );
+        }
+    }
 }
