@@ -32,12 +32,14 @@ use super::structure::{FactorPlan, PARALLEL_MIN_FACTORS};
 /// Spans of factors whose destinations are laid out in parallel.
 const SPANS: usize = 4;
 
-/// The elimination order and the patterns a stored triangle is laid out from.
+/// The elimination order and the patterns a stored triangle is laid out from: the upper
+/// pattern is needed for the upper triangle only (the lower is expanded here from the blocks).
 pub(super) struct Triangle<'a> {
     pub(super) side: Side,
+    pub(super) dim: usize,
     pub(super) order: &'a EliminationOrder,
     pub(super) above: &'a [Vec<usize>],
-    pub(super) upper: &'a SymbolicSparseColMat<usize>,
+    pub(super) upper: Option<&'a SymbolicSparseColMat<usize>>,
 }
 
 /// One triangle of `P H Pᵀ` as stored: its pattern (`None`: the upper pattern it was given), the
@@ -59,7 +61,7 @@ impl Triangle<'_> {
         hessian_len: usize,
         mut destinations: Vec<u32>,
     ) -> StoredTriangle {
-        let (order, dim) = (self.order, self.upper.ncols());
+        let (order, dim) = (self.order, self.dim);
         let pattern = match self.side {
             Side::Upper => None,
             Side::Lower => {
@@ -67,7 +69,7 @@ impl Triangle<'_> {
                 Some(SymbolicSparseColMat::new_checked(dim, dim, col_ptr, None, row_idx))
             }
         };
-        let triangle = pattern.as_ref().unwrap_or(self.upper);
+        let triangle = pattern.as_ref().or(self.upper).expect("the upper triangle is laid out on the upper pattern");
         let (col_ptr, row_idx) = (triangle.col_ptr(), triangle.row_idx());
         let unread_entry = row_idx.len();
         assert!(
@@ -316,7 +318,9 @@ mod tests {
             let (col_ptr, row_idx) = upper_pattern(&order.blocks, &above);
             let upper = SymbolicSparseColMat::new_checked(dim, dim, col_ptr, None, row_idx);
             for side in [Side::Lower, Side::Upper] {
-                let triangle = Triangle { side, order: &order, above: &above, upper: &upper };
+                // the lower triangle without the upper pattern, as the structure lays it out
+                let given = (side == Side::Upper).then_some(&upper);
+                let triangle = Triangle { side, dim, order: &order, above: &above, upper: given };
                 let stored = triangle.stored(&plans, &rows_of, &read, hessian_len, Vec::new());
                 let pattern = stored.pattern.as_ref().unwrap_or(&upper);
                 let (col_ptr, row_idx) = (pattern.col_ptr(), pattern.row_idx());

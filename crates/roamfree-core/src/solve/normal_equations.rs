@@ -31,6 +31,8 @@ use faer::sparse::{SparseColMat, SparseColMatRef, Triplet};
 use faer::Mat;
 use nalgebra::DVector;
 use rayon::prelude::*;
+// hashed per slot of the window at every update (see `relinearization`'s choice)
+use rustc_hash::FxHashSet as HashSet;
 
 pub use super::cholesky::NotPositiveDefinite;
 use super::cholesky::{CholeskyFactor, CholeskyWorkspace};
@@ -49,18 +51,21 @@ impl Layout {
     /// factor touches (a landmark not seen yet, a sensor with no readings) has nothing to be
     /// estimated from: it is left where it is rather than made to break the factorization.
     pub fn new(graph: &FactorGraph) -> Self {
-        let mut touched: Vec<VarId> =
+        // a set of the ~500 variables a window's ~5000 slots name, rather than a sort of the slots
+        let touched: HashSet<VarId> =
             graph.factors.values().filter(|e| e.enabled).flat_map(|e| e.factor.variables().iter().copied()).collect();
-        touched.sort_unstable();
-        touched.dedup();
-        let mut offsets = BTreeMap::new();
         let mut dim = 0;
-        for (&id, var) in &graph.variables {
-            if !var.fixed && touched.binary_search(&id).is_ok() {
-                offsets.insert(id, dim);
+        // collected in id order, which std's map builds in one pass rather than by insertions
+        let offsets = graph
+            .variables
+            .iter()
+            .filter(|(id, var)| !var.fixed && touched.contains(id))
+            .map(|(&id, var)| {
+                let offset = dim;
                 dim += var.domain.tangent_dim();
-            }
-        }
+                (id, offset)
+            })
+            .collect();
         Self { offsets, dim }
     }
 

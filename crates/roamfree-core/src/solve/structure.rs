@@ -47,7 +47,9 @@ use super::cholesky::{CholeskyWorkspace, SymbolicFactorization};
 use super::hessian_destinations::{StoredTriangle, Triangle};
 
 use super::graph::{FactorEntry, FactorGraph, FactorId, VarId};
+// a map hashed per slot of the window at every update: see `relinearization`'s choice
 use super::normal_equations::Layout;
+use rustc_hash::FxHashMap as HashMap;
 
 /// Below this many factors the linearization runs on the calling thread: rayon's hand-off costs
 /// more than it saves on a small window.
@@ -110,9 +112,17 @@ pub struct Structure {
 /// faulted in page by page each time.
 #[derive(Default)]
 struct Scratch {
-    by_variable: Vec<(VarId, usize)>,
+    first_seen: FirstSeen,
     dense_of_slot: Vec<usize>,
     read: Vec<bool>,
+}
+
+/// The distinct variables of the slots in the order the slots first name them, and the index
+/// of each in that list.
+#[derive(Default)]
+struct FirstSeen {
+    ids: Vec<VarId>,
+    index: HashMap<VarId, usize>,
 }
 
 /// What a new structure takes over from the one it replaces.
@@ -187,24 +197,25 @@ impl Structure {
     ) -> Self {
         let dim = layout.dim;
         let recycled = recycle.map(Buffers::from).unwrap_or_default();
-        let Scratch { mut by_variable, mut dense_of_slot, mut read } = recycled.scratch;
-        // every slot's variable beside its place: one sort gives the dense list and each slot's
-        // index in it, where a search per slot would cost a mispredicted branch per step
-        by_variable.clear();
-        by_variable.extend(factors.iter().flat_map(|(_, entry)| entry.factor.variables().iter().copied()).zip(0..));
-        by_variable.sort_unstable();
-        let mut variable_ids: Vec<VarId> = Vec::with_capacity(by_variable.len());
-        dense_of_slot.clear();
-        dense_of_slot.resize(by_variable.len(), 0);
-        for &(v, slot) in &by_variable {
-            if variable_ids.last() != Some(&v) {
-                variable_ids.push(v);
-            }
-            dense_of_slot[slot] = variable_ids.len() - 1;
-        }
-        let variable_offsets: Vec<Option<usize>> =
-            variable_ids.iter().map(|id| layout.offsets.get(id).copied()).collect();
-        let tangent_dims: Vec<usize> = variable_ids.iter().map(|id| graph.variables[id].domain.tangent_dim()).collect();
+        let Scratch { mut first_seen, mut dense_of_slot, mut read } = recycled.scratch;
+        let variable_ids = dense_variables(factors, &mut first_seen, &mut dense_of_slot);
+        // the layout's and the graph's maps are sorted by id too: one walk along each
+        let mut offsets = layout.offsets.iter().peekable();
+        let variable_offsets: Vec<Option<usize>> = variable_ids
+            .iter()
+            .map(|id| {
+                while offsets.next_if(|(o, _)| *o < id).is_some() {}
+                offsets.next_if(|(o, _)| *o == id).map(|(_, &offset)| offset)
+            })
+            .collect();
+        let mut variables = graph.variables.range(variable_ids.first().copied().unwrap_or_default()..);
+        let tangent_dims: Vec<usize> = variable_ids
+            .iter()
+            .map(|id| {
+                let (_, variable) = variables.find(|(v, _)| *v == id).expect("a factor reads a variable of the graph");
+                variable.domain.tangent_dim()
+            })
+            .collect();
 
         // per factor: slots, local columns, and the global row of each local column
         let mut plans = recycled.factors;
@@ -274,25 +285,49 @@ impl Structure {
         // is assembled; `eliminated[k]` is the row of δ of its k-th row and column
         let mut order = EliminationOrder::new(&blocks, &below);
         let above = blocks_above(&order.below);
-        let (upper_col_ptr, upper_row_idx) = upper_pattern(&order.blocks, &above);
-        let upper = SymbolicSparseColMat::new_checked(dim, dim, upper_col_ptr, None, upper_row_idx);
         let eliminated: Arc<[usize]> = std::mem::take(&mut order.eliminated).into();
-        // the analysis and the Hessian destinations of the triangle it will read run side by
-        // side; that triangle is guessed as the previous structure's (an online window keeps
-        // its character from one update to the next) and redone on a wrong guess
-        let guess = recycled.stored.unwrap_or(Side::Lower);
-        let layout_of = |side: Side, destinations: Vec<u32>| {
-            let triangle = Triangle { side, order: &order, above: &above, upper: &upper };
+        let upper_of = || {
+            let (col_ptr, row_idx) = upper_pattern(&order.blocks, &above);
+            SymbolicSparseColMat::new_checked(dim, dim, col_ptr, None, row_idx)
+        };
+        let analysis_of = |upper: &SymbolicSparseColMat<usize>| {
+            SymbolicFactorization::in_elimination_order(upper.as_ref(), Arc::clone(&eliminated), workspace)
+        };
+        let layout_of = |side: Side, upper: Option<&SymbolicSparseColMat<usize>>, destinations: Vec<u32>| {
+            let triangle = Triangle { side, dim, order: &order, above: &above, upper };
             triangle.stored(&plans, &gradient_destination, &read, hessian_len, destinations)
         };
-        let (cholesky, guessed) = rayon::join(
-            || SymbolicFactorization::in_elimination_order(upper.as_ref(), Arc::clone(&eliminated), workspace),
-            || layout_of(guess, recycled.hessian_destination),
-        );
+        // the analysis (on the upper pattern) and the Hessian destinations of the triangle it will
+        // read run side by side; that triangle is guessed as the previous structure's (an online
+        // window keeps its character from one update to the next) and redone on a wrong guess.
+        // The lower triangle is expanded from the blocks, so its side does not wait for the
+        // upper pattern
+        let guess = recycled.stored.unwrap_or(Side::Lower);
+        let (upper, cholesky, guessed) = match guess {
+            Side::Lower => {
+                let ((upper, cholesky), guessed) = rayon::join(
+                    || {
+                        let upper = upper_of();
+                        let cholesky = analysis_of(&upper);
+                        (upper, cholesky)
+                    },
+                    || layout_of(Side::Lower, None, recycled.hessian_destination),
+                );
+                (upper, cholesky, guessed)
+            }
+            Side::Upper => {
+                let upper = upper_of();
+                let (cholesky, guessed) = rayon::join(
+                    || analysis_of(&upper),
+                    || layout_of(Side::Upper, Some(&upper), recycled.hessian_destination),
+                );
+                (upper, cholesky, guessed)
+            }
+        };
         // H is stored as the triangle the factorization's variant reads
         let stored = cholesky.reads();
         let StoredTriangle { pattern, hessian_destination, diagonal_at } =
-            if stored == guess { guessed } else { layout_of(stored, guessed.hessian_destination) };
+            if stored == guess { guessed } else { layout_of(stored, Some(&upper), guessed.hessian_destination) };
         let symbolic = match pattern {
             Some(pattern) => pattern,
             None => upper,
@@ -314,7 +349,7 @@ impl Structure {
             diagonal_at,
             cholesky,
             chunks,
-            scratch: Scratch { by_variable, dense_of_slot, read },
+            scratch: Scratch { first_seen, dense_of_slot, read },
         }
     }
 
@@ -327,6 +362,42 @@ impl Structure {
     pub fn hessian_len(&self) -> usize {
         self.hessian_destination.len()
     }
+}
+
+/// The variables the slots of `factors` name, sorted by id, and in `dense_of_slot` each slot's
+/// index in that list. A hash map gives each distinct variable its first-seen index, and only
+/// the distinct ones are sorted (a window names ~500 variables in ~5000 slots: sorting the
+/// slots cost 4× as much).
+fn dense_variables(
+    factors: &[(FactorId, &FactorEntry)],
+    first_seen: &mut FirstSeen,
+    dense_of_slot: &mut Vec<usize>,
+) -> Vec<VarId> {
+    let FirstSeen { ids, index } = first_seen;
+    ids.clear();
+    index.clear();
+    dense_of_slot.clear();
+    for (_, entry) in factors {
+        for &v in entry.factor.variables() {
+            let next = ids.len();
+            let k = *index.entry(v).or_insert(next);
+            if k == next {
+                ids.push(v);
+            }
+            dense_of_slot.push(k);
+        }
+    }
+    let mut by_id: Vec<usize> = (0..ids.len()).collect();
+    by_id.sort_unstable_by_key(|&k| ids[k]);
+    // the place in id order of each first-seen index
+    let mut rank = vec![0; ids.len()];
+    for (r, &k) in by_id.iter().enumerate() {
+        rank[k] = r;
+    }
+    for d in dense_of_slot.iter_mut() {
+        *d = rank[*d];
+    }
+    by_id.iter().map(|&k| ids[k]).collect()
 }
 
 /// The variables' blocks split where the factors reading their coordinates differ: two
