@@ -41,15 +41,15 @@ use std::sync::Arc;
 
 use faer::sparse::SymbolicSparseColMat;
 use faer::Side;
+// a map hashed per slot of the window at every update: see `relinearization`'s choice
+use rustc_hash::FxHashMap as HashMap;
 
 use super::block_pattern::{block_of, blocks_above, upper_pattern, EliminationOrder};
 use super::cholesky::{CholeskyWorkspace, SymbolicFactorization};
 use super::hessian_destinations::{StoredTriangle, Triangle};
 
 use super::graph::{FactorEntry, FactorGraph, FactorId, VarId};
-// a map hashed per slot of the window at every update: see `relinearization`'s choice
 use super::normal_equations::Layout;
-use rustc_hash::FxHashMap as HashMap;
 
 /// Below this many factors the linearization runs on the calling thread: rayon's hand-off costs
 /// more than it saves on a small window.
