@@ -13,6 +13,9 @@ roamfree solvers and the peers) run in the same process in lockstep, one 0.1 s c
 turn, so that the varying load of a shared machine falls on all of them alike; `--pause S`
 sleeps S seconds after each one's cycle, as a tracker fed at 10 Hz idles between its updates
 (an update after idling starts with colder caches), and `--peers` picks the GTSAM smoothers.
+`--repeats N` runs the whole lockstep N times: the latency tables pool the N runs' estimates,
+and a table gives each run's ratio to each peer and their median (one run's ratio moves by
+±0.2 with a shared machine's load).
 The time of the `add_measurement` calls of each 0.1 s is reported separately (marginalization
 of the poses that leave the window happens there or in `estimate`, depending on the
 implementation; the `cycle` columns cover both).
@@ -301,6 +304,68 @@ def pct(xs, q):
     return float(np.percentile(np.asarray(xs), q))
 
 
+def lockstep(scenario, groups, peer_kinds, methods, args):
+    """One run of every estimator in the same process, in lockstep (each one's 0.1 s cycle in
+    turn), so that the load of the shared machine falls on all of them alike: (roamfree's results
+    by solver, the peers' by kind)."""
+    runners = {("peer", kind): run_gtsam(scenario, groups, kind) for kind in peer_kinds}
+    for m in methods:
+        # PCG costs ~10x a Cholesky solve here: its all-5-iterations variant is left out; the
+        # incremental method has no cost-based stop rules to switch off
+        single = m in (rf.SolverMethod.PCG, rf.SolverMethod.INCREMENTAL)
+        for full in (False,) if single else (False, True):
+            label = m.value + (" (tolerances 0: all 5 iterations)" if full else "")
+            runners[("roamfree", label)] = run_roamfree(scenario, groups, m, full_budget=full, threshold=args.threshold)
+    done = {}
+    while runners:
+        for key in list(runners):
+            try:
+                next(runners[key])
+            except StopIteration as stop:
+                done[key] = stop.value
+                del runners[key]
+            except Exception as e:  # noqa: BLE001
+                print(f"{key[0]} {key[1]} failed: {type(e).__name__}: {e}")
+                del runners[key]
+            if args.pause > 0:
+                time.sleep(args.pause)
+    results = {k[1]: v for k, v in done.items() if k[0] == "roamfree"}
+    peers = {k[1]: v for k, v in done.items() if k[0] == "peer"}
+    return results, peers
+
+
+def pooled(runs, samples):
+    """The first run's entries, with the per-estimate lists named in `samples` concatenated over
+    the runs (an estimator missing from a run, because it failed there, adds nothing)."""
+    out = {}
+    for name, first in runs[0].items():
+        out[name] = dict(first)
+        for key in samples:
+            out[name][key] = [x for run in runs if name in run for x in run[name][key]]
+    return out
+
+
+def ratios_by_run(runs, labels):
+    """Each run's estimate median and p99 over each peer's, and the median of the runs."""
+    print()
+    print("| roamfree solver | peer | run | estimate median / peer median | estimate p99 / peer p99 |")
+    print("|---|---|---|---|---|")
+    for name in runs[0][0]:
+        for kind in runs[0][1]:
+            pairs = []
+            for k, (results, peers) in enumerate(runs):
+                if name not in results or kind not in peers:
+                    continue
+                r, p = results[name], peers[kind]
+                pairs.append(
+                    (statistics.median(r["est"]) / statistics.median(p["upd"]), pct(r["est"], 99) / pct(p["upd"], 99))
+                )
+                print(f"| {name} | {labels[kind]} | {k + 1} | {pairs[-1][0]:.2f} | {pairs[-1][1]:.2f} |")
+            if pairs:
+                medians = [statistics.median(x[i] for x in pairs) for i in (0, 1)]
+                print(f"| {name} | {labels[kind]} | median of {len(pairs)} | {medians[0]:.2f} | {medians[1]:.2f} |")
+
+
 def main():
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--duration", type=float, default=60.0, help="simulated seconds")
@@ -328,7 +393,15 @@ def main():
         default=None,
         help="INCREMENTAL's relinearization threshold (default: the library's)",
     )
+    parser.add_argument(
+        "--repeats",
+        type=int,
+        default=1,
+        help="runs of the whole lockstep: latencies pooled, and each run's ratio to the peers",
+    )
     args = parser.parse_args()
+    if args.repeats < 1:
+        parser.error("--repeats: at least 1")
 
     print(
         f"machine: {machine()}, {platform.system()} {platform.release()}, python {platform.python_version()}, "
@@ -347,42 +420,22 @@ def main():
         + (f"; {args.pause * 1e3:.0f} ms asleep after each estimator's cycle" if args.pause > 0 else "")
     )
 
-    # every estimator runs in the same process, in lockstep (each one's 0.1 s cycle in turn), so
-    # that the load of the shared machine falls on all of them alike
-    runners = {}
+    peer_kinds = []
     if not args.no_gtsam:
         try:
             import gtsam  # noqa: F401
 
-            for kind in (k.strip() for k in args.peers.split(",") if k.strip()):
+            peer_kinds = [k.strip() for k in args.peers.split(",") if k.strip()]
+            for kind in peer_kinds:
                 if kind not in ("incremental", "batch"):
                     parser.error(f"--peers: unknown GTSAM smoother {kind!r} (incremental, batch)")
-                runners[("peer", kind)] = run_gtsam(scenario, groups, kind)
         except ImportError:
             print("gtsam is not installed (pip install gtsam): no peer columns")
     methods = [rf.SolverMethod(name.strip()) for name in args.methods.split(",") if name.strip()]
-    for m in methods:
-        # PCG costs ~10x a Cholesky solve here: its all-5-iterations variant is left out; the
-        # incremental method has no cost-based stop rules to switch off
-        single = m in (rf.SolverMethod.PCG, rf.SolverMethod.INCREMENTAL)
-        for full in (False,) if single else (False, True):
-            label = m.value + (" (tolerances 0: all 5 iterations)" if full else "")
-            runners[("roamfree", label)] = run_roamfree(scenario, groups, m, full_budget=full, threshold=args.threshold)
-    done = {}
-    while runners:
-        for key in list(runners):
-            try:
-                next(runners[key])
-            except StopIteration as stop:
-                done[key] = stop.value
-                del runners[key]
-            except Exception as e:  # noqa: BLE001
-                print(f"{key[0]} {key[1]} failed: {type(e).__name__}: {e}")
-                del runners[key]
-            if args.pause > 0:
-                time.sleep(args.pause)
-    peers = {k[1]: v for k, v in done.items() if k[0] == "peer"}
-    results = {k[1]: v for k, v in done.items() if k[0] == "roamfree"}
+    runs = [lockstep(scenario, groups, peer_kinds, methods, args) for _ in range(args.repeats)]
+    # the accuracies are deterministic (the first run's); the latencies pool the runs
+    results = pooled([r[0] for r in runs], ("est", "add", "iters", "edges", "cg", "parts"))
+    peers = pooled([r[1] for r in runs], ("upd", "factors", "iters"))
     results = {k: results[k] for k in sorted(results, key=lambda n: (n.split()[0] != "GAUSS_NEWTON", n))}
 
     print()
@@ -428,6 +481,8 @@ def main():
                     f"| {name} | {labels[kind]} | {statistics.median(r['est']) / pm:.2f} | {pct(r['est'], 99) / pp:.2f} "
                     f"| {statistics.median(cycle) / pm:.2f} | {pct(cycle, 99) / pp:.2f} |"
                 )
+    if peers and results and len(runs) > 1:
+        ratios_by_run(runs, labels)
     if results:
         names = ("setup", "linearize", "assembly", "factorize", "cost")
         print()
