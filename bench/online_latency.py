@@ -335,13 +335,12 @@ def lockstep(scenario, groups, peer_kinds, methods, args):
 
 
 def pooled(runs, samples):
-    """The first run's entries, with the per-estimate lists named in `samples` concatenated over
-    the runs (an estimator missing from a run, because it failed there, adds nothing)."""
+    """Each estimator's entries from the first run that has it, with the per-estimate lists named
+    in `samples` concatenated over the runs (a run where it failed adds nothing)."""
     out = {}
-    for name, first in runs[0].items():
-        out[name] = dict(first)
-        for key in samples:
-            out[name][key] = [x for run in runs if name in run for x in run[name][key]]
+    for name in dict.fromkeys(name for run in runs for name in run):
+        having = [run[name] for run in runs if name in run]
+        out[name] = dict(having[0]) | {key: [x for entry in having for x in entry[key]] for key in samples}
     return out
 
 

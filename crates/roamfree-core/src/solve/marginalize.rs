@@ -52,7 +52,7 @@
 
 use std::collections::{BTreeMap, BTreeSet};
 
-use nalgebra::{DMatrix, DVector, Vector3};
+use nalgebra::{DMatrix, DMatrixView, DVector, Vector3};
 
 use crate::manifold::{lift, so3, Domain, Scalar};
 
@@ -230,7 +230,7 @@ fn marginalize_impl(graph: &mut FactorGraph, variables: &BTreeSet<VarId>, keep_f
     let mut result = Marginalization { blanket: blanket.clone(), ..Default::default() };
     if dim > dim_m {
         let (h_schur, g_schur) = schur_complement(&h, &g, dim_m);
-        let scale = largest_diagonal(&h.view((dim_m, dim_m), (dim - dim_m, dim - dim_m)).into_owned());
+        let scale = largest_diagonal(h.view((dim_m, dim_m), (dim - dim_m, dim - dim_m)));
         if let Some((a, b)) = square_root(h_schur, &g_schur, scale) {
             result.rank = a.nrows();
             let prior = LinearPrior {
@@ -287,14 +287,14 @@ fn accumulate(h: &mut DMatrix<f64>, g: &mut DVector<f64>, blocks: &[(usize, &DMa
 }
 
 /// The largest diagonal entry of `m`: the scale the floors are relative to.
-fn largest_diagonal(m: &DMatrix<f64>) -> f64 {
+fn largest_diagonal(m: DMatrixView<'_, f64>) -> f64 {
     m.diagonal().iter().fold(0.0f64, |a, v| a.max(*v))
 }
 
 /// The Cholesky factor of a symmetric `m` if it is positive definite with every squared pivot
 /// above [`RELATIVE_PIVOT_FLOOR`] of `scale`.
 fn well_conditioned_cholesky(m: DMatrix<f64>, scale: f64) -> Option<DMatrix<f64>> {
-    let largest = scale.max(largest_diagonal(&m));
+    let largest = scale.max(largest_diagonal(m.as_view()));
     let l = m.cholesky()?.unpack();
     let smallest = l.diagonal().iter().fold(f64::INFINITY, |a, v| a.min(v * v));
     (largest > 0.0 && smallest > RELATIVE_PIVOT_FLOOR * largest).then_some(l)
@@ -407,7 +407,7 @@ mod tests {
                 &DMatrix::from_column_slice(n, 1, want_g.as_slice()),
                 &format!("{case}: g'"),
             );
-            let scale = largest_diagonal(&h.view((dim_m, dim_m), (n, n)).into_owned());
+            let scale = largest_diagonal(h.view((dim_m, dim_m), (n, n)));
             // the rank of H': H is of rank min(rows, dim), and eliminating M takes min(rows, dim_m)
             let rank = rows.min(dim_m + n) - rows.min(dim_m);
             let Some((a, b)) = square_root(h_schur, &g_schur, scale) else {

@@ -366,8 +366,7 @@ impl Structure {
 
 /// The variables the slots of `factors` name, sorted by id, and in `dense_of_slot` each slot's
 /// index in that list. A hash map gives each distinct variable its first-seen index, and only
-/// the distinct ones are sorted (a window names ~500 variables in ~5000 slots: sorting the
-/// slots cost 4× as much).
+/// the distinct ones are sorted (a window names ~500 variables in ~5000 slots).
 fn dense_variables(
     factors: &[(FactorId, &FactorEntry)],
     first_seen: &mut FirstSeen,
