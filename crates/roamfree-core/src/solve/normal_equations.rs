@@ -24,6 +24,7 @@
 //! a factor touching such a variable takes its Jacobian there and its residual at the state
 //! (first-estimate Jacobians, [`super::marginalize`]).
 
+use std::borrow::Cow;
 use std::collections::BTreeMap;
 use std::time::Instant;
 
@@ -376,7 +377,13 @@ impl NormalEquations {
         damping: &DVector<f64>,
     ) -> Result<CholeskyFactor, NotPositiveDefinite> {
         let s = self.structure();
-        let values = self.damped_values(system, damping);
+        // undamped (Gauss-Newton, the incremental solves): the assembled values as they are,
+        // rather than a copy of a few hundred kilobytes to add zeros to
+        let values = if damping.iter().all(|&d| d == 0.0) {
+            Cow::Borrowed(&system.values[..])
+        } else {
+            Cow::Owned(self.damped_values(system, damping))
+        };
         s.cholesky.factorize(SparseColMatRef::new(s.symbolic.as_ref(), &values))
     }
 

@@ -44,14 +44,13 @@
 //!
 //! Identity of what is cached: variables and factors keep their id for life (ids are never
 //! reused, [`super::graph`]), so a cached factor is valid as long as the *generation* of the
-//! linearization point of each of its variables is the one it was linearized at.
+//! linearization point of each of its variables is the one it was linearized at. Generations
+//! are handed out in increasing order, so that is when none of them is newer than the factor's
+//! linearization: one comparison per variable, and nothing stored per factor but its stamp.
 
 use std::time::Instant;
 
 use nalgebra::DVector;
-// a map hashed per factor of the window at every update: SipHash's resistance to chosen keys
-// buys nothing for ids the graph hands out, and costs as much as the look-up
-use rustc_hash::FxHashMap as HashMap;
 
 use super::graph::{FactorId, VarId, Variable};
 use super::normal_equations::{LinearSystem, LocalSystem};
@@ -71,47 +70,73 @@ struct Point {
     generation: u64,
 }
 
-/// A factor's local system, the generations of its variables' points it was computed at, and
-/// the robust kernel it was reweighted by (a kernel changed since makes it stale too).
+/// A factor's local system, the last generation handed out when it was computed (its variables'
+/// points are at most that new), and the robust kernel it was reweighted by (a kernel changed
+/// since makes it stale too).
 #[derive(Clone, Debug)]
 struct CachedFactor {
     local: LocalSystem,
-    generations: Vec<u64>,
+    linearized_at: u64,
     kernel: Option<RobustKernel>,
 }
 
-/// The linearization points and the cached factors, kept by the solver between solves.
+/// The linearization points and the cached factors, kept by the solver between solves. Both
+/// are lists sorted by id, the order of the structure's variables and factors: at each solve a
+/// merge walk of the old list with the structure's ids ([`Self::align`]) drops what left the
+/// window and leaves every entry at its index in the structure, so that no look-up is hashed.
 #[derive(Clone, Debug, Default)]
 pub struct LinearizationCache {
-    points: HashMap<VarId, Point>,
-    factors: HashMap<FactorId, CachedFactor>,
+    variable_ids: Vec<VarId>,
+    points: Vec<Option<Point>>,
+    factor_ids: Vec<FactorId>,
+    factors: Vec<Option<CachedFactor>>,
     next_generation: u64,
 }
 
+/// `entries` (by `old_ids`, sorted) moved to the positions of `new_ids` (sorted): `None` where
+/// an id is new, and what is not in `new_ids` dropped.
+fn merged<K: Ord + Copy, T>(old_ids: &[K], entries: Vec<Option<T>>, new_ids: &[K]) -> Vec<Option<T>> {
+    debug_assert!(new_ids.windows(2).all(|w| w[0] < w[1]), "ids in increasing order");
+    let mut old = old_ids.iter().zip(entries).peekable();
+    new_ids
+        .iter()
+        .map(|id| {
+            while old.next_if(|(k, _)| *k < id).is_some() {}
+            old.next_if(|(k, _)| *k == id).and_then(|(_, entry)| entry)
+        })
+        .collect()
+}
+
 impl LinearizationCache {
-    /// `point` as the linearization point of `id`, under a new generation (returned).
-    fn set_point(&mut self, id: VarId, point: &Variable) -> u64 {
+    /// Keep the entries of the variables `variable_ids` and factors `factor_ids` (both sorted),
+    /// at their positions in these lists.
+    fn align(&mut self, variable_ids: &[VarId], factor_ids: &[FactorId]) {
+        self.points = merged(&self.variable_ids, std::mem::take(&mut self.points), variable_ids);
+        self.variable_ids = variable_ids.to_vec();
+        self.factors = merged(&self.factor_ids, std::mem::take(&mut self.factors), factor_ids);
+        self.factor_ids = factor_ids.to_vec();
+    }
+
+    /// `point` as the linearization point of the `i`-th variable, under a new generation
+    /// (returned).
+    fn set_point(&mut self, i: usize, point: &Variable) -> u64 {
         self.next_generation += 1;
         let generation = self.next_generation;
-        self.points.insert(id, Point { value: point.value.clone(), fixed: point.fixed, generation });
+        self.points[i] = Some(Point { value: point.value.clone(), fixed: point.fixed, generation });
         generation
     }
 
-    /// The linearization points of the variables `ids` (whose current values are `state`, their
-    /// first estimates `first`, in the same order; `first` may be empty) and their generations:
-    /// the cached point, or for a variable new to the cache, fixed or freed since, or whose
-    /// first estimate is not its point, a new one — its first estimate, else where it is.
-    fn points_of(
-        &mut self,
-        ids: &[VarId],
-        state: &[Variable],
-        first: &[Option<Vec<f64>>],
-    ) -> (Vec<Variable>, Vec<u64>) {
+    /// The linearization points of the aligned variables (whose current values are `state`,
+    /// their first estimates `first`, in the same order; `first` may be empty) and their
+    /// generations: the cached point, or for a variable new to the cache, fixed or freed since,
+    /// or whose first estimate is not its point, a new one — its first estimate, else where it
+    /// is.
+    fn points_of(&mut self, state: &[Variable], first: &[Option<Vec<f64>>]) -> (Vec<Variable>, Vec<u64>) {
         let mut points = state.to_vec();
         let mut generations = vec![0; points.len()];
-        for (i, id) in ids.iter().enumerate() {
+        for i in 0..points.len() {
             let want = first.get(i).and_then(|f| f.as_ref());
-            match self.points.get(id) {
+            match &self.points[i] {
                 Some(p) if p.fixed == points[i].fixed && want.is_none_or(|w| *w == p.value) => {
                     points[i].value.clone_from(&p.value);
                     generations[i] = p.generation;
@@ -120,11 +145,16 @@ impl LinearizationCache {
                     if let Some(w) = want {
                         points[i].value.clone_from(w);
                     }
-                    generations[i] = self.set_point(*id, &points[i]);
+                    generations[i] = self.set_point(i, &points[i]);
                 }
             }
         }
         (points, generations)
+    }
+
+    /// The cached system of the `f`-th factor.
+    fn factor(&self, f: usize) -> Option<&CachedFactor> {
+        self.factors[f].as_ref()
     }
 }
 
@@ -152,28 +182,39 @@ pub(super) fn incremental_gauss_newton(run: &mut Run<'_>, cache: &mut Linearizat
         (s.variable_ids.clone(), s.variable_offsets.clone(), plan_ids, slots)
     };
     // what left the graph leaves the cache (both id lists are sorted)
-    cache.points.retain(|id, _| variable_ids.binary_search(id).is_ok());
-    cache.factors.retain(|id, _| plan_ids.binary_search(id).is_ok());
+    cache.align(&variable_ids, &plan_ids);
 
+    let dim = run.normal_equations.structure().dim;
     let pinned: Vec<bool> = (0..run.state.len()).map(|i| run.first.get(i).is_some_and(|f| f.is_some())).collect();
-    let (mut points, mut generations) = cache.points_of(&variable_ids, &run.state, &run.first);
+    let (mut points, mut generations) = cache.points_of(&run.state, &run.first);
 
     for iteration in 0..run.options.max_iterations {
-        // move the points the estimate has drifted from
+        // move the points the estimate has drifted from; the model's start, Δ₀ = x ⊟ θ̄, from
+        // the same differences
+        let mut at_start = DVector::zeros(dim);
         for i in 0..points.len() {
-            if !pinned[i] && drifted(&run.state[i], &points[i], offsets[i].is_some(), threshold) {
-                points[i].value.clone_from(&run.state[i].value);
-                generations[i] = cache.set_point(variable_ids[i], &points[i]);
+            let (x, point) = (&run.state[i], &mut points[i]);
+            let Some(o) = offsets[i] else {
+                if !pinned[i] && x.value != point.value {
+                    point.value.clone_from(&x.value);
+                    generations[i] = cache.set_point(i, point);
+                }
+                continue;
+            };
+            let mut d = x.domain.minus(&x.value, &point.value);
+            if !pinned[i] && beyond(&d, threshold) {
+                point.value.clone_from(&x.value);
+                generations[i] = cache.set_point(i, point);
+                d = x.domain.minus(&x.value, &point.value);
             }
+            at_start.rows_mut(o, d.len()).copy_from_slice(&d);
         }
-        let reuse: Vec<Option<&LocalSystem>> = plan_ids
-            .iter()
-            .enumerate()
+        let reuse: Vec<Option<&LocalSystem>> = (0..plan_ids.len())
             .zip(&run.factors)
-            .map(|((f, id), entry)| {
-                let cached = cache.factors.get(id)?;
-                let current = slots.of(f).iter().map(|&i| generations[i]);
-                let valid = cached.generations.iter().copied().eq(current) && cached.kernel == entry.robust;
+            .map(|(f, entry)| {
+                let cached = cache.factor(f)?;
+                let points_unmoved = slots.of(f).iter().all(|&i| generations[i] <= cached.linearized_at);
+                let valid = points_unmoved && cached.kernel == entry.robust;
                 valid.then_some(&cached.local)
             })
             .collect();
@@ -184,9 +225,9 @@ pub(super) fn incremental_gauss_newton(run: &mut Run<'_>, cache: &mut Linearizat
         run.stats.timings.assembly += system.assembly_seconds;
         drop(reuse);
         for &f in &stale {
-            let generations = slots.of(f).iter().map(|&i| generations[i]).collect();
             let local = run.normal_equations.local_system(f);
-            cache.factors.insert(plan_ids[f], CachedFactor { local, generations, kernel: run.factors[f].robust });
+            let linearized_at = cache.next_generation;
+            cache.factors[f] = Some(CachedFactor { local, linearized_at, kernel: run.factors[f].robust });
         }
         if !system.cost.is_finite() {
             return Err(SolveError::NonFiniteCost);
@@ -194,8 +235,6 @@ pub(super) fn incremental_gauss_newton(run: &mut Run<'_>, cache: &mut Linearizat
         run.stats.relinearized_factors += stale.len();
 
         // the model's full step, and x there
-        let dim = system.gradient.len();
-        let at_start = tangent_offsets(&run.state, &points, &offsets, dim);
         // `H Δ₀` on the other core while the factorization runs: the start's model cost needs
         // it if this solve settles, and a damped retry shifts the gradient by it if it does not
         let start = Instant::now();
@@ -222,10 +261,11 @@ pub(super) fn incremental_gauss_newton(run: &mut Run<'_>, cache: &mut Linearizat
         }
         // a second solve is needed: from here on each step is checked on the cost
         let start = Instant::now();
-        let locals: Vec<Option<&LocalSystem>> = plan_ids
-            .iter()
-            .enumerate()
-            .map(|(f, id)| slots.of(f).iter().any(|&i| pinned[i]).then(|| &cache.factors[id].local))
+        let locals: Vec<Option<&LocalSystem>> = (0..plan_ids.len())
+            .map(|f| {
+                let cached = || &cache.factor(f).expect("every factor is cached after its linearization").local;
+                slots.of(f).iter().any(|&i| pinned[i]).then(cached)
+            })
             .collect();
         let checked = CheckedCost { run: &*run, locals: &locals, points: &points };
         let cost = checked.at(&run.state);
@@ -335,7 +375,11 @@ fn drifted(x: &Variable, point: &Variable, free: bool, threshold: f64) -> bool {
     if !free {
         return x.value != point.value;
     }
-    let delta = x.domain.minus(&x.value, &point.value);
+    beyond(&x.domain.minus(&x.value, &point.value), threshold)
+}
+
+/// Whether a tangent offset `x ⊟ θ̄` is past the threshold (`‖·‖∞`), or not finite.
+fn beyond(delta: &[f64], threshold: f64) -> bool {
     delta.iter().any(|d| d.abs() > threshold || !d.is_finite())
 }
 
@@ -350,4 +394,38 @@ fn tangent_offsets(state: &[Variable], points: &[Variable], offsets: &[Option<us
         }
     }
     out
+}
+
+#[cfg(test)]
+mod tests {
+    use std::collections::BTreeMap;
+
+    use proptest::prelude::*;
+
+    use super::merged;
+
+    proptest! {
+        /// Every id of the new list gets the entry the old list had for it, and nothing else.
+        #[test]
+        fn a_merge_keeps_each_kept_entry_at_its_new_position(
+            old in prop::collection::btree_map(0u64..60, prop::option::weighted(0.8, 0u32..1000), 0..40),
+            new in prop::collection::btree_set(0u64..60, 0..40),
+        ) {
+            let old_ids: Vec<u64> = old.keys().copied().collect();
+            let entries: Vec<Option<u32>> = old.values().copied().collect();
+            let new_ids: Vec<u64> = new.iter().copied().collect();
+            let out = merged(&old_ids, entries, &new_ids);
+            prop_assert_eq!(out.len(), new_ids.len());
+            let expected: BTreeMap<u64, Option<u32>> = old.clone();
+            for (id, entry) in new_ids.iter().zip(&out) {
+                prop_assert_eq!(*entry, expected.get(id).copied().flatten(), "id {}", id);
+            }
+        }
+    }
+
+    #[test]
+    fn a_merge_drops_what_left_and_leaves_new_ids_empty() {
+        let out = merged(&[1, 3, 5, 7], vec![Some('a'), Some('b'), None, Some('d')], &[0, 3, 4, 5, 7, 9]);
+        assert_eq!(out, vec![None, Some('b'), None, None, Some('d'), None]);
+    }
 }
