@@ -87,7 +87,7 @@ fn numeric_seconds(symbolic: &SymbolicCholesky<usize>, h: SparseColMatRef<'_, us
 /// faer's sequential numeric factorization and the library's (`solve/supernodal.rs`), median ms
 /// of 7 each, of `h` laid out in the elimination order `order` (as the solver assembles it), and
 /// the largest difference between their factors.
-fn own_and_faer_ms(h: SparseColMatRef<'_, usize, f64>, order: &[usize], inverse: &[usize]) -> (f64, f64, f64) {
+fn own_and_faer_ms(h: SparseColMatRef<'_, usize, f64>, order: &[usize], inverse: &[usize]) -> OwnAndFaer {
     let n = h.ncols();
     let (mut lower, mut upper) = (Vec::new(), Vec::new());
     for j in 0..n {
@@ -122,16 +122,22 @@ fn own_and_faer_ms(h: SparseColMatRef<'_, usize, f64>, order: &[usize], inverse:
         )
         .expect("positive definite");
     let plan = SupernodalPlan::new(analysis);
-    let (mut values, mut products) = (vec![0.0; symbolic.len_val()], Vec::new());
-    let mut memory = MemBuffer::new(plan.scratch());
-    let mut times = Vec::new();
-    for _ in 0..7 {
-        let start = Instant::now();
-        supernodal::factorize(&mut values, lower.as_ref(), analysis, &plan, &mut products, MemStack::new(&mut memory))
-            .expect("positive definite");
-        times.push(start.elapsed().as_secs_f64() * 1e3);
-    }
-    times.sort_by(f64::total_cmp);
+    let split = plan.is_split();
+    let time = |plan: &SupernodalPlan| {
+        let (mut values, mut scratch) = (vec![0.0; symbolic.len_val()], Default::default());
+        let mut times = Vec::new();
+        for _ in 0..7 {
+            let start = Instant::now();
+            supernodal::factorize(&mut values, lower.as_ref(), analysis, plan, &mut scratch)
+                .expect("positive definite");
+            times.push(start.elapsed().as_secs_f64() * 1e3);
+        }
+        times.sort_by(f64::total_cmp);
+        (times[times.len() / 2], values)
+    };
+    let (two_ms, values) = time(&plan);
+    let (one_ms, one_values) = time(&plan.on_one_thread());
+    assert!(values.iter().zip(&one_values).all(|(a, b)| a.to_bits() == b.to_bits()), "two threads, one factor");
     // the diagonal blocks' strict upper triangles are scratch in both: compare L's entries only
     let mut difference = 0.0f64;
     for s in 0..analysis.n_supernodes() {
@@ -145,7 +151,17 @@ fn own_and_faer_ms(h: SparseColMatRef<'_, usize, f64>, order: &[usize], inverse:
             }
         }
     }
-    (times[times.len() / 2], faer_ms, difference)
+    OwnAndFaer { one_ms, two_ms, split, faer_ms, difference }
+}
+
+/// The library's numeric factorization on one thread and as planned (two threads where the tree
+/// splits), faer's, and the largest difference between the factors.
+struct OwnAndFaer {
+    one_ms: f64,
+    two_ms: f64,
+    split: bool,
+    faer_ms: f64,
+    difference: f64,
 }
 
 fn main() {
@@ -205,11 +221,22 @@ fn main() {
         }
     }
     println!();
-    println!("| file | block AMD: library's numeric ms | faer's numeric ms | library / faer | max |ΔL| |");
-    println!("|---|---|---|---|---|");
-    for (file, (own, faer, difference)) in own_rows {
+    println!(
+        "| file | block AMD: library's numeric ms, one thread | as planned | split | planned / one thread | faer's numeric ms | library (one thread) / faer | max |ΔL| |"
+    );
+    println!("|---|---|---|---|---|---|---|---|");
+    for (file, r) in own_rows {
         let name = std::path::Path::new(&file).file_name().unwrap().to_string_lossy().to_string();
-        println!("| {name} | {own:.2} | {faer:.2} | {:.2} | {difference:.1e} |", own / faer);
+        println!(
+            "| {name} | {:.2} | {:.2} | {} | {:.2} | {:.2} | {:.2} | {:.1e} |",
+            r.one_ms,
+            r.two_ms,
+            if r.split { "two threads" } else { "no" },
+            r.two_ms / r.one_ms,
+            r.faer_ms,
+            r.one_ms / r.faer_ms,
+            r.difference
+        );
     }
 }
 

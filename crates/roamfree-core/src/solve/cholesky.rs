@@ -39,12 +39,13 @@
 //! online window's, and always on matrices of at most [`SUPERNODAL_MIN_DIM`] columns the
 //! simplicial one, whose bookkeeping is lighter for the few-pose systems of small windows.
 //!
-//! **One thread.** The numeric factorization and the solves run on the calling thread: on the
-//! two cores this library is measured on, faer's parallel supernodal factorization was up to
-//! twice as slow as the sequential one (Woods 222 vs 107 ms, sphere2500 39 vs 29 ms, torus3D
-//! 112 vs 77 ms) and never more than 5 % faster on the block ordering, on the standard pose
-//! graphs and the LURCH and Woods windows (`examples/factorize_profile.rs`; their supernodes
-//! are too small to split). The solver's parallelism is in the linearization.
+//! **Threads.** The library's supernodal factorization gives two disjoint subtrees of the
+//! elimination tree to two threads, then factorizes their ancestors ([`super::supernodal`]; the
+//! same factor to the bit); faer's factorizations and the solves run on the calling thread. On
+//! the two cores this library is measured on, faer's parallel supernodal factorization, which
+//! splits dense operations, was up to twice as slow as the sequential one (Woods 222 vs 107 ms,
+//! sphere2500 39 vs 29 ms, torus3D 112 vs 77 ms) and never more than 5 % faster on the block
+//! ordering (`examples/factorize_profile.rs`; the supernodes are too small to split).
 //!
 //! **A matrix singular to rounding.** When the smallest eigenvalue of `H` is at the rounding
 //! level of its largest (a direction the readings determine only through rounding errors, such
@@ -134,8 +135,9 @@ pub struct CholeskyWorkspace(Arc<Workspace>);
 struct Workspace {
     values: Mutex<Vec<Vec<f64>>>,
     scratch: Mutex<Option<(StackReq, MemBuffer)>>,
-    /// The supernodal updates' dense products ([`super::supernodal::factorize`]).
-    products: Mutex<Vec<f64>>,
+    /// The library's supernodal factorization's scratch, one per thread
+    /// ([`super::supernodal::factorize`]).
+    supernodal: Mutex<[supernodal::Scratch; 2]>,
 }
 
 impl std::fmt::Debug for Workspace {
@@ -364,12 +366,12 @@ fn numeric(
     // the old contents may stay: faer's supernodal variant zeroes the values before it
     // factorizes, and the simplicial one writes each entry before it reads it
     values.resize(symbolic.len_val(), 0.0);
-    let result = {
+    let result = if let (Some(plan), SymbolicCholeskyRaw::Supernodal(analysis)) = (plan, symbolic.raw()) {
+        let mut scratch = workspace.supernodal.lock().unwrap_or_else(|poisoned| poisoned.into_inner());
+        supernodal::factorize(&mut values, h, analysis, plan, &mut scratch).map_err(LltError::Numeric)
+    } else {
         let mut scratch = workspace.scratch.lock().unwrap_or_else(|poisoned| poisoned.into_inner());
-        let needed = match plan {
-            Some(plan) => plan.scratch(),
-            None => symbolic.factorize_numeric_llt_scratch::<f64>(par, Default::default()),
-        };
+        let needed = symbolic.factorize_numeric_llt_scratch::<f64>(par, Default::default());
         // a buffer kept from a larger pattern serves a smaller one
         let fits =
             |size: &StackReq| size.size_bytes() >= needed.size_bytes() && size.align_bytes() >= needed.align_bytes();
@@ -378,24 +380,18 @@ fn numeric(
             *scratch = Some((size, MemBuffer::new(size)));
         }
         let (_, memory) = scratch.as_mut().expect("allocated above");
-        if let (Some(plan), SymbolicCholeskyRaw::Supernodal(analysis)) = (plan, symbolic.raw()) {
-            let mut products = workspace.products.lock().unwrap_or_else(|poisoned| poisoned.into_inner());
-            supernodal::factorize(&mut values, h, analysis, plan, &mut products, MemStack::new(memory))
-                .map_err(LltError::Numeric)
-        } else {
-            symbolic
-                .factorize_numeric_llt(
-                    &mut values,
-                    h,
-                    side,
-                    Default::default(),
-                    par,
-                    MemStack::new(memory),
-                    Default::default(),
-                )
-                .map(|_| ())
-                .map_err(LltError::from)
-        }
+        symbolic
+            .factorize_numeric_llt(
+                &mut values,
+                h,
+                side,
+                Default::default(),
+                par,
+                MemStack::new(memory),
+                Default::default(),
+            )
+            .map(|_| ())
+            .map_err(LltError::from)
     };
     let factor =
         CholeskyFactor { symbolic: Arc::clone(symbolic), values, workspace: Arc::clone(workspace), columns: None };

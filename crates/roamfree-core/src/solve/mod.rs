@@ -34,6 +34,7 @@ pub mod relinearization;
 pub mod robust;
 pub mod stopping;
 pub mod structure;
+mod subtree_schedule;
 pub mod supernodal;
 pub mod whitener;
 

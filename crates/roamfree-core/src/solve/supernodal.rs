@@ -1,4 +1,5 @@
-//! Left-looking supernodal Cholesky `H = L Lᵀ` on faer's symbolic analysis.
+//! Left-looking supernodal Cholesky `H = L Lᵀ` on faer's symbolic analysis, on two threads
+//! where the elimination tree splits.
 //!
 //! # The factorization
 //!
@@ -31,11 +32,23 @@
 //! sphere2500, parking-garage and torus3D (`examples/factorize_profile.rs`). Both sum each
 //! entry's products in the same order, and their factors of those six matrices are equal to the
 //! bit (the solver's estimates on the pose graphs, the LURCH calibration and the Woods batch are
-//! the same to every printed digit with either). It runs on one thread, as faer's did here (see
-//! [`super::cholesky`]): the second core gained nothing even on the few large products at the
-//! top of the elimination tree.
+//! the same to every printed digit with either).
+//!
+//! # Two threads, by subtrees
+//!
+//! A supernode reads only its descendants, so two disjoint subtrees of the elimination tree
+//! can be factorized at the same time, and then their common ancestors
+//! ([`super::subtree_schedule`] chooses the split). Each supernode is computed by the same
+//! operations in the same order as on one thread: the factor is the same to the bit. Splitting
+//! single dense operations instead (the large products at the top of the tree on the second
+//! core) gained nothing measurable; by subtrees, the factorization alone takes 0.61-0.71 of its
+//! one-thread time on intel, M3500, city10000, sphere2500 and parking-garage (torus3D, whose
+//! work is at the top, is not split; `examples/factorize_profile.rs`).
 
-use faer::dyn_stack::{MemStack, StackReq};
+use std::marker::PhantomData;
+use std::ops::Range;
+
+use faer::dyn_stack::{MemBuffer, MemStack, StackReq};
 use faer::linalg::cholesky::llt::factor::{cholesky_in_place, cholesky_in_place_scratch, LltError};
 use faer::linalg::matmul::matmul;
 use faer::linalg::matmul::triangular::{self, BlockStructure};
@@ -45,11 +58,21 @@ use faer::sparse::linalg::cholesky::supernodal::SymbolicSupernodalCholesky;
 use faer::sparse::SparseColMatRef;
 use faer::{Accum, MatMut, MatRef, Par};
 
+use super::subtree_schedule::{schedule, Schedule};
+
 /// Below this many multiply-adds an update's product is computed as one product (the upper
 /// triangle of its top block too, unread), above it as two (that triangle left out): on small
 /// products the second call's set-up costs more than the triangle's flops
 /// (`examples/factorize_profile.rs`, pose graphs).
 const SMALL_PRODUCT_FLOPS: f64 = 1.0e5;
+
+/// Below this many multiply-adds (summed over the supernodes) a factorization runs on one
+/// thread: handing half of the tree to the other thread costs some microseconds.
+const PARALLEL_MIN_WORK: f64 = 2.0e5;
+
+/// A split of the tree between two threads ([`super::subtree_schedule`]) is taken when it is
+/// expected to save at least this fraction of the one-thread time.
+const PARALLEL_MIN_GAIN: f64 = 0.1;
 
 /// One descendant's update of a supernode: the descendant, the first row of its pattern that is
 /// a column of the supernode, and how many consecutive rows are.
@@ -61,7 +84,7 @@ struct Update {
 }
 
 /// What the numeric factorization needs beyond faer's symbolic analysis: the updates each
-/// supernode receives, and the sizes of the scratch.
+/// supernode receives, the sizes of the scratch, and the split of the tree between threads.
 #[derive(Debug)]
 pub struct SupernodalPlan {
     /// `updates[update_start[s]..update_start[s + 1]]`: the updates of supernode `s`, by
@@ -73,10 +96,19 @@ pub struct SupernodalPlan {
     max_width: usize,
     /// [`SMALL_PRODUCT_FLOPS`] (the tests run both ways on every matrix).
     small_product_flops: f64,
+    /// Two groups of subtrees factorized at the same time, then their ancestors (`None`: every
+    /// supernode in order on the calling thread).
+    schedule: Option<Schedule>,
 }
 
 impl SupernodalPlan {
     pub fn new(symbolic: &SymbolicSupernodalCholesky<usize>) -> Self {
+        Self::with_split(symbolic, PARALLEL_MIN_WORK, PARALLEL_MIN_GAIN)
+    }
+
+    /// The plan, its tree split between two threads when the supernodes' work is at least
+    /// `min_work` multiply-adds and the split saves at least `min_gain` of it.
+    fn with_split(symbolic: &SymbolicSupernodalCholesky<usize>, min_work: f64, min_gain: f64) -> Self {
         // supernodes, rows and positions are stored as 32-bit indices
         assert!(symbolic.nrows() < u32::MAX as usize, "a factorization of {} unknowns", symbolic.nrows());
         let count = symbolic.n_supernodes();
@@ -86,10 +118,16 @@ impl SupernodalPlan {
         }
         let mut by_descendant = Vec::new();
         let (mut max_product, mut max_width) = (0, 0);
+        // each supernode's multiply-adds: its updates' products, its dense Cholesky and solve
+        let mut work = vec![0.0; count];
+        let mut parent = vec![None; count];
         for d in 0..count {
             let pattern = symbolic.supernode(d).pattern();
             let width = symbolic.supernode_end()[d] - symbolic.supernode_begin()[d];
             max_width = max_width.max(width);
+            let w = width as f64;
+            work[d] += w * w * w / 3.0 + pattern.len() as f64 * w * w / 2.0;
+            parent[d] = pattern.first().map(|&row| supernode_of[row]);
             let mut row = 0;
             while row < pattern.len() {
                 let target = supernode_of[pattern[row]];
@@ -98,6 +136,7 @@ impl SupernodalPlan {
                     end += 1;
                 }
                 max_product = max_product.max((pattern.len() - row) * (end - row));
+                work[target as usize] += ((pattern.len() - row) * (end - row)) as f64 * w;
                 by_descendant.push((
                     target,
                     Update { descendant: d as u32, first_row: row as u32, rows_in_target: (end - row) as u32 },
@@ -119,131 +158,257 @@ impl SupernodalPlan {
             updates[next[target as usize]] = update;
             next[target as usize] += 1;
         }
-        Self { update_start, updates, max_product, max_width, small_product_flops: SMALL_PRODUCT_FLOPS }
+        let schedule = schedule(&parent, &work, min_work, min_gain);
+        Self { update_start, updates, max_product, max_width, small_product_flops: SMALL_PRODUCT_FLOPS, schedule }
     }
 
-    /// The scratch [`factorize`] needs besides the values: the dense Cholesky's.
-    pub fn scratch(&self) -> StackReq {
+    /// Whether the tree is split between two threads.
+    pub fn is_split(&self) -> bool {
+        self.schedule.is_some()
+    }
+
+    /// The same plan on the calling thread only (for comparisons).
+    pub fn on_one_thread(&self) -> Self {
+        Self { update_start: self.update_start.clone(), updates: self.updates.clone(), schedule: None, ..*self }
+    }
+
+    /// The dense Cholesky's scratch, per thread.
+    fn stack_req(&self) -> StackReq {
         cholesky_in_place_scratch::<f64>(self.max_width, Par::Seq, Default::default())
     }
 }
 
+/// One thread's scratch, kept between factorizations (fresh memory costs a page fault per
+/// 4 KiB): the updates' products, the position of each row of `L` in the block of the supernode
+/// being factorized, the runs of an update's rows, and the dense Cholesky's memory.
+#[derive(Default)]
+pub struct Scratch {
+    product: Vec<f64>,
+    local: Vec<u32>,
+    runs: Vec<(usize, usize, usize)>,
+    stack: Option<(StackReq, MemBuffer)>,
+}
+
+impl std::fmt::Debug for Scratch {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("Scratch").field("product", &self.product.len()).field("local", &self.local.len()).finish()
+    }
+}
+
+impl Scratch {
+    /// Grown, where needed, for `plan` on `rows` rows.
+    fn prepare(&mut self, plan: &SupernodalPlan, rows: usize) {
+        if self.product.len() < plan.max_product {
+            self.product.resize(plan.max_product, 0.0);
+        }
+        if self.local.len() < rows {
+            self.local.resize(rows, u32::MAX);
+        }
+        let needed = plan.stack_req();
+        let fits =
+            |size: &StackReq| size.size_bytes() >= needed.size_bytes() && size.align_bytes() >= needed.align_bytes();
+        if !self.stack.as_ref().is_some_and(|(size, _)| fits(size)) {
+            self.stack = Some((needed, MemBuffer::new(needed)));
+        }
+    }
+}
+
+/// `L`'s values, shared by the threads of one factorization. A supernode's block is written by
+/// the one thread that factorizes it, and read, as a descendant's, only by the thread of its
+/// ancestors' (its own group's), or after both groups are joined (the top).
+#[derive(Clone, Copy)]
+struct Blocks<'a> {
+    values: *mut f64,
+    len: usize,
+    _borrow: PhantomData<&'a mut [f64]>,
+}
+
+// SAFETY: the threads touch disjoint blocks (see the type's docs)
+unsafe impl Send for Blocks<'_> {}
+unsafe impl Sync for Blocks<'_> {}
+
+impl<'a> Blocks<'a> {
+    fn new(values: &'a mut [f64]) -> Self {
+        Self { values: values.as_mut_ptr(), len: values.len(), _borrow: PhantomData }
+    }
+
+    /// # Safety
+    /// No other reference to these values may live while the block does.
+    #[allow(clippy::mut_from_ref)]
+    unsafe fn block_mut(&self, range: Range<usize>) -> &mut [f64] {
+        assert!(range.start <= range.end && range.end <= self.len);
+        unsafe { std::slice::from_raw_parts_mut(self.values.add(range.start), range.len()) }
+    }
+
+    /// # Safety
+    /// No thread may write these values while the block lives.
+    unsafe fn block(&self, range: Range<usize>) -> &[f64] {
+        assert!(range.start <= range.end && range.end <= self.len);
+        unsafe { std::slice::from_raw_parts(self.values.add(range.start), range.len()) }
+    }
+}
+
 /// Factorize the lower triangle `h` (in elimination order: the analysis has no permutation)
-/// into `values` (faer's supernodal layout, `symbolic.len_val()` entries). `product` is scratch
-/// of any length (grown as needed); the error names the column whose pivot was not positive.
+/// into `values` (faer's supernodal layout, `symbolic.len_val()` entries), on two threads where
+/// the plan split the tree (the same operations on each supernode either way); `scratch`, one
+/// per thread, is grown as needed. The error names the column whose pivot was not positive:
+/// the first in elimination order, as on one thread.
 pub fn factorize(
     values: &mut [f64],
     h: SparseColMatRef<'_, usize, f64>,
     symbolic: &SymbolicSupernodalCholesky<usize>,
     plan: &SupernodalPlan,
-    product: &mut Vec<f64>,
-    stack: &mut MemStack,
+    scratch: &mut [Scratch; 2],
 ) -> Result<(), LltError> {
     assert_eq!(values.len(), symbolic.len_val());
     assert_eq!(h.ncols(), symbolic.nrows());
-    if product.len() < plan.max_product {
-        product.resize(plan.max_product, 0.0);
+    assert_eq!(plan.update_start.len(), symbolic.n_supernodes() + 1, "the plan of this analysis");
+    let [first, second] = scratch;
+    first.prepare(plan, symbolic.nrows());
+    let blocks = Blocks::new(values);
+    // SAFETY (each call below): every supernode is factorized once, after its descendants
+    // (lists in increasing order, descendants before ancestors), by one thread; a group's
+    // descendants are in its own group (whole subtrees), the top's are done before it runs
+    let run = |supernodes: &mut dyn Iterator<Item = usize>, scratch: &mut Scratch| {
+        for s in supernodes {
+            unsafe { factorize_supernode(s, blocks, h, symbolic, plan, scratch) }?;
+        }
+        Ok(())
+    };
+    let Some(schedule) = &plan.schedule else {
+        return run(&mut (0..symbolic.n_supernodes()), first);
+    };
+    second.prepare(plan, symbolic.nrows());
+    fn each(list: &[u32]) -> impl Iterator<Item = usize> + '_ {
+        list.iter().map(|&s| s as usize)
     }
-    // the position of a row of L in the supernode being factorized (its block's row)
-    let mut local = vec![u32::MAX; symbolic.nrows()];
-    let mut runs: Vec<(usize, usize, usize)> = Vec::new();
+    let (a, b) =
+        rayon::join(|| run(&mut each(&schedule.groups[0]), first), || run(&mut each(&schedule.groups[1]), second));
+    let column = |error: &LltError| match error {
+        LltError::NonPositivePivot { index } => *index,
+    };
+    match [a.err(), b.err()].into_iter().flatten().min_by_key(column) {
+        None => run(&mut each(&schedule.top), first),
+        // on one thread, the breakdown would be the first in order: a top supernode before the
+        // groups' first breakdown may come first
+        Some(error) => {
+            let before = |&s: &usize| symbolic.supernode_begin()[s] < column(&error);
+            run(&mut each(&schedule.top).filter(before), first)?;
+            Err(error)
+        }
+    }
+}
+
+/// Factorize supernode `s` into its block of `blocks`.
+///
+/// # Safety
+/// Its descendants' blocks are finished and written by no thread while this runs, and no other
+/// thread touches its own block.
+unsafe fn factorize_supernode(
+    s: usize,
+    blocks: Blocks<'_>,
+    h: SparseColMatRef<'_, usize, f64>,
+    symbolic: &SymbolicSupernodalCholesky<usize>,
+    plan: &SupernodalPlan,
+    scratch: &mut Scratch,
+) -> Result<(), LltError> {
+    let Scratch { product, local, runs, stack } = scratch;
+    let stack = MemStack::new(&mut stack.as_mut().expect("prepared").1);
     let value_start = symbolic.col_ptr_for_val();
-    for s in 0..symbolic.n_supernodes() {
-        let (begin, end) = (symbolic.supernode_begin()[s], symbolic.supernode_end()[s]);
-        let width = end - begin;
-        let pattern = symbolic.supernode(s).pattern();
-        for (k, row) in (begin..end).chain(pattern.iter().copied()).enumerate() {
-            local[row] = k as u32;
-        }
-        let (done, rest) = values.split_at_mut(value_start[s]);
-        let block_rows = width + pattern.len();
-        let block = &mut rest[..value_start[s + 1] - value_start[s]];
-        block.fill(0.0);
-        for j in begin..end {
-            let column = &mut block[(j - begin) * block_rows..][..block_rows];
-            for (i, &value) in h.row_idx_of_col(j).zip(h.val_of_col(j)) {
-                if i >= j {
-                    column[local[i] as usize] += value;
-                }
+    let (begin, end) = (symbolic.supernode_begin()[s], symbolic.supernode_end()[s]);
+    let width = end - begin;
+    let pattern = symbolic.supernode(s).pattern();
+    for (k, row) in (begin..end).chain(pattern.iter().copied()).enumerate() {
+        local[row] = k as u32;
+    }
+    let block_rows = width + pattern.len();
+    // SAFETY: the caller's
+    let block = unsafe { blocks.block_mut(value_start[s]..value_start[s + 1]) };
+    block.fill(0.0);
+    for j in begin..end {
+        let column = &mut block[(j - begin) * block_rows..][..block_rows];
+        for (i, &value) in h.row_idx_of_col(j).zip(h.val_of_col(j)) {
+            if i >= j {
+                column[local[i] as usize] += value;
             }
         }
-        for update in &plan.updates[plan.update_start[s]..plan.update_start[s + 1]] {
-            let d = update.descendant as usize;
-            let d_width = symbolic.supernode_end()[d] - symbolic.supernode_begin()[d];
-            let d_pattern = symbolic.supernode(d).pattern();
-            let l_d = MatRef::from_column_major_slice(
-                &done[value_start[d]..value_start[d + 1]],
-                d_width + d_pattern.len(),
-                d_width,
+    }
+    for update in &plan.updates[plan.update_start[s]..plan.update_start[s + 1]] {
+        let d = update.descendant as usize;
+        let d_width = symbolic.supernode_end()[d] - symbolic.supernode_begin()[d];
+        let d_pattern = symbolic.supernode(d).pattern();
+        // SAFETY: the caller's (a descendant, finished)
+        let l_d = MatRef::from_column_major_slice(
+            unsafe { blocks.block(value_start[d]..value_start[d + 1]) },
+            d_width + d_pattern.len(),
+            d_width,
+        );
+        let (first, inside) = (update.first_row as usize, update.rows_in_target as usize);
+        let rows = &d_pattern[first..];
+        let lhs = l_d.subrows(d_width + first, rows.len());
+        let (top, bottom) = lhs.split_at_row(inside);
+        let product = &mut product[..rows.len() * inside];
+        let c = MatMut::from_column_major_slice_mut(product, rows.len(), inside);
+        let (m, n, k) = (inside as f64, rows.len() as f64, d_width as f64);
+        if n * m * k < plan.small_product_flops {
+            matmul(c, Accum::Replace, lhs, top.transpose(), 1.0, Par::Seq);
+        } else {
+            let (mut c_top, c_bottom) = c.split_at_row_mut(inside);
+            // C_top = top·topᵀ, its lower triangle (it lands on the lower triangle of s's
+            // diagonal block); C_bottom = bottom·topᵀ
+            triangular::matmul(
+                c_top.rb_mut(),
+                BlockStructure::TriangularLower,
+                Accum::Replace,
+                top,
+                BlockStructure::Rectangular,
+                top.transpose(),
+                BlockStructure::Rectangular,
+                1.0,
+                Par::Seq,
             );
-            let (first, inside) = (update.first_row as usize, update.rows_in_target as usize);
-            let rows = &d_pattern[first..];
-            let lhs = l_d.subrows(d_width + first, rows.len());
-            let (top, bottom) = lhs.split_at_row(inside);
-            let product = &mut product[..rows.len() * inside];
-            let c = MatMut::from_column_major_slice_mut(product, rows.len(), inside);
-            let (m, n, k) = (inside as f64, rows.len() as f64, d_width as f64);
-            if n * m * k < plan.small_product_flops {
-                matmul(c, Accum::Replace, lhs, top.transpose(), 1.0, Par::Seq);
-            } else {
-                let (mut c_top, c_bottom) = c.split_at_row_mut(inside);
-                // C_top = top·topᵀ, its lower triangle (it lands on the lower triangle of s's
-                // diagonal block); C_bottom = bottom·topᵀ
-                triangular::matmul(
-                    c_top.rb_mut(),
-                    BlockStructure::TriangularLower,
-                    Accum::Replace,
-                    top,
-                    BlockStructure::Rectangular,
-                    top.transpose(),
-                    BlockStructure::Rectangular,
-                    1.0,
-                    Par::Seq,
-                );
-                matmul(c_bottom, Accum::Replace, bottom, top.transpose(), 1.0, Par::Seq);
+            matmul(c_bottom, Accum::Replace, bottom, top.transpose(), 1.0, Par::Seq);
+        }
+        // C's rows as runs that are consecutive rows of s's block too (a pose's coordinates,
+        // chains of poses): each column is subtracted a run at a time, a vector loop
+        runs.clear();
+        let mut r = 0;
+        while r < rows.len() {
+            let target = local[rows[r]] as usize;
+            let mut end = r + 1;
+            while end < rows.len() && local[rows[end]] as usize == target + (end - r) {
+                end += 1;
             }
-            // C's rows as runs that are consecutive rows of s's block too (a pose's coordinates,
-            // chains of poses): each column is subtracted a run at a time, a vector loop
-            runs.clear();
-            let mut r = 0;
-            while r < rows.len() {
-                let target = local[rows[r]] as usize;
-                let mut end = r + 1;
-                while end < rows.len() && local[rows[end]] as usize == target + (end - r) {
-                    end += 1;
-                }
-                runs.push((r, target, end - r));
-                r = end;
-            }
-            for (col, &target_col) in rows[..inside].iter().enumerate() {
-                let destination = &mut block[(target_col - begin) * block_rows..][..block_rows];
-                let source = &product[col * rows.len()..][..rows.len()];
-                // the rows from `col` on: C_top's lower triangle and all of C_bottom
-                for &(start, target, len) in runs.iter().filter(|&&(start, _, len)| start + len > col) {
-                    let skip = col.saturating_sub(start);
-                    let destination = &mut destination[target + skip..target + len];
-                    for (entry, &update) in destination.iter_mut().zip(&source[start + skip..start + len]) {
-                        *entry -= update;
-                    }
+            runs.push((r, target, end - r));
+            r = end;
+        }
+        for (col, &target_col) in rows[..inside].iter().enumerate() {
+            let destination = &mut block[(target_col - begin) * block_rows..][..block_rows];
+            let source = &product[col * rows.len()..][..rows.len()];
+            // the rows from `col` on: C_top's lower triangle and all of C_bottom
+            for &(start, target, len) in runs.iter().filter(|&&(start, _, len)| start + len > col) {
+                let skip = col.saturating_sub(start);
+                let destination = &mut destination[target + skip..target + len];
+                for (entry, &update) in destination.iter_mut().zip(&source[start + skip..start + len]) {
+                    *entry -= update;
                 }
             }
         }
-        let block = MatMut::from_column_major_slice_mut(block, block_rows, width);
-        let (mut diagonal, below) = block.split_at_row_mut(width);
-        cholesky_in_place(diagonal.rb_mut(), Default::default(), Par::Seq, stack, Default::default())
-            .map_err(|LltError::NonPositivePivot { index }| LltError::NonPositivePivot { index: index + begin })?;
-        solve_lower_triangular_in_place(diagonal.rb(), below.transpose_mut(), Par::Seq);
-        // a row left mapped would let a later supernode read a stale position unnoticed
-        for &row in pattern {
-            local[row] = u32::MAX;
-        }
+    }
+    let block = MatMut::from_column_major_slice_mut(block, block_rows, width);
+    let (mut diagonal, below) = block.split_at_row_mut(width);
+    cholesky_in_place(diagonal.rb_mut(), Default::default(), Par::Seq, stack, Default::default())
+        .map_err(|LltError::NonPositivePivot { index }| LltError::NonPositivePivot { index: index + begin })?;
+    solve_lower_triangular_in_place(diagonal.rb(), below.transpose_mut(), Par::Seq);
+    // a row left mapped would let a later supernode read a stale position unnoticed
+    for &row in pattern {
+        local[row] = u32::MAX;
     }
     Ok(())
 }
 
 #[cfg(test)]
 mod tests {
-    use faer::dyn_stack::MemBuffer;
     use faer::sparse::linalg::cholesky::{
         factorize_symbolic_cholesky, CholeskySymbolicParams, SymbolicCholesky, SymbolicCholeskyRaw, SymmetricOrdering,
     };
@@ -366,17 +531,27 @@ mod tests {
         l
     }
 
+    /// The factor's values, on one thread or (`split`) on two wherever the tree allows it.
+    fn factor_values(
+        lower: &SparseColMat<usize, f64>,
+        symbolic: &SymbolicSupernodalCholesky<usize>,
+        small_product_flops: f64,
+        split: bool,
+    ) -> Result<Vec<f64>, LltError> {
+        let plan = SupernodalPlan::with_split(symbolic, 0.0, 0.0);
+        let schedule = if split { plan.schedule } else { None };
+        let plan = SupernodalPlan { small_product_flops, schedule, ..plan };
+        let mut values = vec![f64::NAN; symbolic.len_val()];
+        factorize(&mut values, lower.as_ref(), symbolic, &plan, &mut Default::default())?;
+        Ok(values)
+    }
+
     fn factorize_dense(
         lower: &SparseColMat<usize, f64>,
         symbolic: &SymbolicSupernodalCholesky<usize>,
         small_product_flops: f64,
     ) -> Result<DMatrix<f64>, LltError> {
-        let plan = SupernodalPlan { small_product_flops, ..SupernodalPlan::new(symbolic) };
-        let mut values = vec![f64::NAN; symbolic.len_val()];
-        let mut memory = MemBuffer::new(plan.scratch());
-        let mut product = Vec::new();
-        factorize(&mut values, lower.as_ref(), symbolic, &plan, &mut product, MemStack::new(&mut memory))?;
-        Ok(dense_factor(&values, symbolic))
+        Ok(dense_factor(&factor_values(lower, symbolic, small_product_flops, false)?, symbolic))
     }
 
     proptest! {
@@ -405,6 +580,80 @@ mod tests {
                 // dimension on a matrix this well conditioned (eigenvalues ≥ 1)
                 prop_assert!(error <= 1e-13 * want.amax() * h.nrows() as f64,
                     "one product below {small}: |ΔL| = {error:e} of {:e}", want.amax());
+            }
+        }
+    }
+
+    /// On two threads, every value of the factor is the one-thread value to the bit (the same
+    /// operations on each supernode), on matrices whose tree the plan does split.
+    #[test]
+    fn two_threads_give_the_one_thread_factor_to_the_bit() {
+        let mut split = 0;
+        for seed in 0..20 {
+            let mut rng = SampleRng::new(seed);
+            let (h, layout) = factor_graph_matrix(&mut rng, 80, (seed % 4) as usize, [0, 6][(seed % 2) as usize]);
+            let (_, lower, upper) = in_block_order(&h, &layout);
+            let analysis = supernodal_analysis(&upper);
+            let SymbolicCholeskyRaw::Supernodal(symbolic) = analysis.raw() else { unreachable!() };
+            if SupernodalPlan::with_split(symbolic, 0.0, 0.0).schedule.is_none() {
+                continue;
+            }
+            split += 1;
+            for small in [0.0, f64::INFINITY] {
+                let one = factor_values(&lower, symbolic, small, false).expect("an SPD matrix");
+                let two = factor_values(&lower, symbolic, small, true).expect("an SPD matrix");
+                assert!(one.iter().zip(&two).all(|(a, b)| a.to_bits() == b.to_bits()), "seed {seed}");
+            }
+        }
+        // a chain ordered by minimum degree is eliminated from both ends: most trees split
+        assert!(split >= 10, "{split} of 20 matrices split");
+    }
+
+    /// On two threads, a breakdown is reported where the one-thread factorization reports it:
+    /// the first in elimination order, in whichever group or the top it lies — also a top
+    /// supernode that comes before a group's breakdown.
+    #[test]
+    fn two_threads_report_the_first_breakdown() {
+        // a split whose top has a supernode before the last of a group's (the groups' breakdown
+        // then comes after a top supernode's)
+        let (lower, analysis, schedule) = (0..200)
+            .find_map(|seed| {
+                let mut rng = SampleRng::new(seed);
+                let (h, layout) = factor_graph_matrix(&mut rng, 80, (seed % 8) as usize, [0, 6][(seed % 2) as usize]);
+                let (_, lower, upper) = in_block_order(&h, &layout);
+                let analysis = supernodal_analysis(&upper);
+                let SymbolicCholeskyRaw::Supernodal(symbolic) = analysis.raw() else { unreachable!() };
+                let schedule = SupernodalPlan::with_split(symbolic, 0.0, 0.0).schedule?;
+                let last = schedule.groups.iter().flatten().max()?;
+                (schedule.top[0] < *last).then_some((lower, analysis, schedule))
+            })
+            .expect("a split with a top supernode among the groups'");
+        let SymbolicCholeskyRaw::Supernodal(symbolic) = analysis.raw() else { unreachable!() };
+        let first_column = |s: u32| symbolic.supernode_begin()[s as usize];
+        let later = |g: usize| *schedule.groups[g].iter().filter(|&&s| s > schedule.top[0]).max().unwrap_or(&0);
+        let picks = [
+            first_column(schedule.groups[0][schedule.groups[0].len() / 2]),
+            first_column(schedule.groups[1][schedule.groups[1].len() / 2]),
+            first_column(schedule.top[0]),
+            first_column(later(0).max(later(1))),
+        ];
+        // zero one or two coordinates (rows and columns, the pattern kept) at a time
+        for (i, &a) in picks.iter().enumerate() {
+            for &b in &picks[i..] {
+                let mut zeroed = lower.clone();
+                for j in 0..zeroed.ncols() {
+                    let rows: Vec<usize> = zeroed.symbolic().row_idx_of_col(j).collect();
+                    for (value, &r) in zeroed.val_of_col_mut(j).iter_mut().zip(&rows) {
+                        if [a, b].contains(&r) || [a, b].contains(&j) {
+                            *value = 0.0;
+                        }
+                    }
+                }
+                let one = factor_values(&zeroed, symbolic, 0.0, false).expect_err("a zero column");
+                let two = factor_values(&zeroed, symbolic, 0.0, true).expect_err("a zero column");
+                let expected = a.min(b);
+                assert!(matches!(one, LltError::NonPositivePivot { index } if index == expected), "{one:?}");
+                assert!(matches!(two, LltError::NonPositivePivot { index } if index == expected), "{a} {b}: {two:?}");
             }
         }
     }
