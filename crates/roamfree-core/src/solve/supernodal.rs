@@ -41,9 +41,11 @@
 //! ([`super::subtree_schedule`] chooses the split). Each supernode is computed by the same
 //! operations in the same order as on one thread: the factor is the same to the bit. Splitting
 //! single dense operations instead (the large products at the top of the tree on the second
-//! core) gained nothing measurable; by subtrees, the factorization alone takes 0.61-0.71 of its
-//! one-thread time on intel, M3500, city10000, sphere2500 and parking-garage (torus3D, whose
-//! work is at the top, is not split; `examples/factorize_profile.rs`).
+//! core) gained nothing measurable; by subtrees, the factorization alone takes 0.55-0.88 of its
+//! one-thread time on M3500, city10000 and sphere2500, and 0.61-1.09 on parking-garage, over
+//! five runs of `examples/factorize_profile.rs` (on a shared machine the second core is not
+//! always free); intel, below [`PARALLEL_MIN_WORK`], and torus3D, whose work is at the top,
+//! are not split.
 
 use std::marker::PhantomData;
 use std::ops::Range;
@@ -67,8 +69,11 @@ use super::subtree_schedule::{schedule, Schedule};
 const SMALL_PRODUCT_FLOPS: f64 = 1.0e5;
 
 /// Below this many multiply-adds (summed over the supernodes) a factorization runs on one
-/// thread: handing half of the tree to the other thread costs some microseconds.
-const PARALLEL_MIN_WORK: f64 = 2.0e5;
+/// thread. Split, the factorization alone of intel.g2o (between 2e5 and 2e6) takes 0.71 of its
+/// one-thread time, but the online simulation's update, whose window factorization (1.2e6) runs beside
+/// another fork (`H Δ₀`, [`super::relinearization`]), took 1.03 of its time (interleaved
+/// runs, estimate by estimate): a window's factorization stays on the calling thread.
+const PARALLEL_MIN_WORK: f64 = 2.0e6;
 
 /// A split of the tree between two threads ([`super::subtree_schedule`]) is taken when it is
 /// expected to save at least this fraction of the one-thread time.
