@@ -151,6 +151,11 @@ pub fn linearize_reading<M: SensorModel>(
     let parameters = &x[n_poses + 2..];
     let reading =
         Evaluation { state, previous: None, parameters: ParameterValues::new(&spec.parameters, parameters), z };
+    if columns.iter().all(Option::is_none) {
+        // the error alone (a cost evaluation): the model's, without the derivatives nobody reads
+        error.copy_from_slice(model.error(&reading).as_slice());
+        return true;
+    }
     let Some(de) = model.error_jacobian(&reading) else { return false };
     let n = error.len();
     debug_assert_eq!(de.error.len(), n);

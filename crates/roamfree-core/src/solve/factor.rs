@@ -145,10 +145,30 @@ impl<R: Residual> Factor for AutoDiffFactor<R> {
 
     fn residual(&self, variables: &[&Variable]) -> DVector<f64> {
         // the hand-written path with no free column is the error alone, and cheaper to evaluate
-        // than the generic error function where it exists
-        let values: Vec<&[f64]> = variables.iter().map(|v| v.value.as_slice()).collect();
+        // than the generic error function where it exists. A cost evaluation calls this once per
+        // factor: the values' and columns' lists stay on the stack for the usual few variables
+        const ON_STACK: usize = 8;
+        let (mut on_stack, on_heap): ([&[f64]; ON_STACK], Vec<&[f64]>);
+        let values: &[&[f64]] = if variables.len() <= ON_STACK {
+            on_stack = [&[]; ON_STACK];
+            for (slot, v) in on_stack.iter_mut().zip(variables) {
+                *slot = &v.value;
+            }
+            &on_stack[..variables.len()]
+        } else {
+            on_heap = variables.iter().map(|v| v.value.as_slice()).collect();
+            &on_heap
+        };
+        let no_columns = [None; ON_STACK];
+        let heap_columns;
+        let columns: &[Option<usize>] = if values.len() <= ON_STACK {
+            &no_columns[..values.len()]
+        } else {
+            heap_columns = vec![None; values.len()];
+            &heap_columns
+        };
         let mut residual = DVector::zeros(self.residual.dim());
-        if self.residual.jacobian_into(&values, &vec![None; values.len()], residual.as_mut_slice(), &mut []) {
+        if self.residual.jacobian_into(values, columns, residual.as_mut_slice(), &mut []) {
             self.whitener.whiten_in_place(residual.as_mut_slice());
             return residual;
         }
