@@ -337,8 +337,7 @@ fn square_root(h: DMatrix<f64>, g: &DVector<f64>, scale: f64) -> Option<(DMatrix
     let n = h.nrows();
     let eig = h.symmetric_eigen();
     let largest = eig.eigenvalues.iter().fold(scale, |m, v| m.max(*v));
-    let keep: Vec<usize> =
-        (0..n).filter(|&i| eig.eigenvalues[i] > RELATIVE_EIGENVALUE_FLOOR * largest && largest > 0.0).collect();
+    let keep: Vec<usize> = (0..n).filter(|&i| informative(eig.eigenvalues[i], largest)).collect();
     if keep.is_empty() {
         return None;
     }
@@ -348,6 +347,12 @@ fn square_root(h: DMatrix<f64>, g: &DVector<f64>, scale: f64) -> Option<(DMatrix
     Some((a, b))
 }
 
+/// Whether an eigenvalue carries information: above [`RELATIVE_EIGENVALUE_FLOOR`] of `largest`
+/// (the largest eigenvalue, or a larger scale), which is positive.
+fn informative(eigenvalue: f64, largest: f64) -> bool {
+    largest > 0.0 && eigenvalue > RELATIVE_EIGENVALUE_FLOOR * largest
+}
+
 /// Pseudo-inverse of a symmetric positive semi-definite matrix by eigen-decomposition.
 fn pseudo_inverse(m: &DMatrix<f64>) -> DMatrix<f64> {
     if m.nrows() == 0 {
@@ -355,7 +360,7 @@ fn pseudo_inverse(m: &DMatrix<f64>) -> DMatrix<f64> {
     }
     let eig = ((m + m.transpose()) * 0.5).symmetric_eigen();
     let largest = eig.eigenvalues.iter().fold(0.0f64, |a, v| a.max(*v));
-    let inv = eig.eigenvalues.map(|l| if l > RELATIVE_EIGENVALUE_FLOOR * largest && l > 0.0 { 1.0 / l } else { 0.0 });
+    let inv = eig.eigenvalues.map(|l| if informative(l, largest) { 1.0 / l } else { 0.0 });
     &eig.eigenvectors * DMatrix::from_diagonal(&inv) * eig.eigenvectors.transpose()
 }
 
