@@ -60,6 +60,7 @@ import time
 
 import numpy as np
 import roamfree as rf
+from _lockstep import in_turn
 from roamfree import sim
 
 R_TRUE, L_TRUE = 0.159, 0.545
@@ -316,19 +317,11 @@ def lockstep(scenario, groups, peer_kinds, methods, args):
         for full in (False,) if single else (False, True):
             label = m.value + (" (tolerances 0: all 5 iterations)" if full else "")
             runners[("roamfree", label)] = run_roamfree(scenario, groups, m, full_budget=full, threshold=args.threshold)
-    done = {}
-    while runners:
-        for key in list(runners):
-            try:
-                next(runners[key])
-            except StopIteration as stop:
-                done[key] = stop.value
-                del runners[key]
-            except Exception as e:  # noqa: BLE001
-                print(f"{key[0]} {key[1]} failed: {type(e).__name__}: {e}")
-                del runners[key]
-            if args.pause > 0:
-                time.sleep(args.pause)
+
+    def failed(key, e):
+        print(f"{key[0]} {key[1]} failed: {type(e).__name__}: {e}")
+
+    done = in_turn(runners, pause=args.pause, on_failure=failed)
     results = {k[1]: v for k, v in done.items() if k[0] == "roamfree"}
     peers = {k[1]: v for k, v in done.items() if k[0] == "peer"}
     return results, peers

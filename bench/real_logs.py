@@ -59,6 +59,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 
 import _woods as W  # noqa: E402
 import _woods_roamfree as R  # noqa: E402
+from _lockstep import in_turn  # noqa: E402
 
 BATCH = ("rf-batch", "rf-dogleg", "gtsam-lm")
 ONLINE = ("rf-fls", "gtsam-bfls", "gtsam-ifls", "gtsam-full")
@@ -203,19 +204,14 @@ def run_online_methods(log, methods, variants, huber, lag, track=False) -> dict:
         for m in ONLINE[1:]:
             if m in methods:
                 runners[GTSAM_LABELS[m]] = (G.run_online(log, kinds[m], lag, huber, R.OnlineRecord(), track), lag)
-    done, lags = {}, {name: lg for name, (_, lg) in runners.items()}
-    gens = {name: gen for name, (gen, _) in runners.items()}
-    step, started = 0, time.perf_counter()
-    while gens:
-        step += 1
+    lags = {name: lg for name, (_, lg) in runners.items()}
+    started = time.perf_counter()
+
+    def progress(step):
         if step % 1000 == 0:
             print(f"  … step {step} of {log.steps}, {time.perf_counter() - started:.0f} s", file=sys.stderr, flush=True)
-        for name in list(gens):
-            try:
-                next(gens[name])
-            except StopIteration as stop:
-                done[name] = stop.value
-                del gens[name]
+
+    done = in_turn({name: gen for name, (gen, _) in runners.items()}, on_round=progress)
     return {name: online_row(log, name, rec, lags[name]) | {"record": rec} for name, rec in done.items()}
 
 
