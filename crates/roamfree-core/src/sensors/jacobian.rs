@@ -126,7 +126,8 @@ fn left_jacobian_inverse_derivative(phi: &Vector3<f64>, u: &Vector3<f64>) -> Mat
 
 /// The analytic linearization of one reading of `model` (see the module documentation), as
 /// [`Residual::jacobian_into`](crate::solve::Residual::jacobian_into) asks: `false` where this
-/// layout or the model has no hand-written Jacobian.
+/// layout or the model has no hand-written Jacobian. With no column wanted (a cost evaluation)
+/// it is the model's error alone, on every layout this covers.
 pub fn linearize_reading<M: SensorModel>(
     model: &M,
     layout: &EdgeLayout,

@@ -114,6 +114,23 @@ pub trait Residual: Send + Sync + 'static {
     }
 }
 
+/// Variables per factor whose lists [`with_values`] keeps on the stack (a cost evaluation and a
+/// linearization make them once per factor).
+const ON_STACK: usize = 8;
+
+/// `f` of the variables' values, listed on the stack for up to [`ON_STACK`] variables.
+fn with_values<T>(variables: &[&Variable], f: impl FnOnce(&[&[f64]]) -> T) -> T {
+    if variables.len() > ON_STACK {
+        let values: Vec<&[f64]> = variables.iter().map(|v| v.value.as_slice()).collect();
+        return f(&values);
+    }
+    let mut values: [&[f64]; ON_STACK] = [&[]; ON_STACK];
+    for (slot, v) in values.iter_mut().zip(variables) {
+        *slot = &v.value;
+    }
+    f(&values[..variables.len()])
+}
+
 /// A [`Residual`] with its variables and noise, linearized by automatic differentiation.
 pub struct AutoDiffFactor<R: Residual> {
     pub residual: R,
@@ -145,30 +162,21 @@ impl<R: Residual> Factor for AutoDiffFactor<R> {
 
     fn residual(&self, variables: &[&Variable]) -> DVector<f64> {
         // the hand-written path with no free column is the error alone, and cheaper to evaluate
-        // than the generic error function where it exists. A cost evaluation calls this once per
-        // factor: the values' and columns' lists stay on the stack for the usual few variables
-        const ON_STACK: usize = 8;
-        let (mut on_stack, on_heap): ([&[f64]; ON_STACK], Vec<&[f64]>);
-        let values: &[&[f64]] = if variables.len() <= ON_STACK {
-            on_stack = [&[]; ON_STACK];
-            for (slot, v) in on_stack.iter_mut().zip(variables) {
-                *slot = &v.value;
-            }
-            &on_stack[..variables.len()]
-        } else {
-            on_heap = variables.iter().map(|v| v.value.as_slice()).collect();
-            &on_heap
-        };
-        let no_columns = [None; ON_STACK];
-        let heap_columns;
-        let columns: &[Option<usize>] = if values.len() <= ON_STACK {
-            &no_columns[..values.len()]
-        } else {
-            heap_columns = vec![None; values.len()];
-            &heap_columns
-        };
+        // than the generic error function where it exists
         let mut residual = DVector::zeros(self.residual.dim());
-        if self.residual.jacobian_into(values, columns, residual.as_mut_slice(), &mut []) {
+        let written = with_values(variables, |values| {
+            let none = [None; ON_STACK];
+            let heap;
+            let columns: &[Option<usize>] = match none.get(..values.len()) {
+                Some(columns) => columns,
+                None => {
+                    heap = vec![None; values.len()];
+                    &heap
+                }
+            };
+            self.residual.jacobian_into(values, columns, residual.as_mut_slice(), &mut [])
+        });
+        if written {
             self.whitener.whiten_in_place(residual.as_mut_slice());
             return residual;
         }
@@ -207,8 +215,7 @@ impl<R: Residual> Factor for AutoDiffFactor<R> {
         residual: &mut [f64],
         jacobian: &mut [f64],
     ) {
-        let values: Vec<&[f64]> = variables.iter().map(|v| v.value.as_slice()).collect();
-        if self.residual.jacobian_into(&values, columns, residual, jacobian) {
+        if with_values(variables, |values| self.residual.jacobian_into(values, columns, residual, jacobian)) {
             self.whiten_into(residual, jacobian);
         } else {
             self.autodiff_into(variables, columns, residual, jacobian);
