@@ -373,13 +373,7 @@ fn numeric(
         let mut scratch = workspace.scratch.lock().unwrap_or_else(|poisoned| poisoned.into_inner());
         let needed = symbolic.factorize_numeric_llt_scratch::<f64>(par, Default::default());
         // a buffer kept from a larger pattern serves a smaller one
-        let fits =
-            |size: &StackReq| size.size_bytes() >= needed.size_bytes() && size.align_bytes() >= needed.align_bytes();
-        if !scratch.as_ref().is_some_and(|(size, _)| fits(size)) {
-            let size = scratch.as_ref().map_or(needed, |(old, _)| needed.or(*old));
-            *scratch = Some((size, MemBuffer::new(size)));
-        }
-        let (_, memory) = scratch.as_mut().expect("allocated above");
+        let memory = supernodal::memory_for(&mut scratch, needed);
         symbolic
             .factorize_numeric_llt(
                 &mut values,

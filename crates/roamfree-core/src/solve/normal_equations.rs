@@ -32,7 +32,8 @@ use faer::sparse::{SparseColMat, SparseColMatRef, Triplet};
 use faer::Mat;
 use nalgebra::DVector;
 use rayon::prelude::*;
-// hashed per slot of the window at every update (see `relinearization`'s choice)
+// hashed per slot of the window at every update: SipHash's resistance to chosen keys buys
+// nothing for ids the graph hands out, and costs as much as the look-up
 use rustc_hash::FxHashSet as HashSet;
 
 pub use super::cholesky::NotPositiveDefinite;

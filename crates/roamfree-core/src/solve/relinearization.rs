@@ -110,11 +110,11 @@ fn merged<K: Ord + Copy, T>(old_ids: &[K], entries: Vec<Option<T>>, new_ids: &[K
 impl LinearizationCache {
     /// Keep the entries of the variables `variable_ids` and factors `factor_ids` (both sorted),
     /// at their positions in these lists.
-    fn align(&mut self, variable_ids: &[VarId], factor_ids: &[FactorId]) {
+    fn align(&mut self, variable_ids: &[VarId], factor_ids: Vec<FactorId>) {
         self.points = merged(&self.variable_ids, std::mem::take(&mut self.points), variable_ids);
         self.variable_ids = variable_ids.to_vec();
-        self.factors = merged(&self.factor_ids, std::mem::take(&mut self.factors), factor_ids);
-        self.factor_ids = factor_ids.to_vec();
+        self.factors = merged(&self.factor_ids, std::mem::take(&mut self.factors), &factor_ids);
+        self.factor_ids = factor_ids;
     }
 
     /// `point` as the linearization point of the `i`-th variable, under a new generation
@@ -174,15 +174,14 @@ impl Slots {
 /// Incremental Gauss-Newton over the run's factors (see the module docs).
 pub(super) fn incremental_gauss_newton(run: &mut Run<'_>, cache: &mut LinearizationCache) -> Result<(), SolveError> {
     let threshold = run.options.relinearization_threshold;
-    let (variable_ids, offsets, plan_ids, slots) = {
+    let (offsets, factor_count, slots) = {
         let s = run.normal_equations.structure();
-        let plan_ids: Vec<FactorId> = s.factors.iter().map(|p| p.id).collect();
+        // what left the graph leaves the cache (both id lists are sorted)
+        cache.align(&s.variable_ids, s.factors.iter().map(|p| p.id).collect());
         let slots =
             Slots { variables: s.slot_variables.clone(), of: s.factors.iter().map(|p| p.slots.clone()).collect() };
-        (s.variable_ids.clone(), s.variable_offsets.clone(), plan_ids, slots)
+        (s.variable_offsets.clone(), s.factors.len(), slots)
     };
-    // what left the graph leaves the cache (both id lists are sorted)
-    cache.align(&variable_ids, &plan_ids);
 
     let dim = run.normal_equations.structure().dim;
     let pinned: Vec<bool> = (0..run.state.len()).map(|i| run.first.get(i).is_some_and(|f| f.is_some())).collect();
@@ -209,7 +208,7 @@ pub(super) fn incremental_gauss_newton(run: &mut Run<'_>, cache: &mut Linearizat
             }
             at_start.rows_mut(o, d.len()).copy_from_slice(&d);
         }
-        let reuse: Vec<Option<&LocalSystem>> = (0..plan_ids.len())
+        let reuse: Vec<Option<&LocalSystem>> = (0..factor_count)
             .zip(&run.factors)
             .map(|(f, entry)| {
                 let cached = cache.factor(f)?;
@@ -261,7 +260,7 @@ pub(super) fn incremental_gauss_newton(run: &mut Run<'_>, cache: &mut Linearizat
         }
         // a second solve is needed: from here on each step is checked on the cost
         let start = Instant::now();
-        let locals: Vec<Option<&LocalSystem>> = (0..plan_ids.len())
+        let locals: Vec<Option<&LocalSystem>> = (0..factor_count)
             .map(|f| {
                 let cached = || &cache.factor(f).expect("every factor is cached after its linearization").local;
                 slots.of(f).iter().any(|&i| pinned[i]).then(cached)

@@ -41,7 +41,8 @@ use std::sync::Arc;
 
 use faer::sparse::SymbolicSparseColMat;
 use faer::Side;
-// a map hashed per slot of the window at every update: see `relinearization`'s choice
+// a map hashed per slot of the window at every update: SipHash's resistance to chosen keys
+// buys nothing for ids the graph hands out, and costs as much as the look-up
 use rustc_hash::FxHashMap as HashMap;
 
 use super::block_pattern::{block_of, blocks_above, upper_pattern, EliminationOrder};

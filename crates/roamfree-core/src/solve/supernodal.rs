@@ -209,13 +209,19 @@ impl Scratch {
         if self.local.len() < rows {
             self.local.resize(rows, u32::MAX);
         }
-        let needed = plan.stack_req();
-        let fits =
-            |size: &StackReq| size.size_bytes() >= needed.size_bytes() && size.align_bytes() >= needed.align_bytes();
-        if !self.stack.as_ref().is_some_and(|(size, _)| fits(size)) {
-            self.stack = Some((needed, MemBuffer::new(needed)));
-        }
+        memory_for(&mut self.stack, plan.stack_req());
     }
+}
+
+/// The memory kept in `slot`, replaced by a larger buffer where it does not fit `needed` (one
+/// kept from a larger need serves a smaller one).
+pub(super) fn memory_for(slot: &mut Option<(StackReq, MemBuffer)>, needed: StackReq) -> &mut MemBuffer {
+    let fits = |size: &StackReq| size.size_bytes() >= needed.size_bytes() && size.align_bytes() >= needed.align_bytes();
+    if !slot.as_ref().is_some_and(|(size, _)| fits(size)) {
+        let size = slot.as_ref().map_or(needed, |(old, _)| needed.or(*old));
+        *slot = Some((size, MemBuffer::new(size)));
+    }
+    &mut slot.as_mut().expect("allocated above").1
 }
 
 /// `L`'s values, shared by the threads of one factorization. A supernode's block is written by
